@@ -1,0 +1,1 @@
+"""Battery energy and degradation: pure functions over arrays of vehicles."""

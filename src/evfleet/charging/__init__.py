@@ -1,0 +1,1 @@
+"""Charging stations, ports, queues and power allocation under site and grid limits."""

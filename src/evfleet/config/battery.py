@@ -1,0 +1,74 @@
+"""Battery degradation configuration (spec: shared/specs/battery-degradation.md, section 3)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+from evfleet.config.base import check_range
+from evfleet.errors import ConfigError
+
+DegradationName = Literal["wan_rainflow", "wan_kernel", "yuhas2025_reference", "paper_printed"]
+
+
+@dataclass(frozen=True, kw_only=True)
+class BatteryConfig:
+    """Degradation model selection and its constants (defaults: spec section 3.4/3.6).
+
+    Attributes:
+        model: degradation model name; "paper_printed" is refused (spec section 2.3).
+        n_cref: reference cycles to end of life (Wan et al. 2024 via the authors' code), cycles.
+        l_eol: fraction of nameplate capacity lost at end of life.
+        cycle_aging_scale: multiplier kappa on cycle damage (2.4 reproduces the paper's ~75 %).
+        c_clamp_lo_per_h, c_clamp_hi_per_h: C-rate clamp of the stress factor, 1/h.
+        c_ref_per_h: reference C-rate, 1/h.
+        temp_mode: "celsius" (default, as the authors coded), "kelvin" or "off".
+        t_clamp_lo_c, t_clamp_hi_c: temperature clamp of the stress factor, deg C.
+        t_ref_c: reference temperature, deg C.
+        kernel_var: for wan_kernel: "soc" (as coded) or "dod_from_full" (as printed).
+        calendar: enable the optional sqrt-time calendar aging term.
+        calendar_k_ref_per_sqrt_yr: calendar rate at SoC 0.5 and 25 C, 1/sqrt(yr).
+        calendar_a_soc: SoC sensitivity of the calendar rate.
+        calendar_ea_over_r_k: activation energy over R, K.
+        temperature_c: ambient/battery temperature (constant), deg C.
+        retire_below_soh: vehicles below this SoH leave service; None = never retire.
+    """
+
+    model: DegradationName = "wan_rainflow"
+    n_cref: float = 513.0
+    l_eol: float = 0.20
+    cycle_aging_scale: float = 1.0
+    c_clamp_lo_per_h: float = 0.5
+    c_clamp_hi_per_h: float = 3.0
+    c_ref_per_h: float = 0.5
+    temp_mode: Literal["celsius", "kelvin", "off"] = "celsius"
+    t_clamp_lo_c: float = 15.0
+    t_clamp_hi_c: float = 35.0
+    t_ref_c: float = 25.0
+    kernel_var: Literal["soc", "dod_from_full"] = "soc"
+    calendar: bool = False
+    calendar_k_ref_per_sqrt_yr: float = 0.0115
+    calendar_a_soc: float = 1.4
+    calendar_ea_over_r_k: float = 5700.0
+    temperature_c: float = 25.0
+    retire_below_soh: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.model == "paper_printed":
+            raise ConfigError(
+                "model = 'paper_printed' is refused: the formula as printed in the paper, "
+                "(1 - Q/Qbar)^(-1/alpha) * (2C/dt)^(-1/beta), diverges as SoC -> 1 and as the C-rate -> 0 "
+                "(a pack above 80 % SoC would lose > 3 kWh per tick, and idle packs would age), so it cannot "
+                "have produced the paper's results (spec battery-degradation.md section 2.3). "
+                "Use 'wan_rainflow' (default), 'wan_kernel', or 'yuhas2025_reference' to reproduce the paper."
+            )
+        check_range("n_cref", self.n_cref, 0.0, None, lo_open=True)
+        check_range("l_eol", self.l_eol, 0.0, 1.0, lo_open=True)
+        check_range("cycle_aging_scale", self.cycle_aging_scale, 0.0, 100.0)
+        check_range("c_clamp_lo_per_h", self.c_clamp_lo_per_h, 0.0, None, lo_open=True)
+        check_range("c_clamp_hi_per_h", self.c_clamp_hi_per_h, self.c_clamp_lo_per_h, None)
+        check_range("c_ref_per_h", self.c_ref_per_h, 0.0, None, lo_open=True)
+        check_range("t_clamp_hi_c", self.t_clamp_hi_c, self.t_clamp_lo_c, None)
+        check_range("temperature_c", self.temperature_c, -60.0, 80.0)
+        check_range("calendar_k_ref_per_sqrt_yr", self.calendar_k_ref_per_sqrt_yr, 0.0, 1.0)
+        check_range("retire_below_soh", self.retire_below_soh, 0.0, 1.0)

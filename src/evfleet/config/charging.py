@@ -1,0 +1,75 @@
+"""Charging infrastructure and grid limits (paper section "Grid and Charging Model")."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+from evfleet.config.base import check_range
+from evfleet.errors import ConfigError
+
+
+@dataclass(frozen=True, kw_only=True)
+class StationConfig:
+    """One charging station <l_s, P_s, eta_s, P_s-ports>.
+
+    Attributes:
+        name: label used in outputs.
+        zone: zone id where the station stands.
+        ports: number of identical ports.
+        port_max_kw: maximum grid-side output power of one port, kW.
+        max_kw: station (site) power limit, grid side, kW; may be less than ports x port_max_kw.
+        efficiency: grid-to-battery charging efficiency (battery energy = grid energy x efficiency).
+    """
+
+    name: str = ""
+    zone: int
+    ports: int = 10
+    port_max_kw: float = 50.0
+    max_kw: float = 500.0
+    efficiency: float = 0.9
+
+    def __post_init__(self) -> None:
+        check_range("zone", self.zone, 0, None)
+        check_range("ports", self.ports, 1, 10_000)
+        check_range("port_max_kw", self.port_max_kw, 0.0, 2000.0, lo_open=True)
+        check_range("max_kw", self.max_kw, 0.0, None, lo_open=True)
+        check_range("efficiency", self.efficiency, 0.0, 1.0, lo_open=True)
+
+
+@dataclass(frozen=True, kw_only=True)
+class GridConfig:
+    """Fleet-wide grid limit (the paper's delta) and a daily headroom profile for station limits.
+
+    Attributes:
+        limit_kw: fleet-wide grid-side charging power limit, kW; None = no fleet limit.
+        sharing: how power is shared when a limit binds: "proportional" to requests, or "fifo"
+            (earlier-plugged vehicles first).
+        headroom_hours: start hours (0-23, increasing, first = 0) of the daily headroom profile.
+        headroom_factors: station limit multipliers (0-1] for each profile interval; empty = always 1.
+        tolerance_kw: allowed numerical excess over any limit, kW.
+    """
+
+    limit_kw: float | None = None
+    sharing: Literal["proportional", "fifo"] = "proportional"
+    headroom_hours: tuple[float, ...] = ()
+    headroom_factors: tuple[float, ...] = ()
+    tolerance_kw: float = 1e-6
+
+    def __post_init__(self) -> None:
+        check_range("limit_kw", self.limit_kw, 0.0, None, lo_open=True)
+        check_range("tolerance_kw", self.tolerance_kw, 0.0, 1.0)
+        if len(self.headroom_hours) != len(self.headroom_factors):
+            raise ConfigError(
+                f"headroom_hours has {len(self.headroom_hours)} entries but headroom_factors has "
+                f"{len(self.headroom_factors)}; they must match"
+            )
+        if self.headroom_hours:
+            if self.headroom_hours[0] != 0 or any(
+                b <= a for a, b in zip(self.headroom_hours, self.headroom_hours[1:], strict=False)
+            ) or self.headroom_hours[-1] >= 24:
+                raise ConfigError(
+                    f"headroom_hours = {list(self.headroom_hours)} must start at 0, increase and stay below 24"
+                )
+        for i, f in enumerate(self.headroom_factors):
+            check_range(f"headroom_factors[{i}]", f, 0.0, 1.0, lo_open=True)

@@ -1,0 +1,64 @@
+"""Fleet and vehicle configuration (sizes, pack, consumption, charging limits, initial state)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from evfleet.config.base import check_range
+
+
+@dataclass(frozen=True, kw_only=True)
+class VehicleConfig:
+    """One vehicle model; defaults are the BYD e6 preset (see evfleet/battery/params/byd_e6.toml).
+
+    Attributes:
+        preset: name of the vehicle preset file the values came from (informational).
+        capacity_kwh: nameplate usable pack capacity Q_nom, kWh.
+        consumption_kwh_per_km: battery-side energy per km driven, kWh/km.
+        max_charge_kw: vehicle-side (battery) maximum charging power, kW.
+        taper_knee_soc: CC-CV knee; full power up to this SoC (fraction).
+        taper_end_c_rate_per_h: charging power at SoC = 1 as a C-rate (1/h); linear between knee and 1.
+    """
+
+    preset: str = "byd_e6"
+    capacity_kwh: float = 71.7
+    consumption_kwh_per_km: float = 0.171
+    max_charge_kw: float = 60.0
+    taper_knee_soc: float = 0.8
+    taper_end_c_rate_per_h: float = 0.1
+
+    def __post_init__(self) -> None:
+        check_range("capacity_kwh", self.capacity_kwh, 0.0, 1000.0, lo_open=True)
+        check_range("consumption_kwh_per_km", self.consumption_kwh_per_km, 0.0, 5.0, lo_open=True)
+        check_range("max_charge_kw", self.max_charge_kw, 0.0, 2000.0, lo_open=True)
+        check_range("taper_knee_soc", self.taper_knee_soc, 0.0, 1.0, lo_open=True)
+        check_range("taper_end_c_rate_per_h", self.taper_end_c_rate_per_h, 0.0, 10.0)
+
+
+@dataclass(frozen=True, kw_only=True)
+class FleetConfig:
+    """The fleet: how many vehicles, their model, where they live and how they start.
+
+    Attributes:
+        size: number of vehicles.
+        vehicle: the vehicle model (all vehicles identical, as in the paper).
+        depot_zones: zone ids the vehicles are assigned to round-robin as depots (and start zones);
+            empty means each vehicle's depot is drawn from the demand's pickup-zone distribution.
+        initial_soc: state of charge at t = 0, fraction of current capacity.
+        initial_soh: state of health at t = 0, fraction of nameplate capacity.
+        recovery_s: time a stranded (0 kWh) vehicle is out of service before reappearing full at its
+            depot, s (paper: 24 h).
+    """
+
+    size: int = 50
+    vehicle: VehicleConfig = field(default_factory=VehicleConfig)
+    depot_zones: tuple[int, ...] = ()
+    initial_soc: float = 0.8
+    initial_soh: float = 1.0
+    recovery_s: int = 86_400
+
+    def __post_init__(self) -> None:
+        check_range("size", self.size, 1, 1_000_000)
+        check_range("initial_soc", self.initial_soc, 0.0, 1.0)
+        check_range("initial_soh", self.initial_soh, 0.0, 1.0, lo_open=True)
+        check_range("recovery_s", self.recovery_s, 0, 30 * 86_400)

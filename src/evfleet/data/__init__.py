@@ -1,0 +1,1 @@
+"""Raw trip and zone files -> canonical trip/zone tables; cleaning reports; downloads; the demo city."""

@@ -1,0 +1,1 @@
+"""Experiments: runs to result tables, paper reproduction, figures, reports, sweeps."""

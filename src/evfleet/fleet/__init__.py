@@ -1,0 +1,1 @@
+"""Fleet state as a struct of arrays, vehicle statuses and their legal transitions."""

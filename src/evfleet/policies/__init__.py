@@ -1,0 +1,1 @@
+"""Charging policies and dispatchers; they read a SimView and return orders."""

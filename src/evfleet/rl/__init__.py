@@ -1,0 +1,1 @@
+"""Gymnasium environment and Stable-Baselines3 glue for learned charge scheduling."""

@@ -1,0 +1,1 @@
+"""The simulation engine: clock, advance_until, scheduler API (SimView, orders), recorder."""

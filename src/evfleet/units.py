@@ -1,0 +1,37 @@
+"""Canonical units of the simulator and the only place where unit conversions live.
+
+Internal units: seconds (int64 sim clock), kWh, kW, km. SoC and SoH are fractions in [0, 1].
+"""
+
+from typing import NewType
+
+Seconds = NewType("Seconds", int)
+KWh = NewType("KWh", float)
+KW = NewType("KW", float)
+Km = NewType("Km", float)
+
+SECONDS_PER_MINUTE = 60
+SECONDS_PER_HOUR = 3600
+SECONDS_PER_DAY = 86_400
+SECONDS_PER_WEEK = 7 * SECONDS_PER_DAY
+SECONDS_PER_YEAR = 365 * SECONDS_PER_DAY
+HOURS_PER_SECOND = 1.0 / SECONDS_PER_HOUR
+KM_PER_MILE = 1.609344
+
+
+def miles_to_km(miles: float) -> float:
+    """Convert statute miles to kilometres.
+
+    >>> round(miles_to_km(1.0), 6)
+    1.609344
+    """
+    return miles * KM_PER_MILE
+
+
+def hours_to_s(hours: float) -> int:
+    """Convert hours to integer seconds (rounded to the nearest second).
+
+    >>> hours_to_s(1.5)
+    5400
+    """
+    return int(round(hours * SECONDS_PER_HOUR))
