@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -18,9 +19,14 @@ def shared_data() -> Path:
     return SHARED_DATA
 
 
-def shared_file(rel: str) -> Path:
-    """Path of one real data file, skipping the test when it is absent."""
-    p = SHARED_DATA / rel
-    if not p.is_file():
-        pytest.skip(f"real data file not found: {p}")
-    return p
+@pytest.fixture(scope="session")
+def shared_file() -> Callable[[str], Path]:
+    """Return a function mapping a path relative to shared/data to a Path, skipping when absent."""
+
+    def get(rel: str) -> Path:
+        p = SHARED_DATA / rel
+        if not p.is_file():
+            pytest.skip(f"real data file not found: {p} (set EVFLEET_TEST_DATA)")
+        return p
+
+    return get
