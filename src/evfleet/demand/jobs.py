@@ -1,0 +1,70 @@
+"""Job states and their legal transitions (paper Fig. "Job State Diagram")."""
+
+from __future__ import annotations
+
+from enum import IntEnum
+
+import numpy as np
+import numpy.typing as npt
+
+from evfleet.errors import SimulationError
+
+
+class JobState(IntEnum):
+    """State of one ride request; values are stored as int8 in job arrays and tables."""
+
+    ARRIVED = 0
+    ASSIGNED = 1
+    IN_PROGRESS = 2
+    COMPLETE = 3
+    REJECTED = 4
+    FAILED = 5
+
+
+#: Allowed (old, new) pairs. ASSIGNED -> ASSIGNED is a reassignment before pickup; ASSIGNED -> ARRIVED
+#: releases a job whose vehicle was re-tasked before pickup (it keeps its release time and patience).
+LEGAL_JOB_TRANSITIONS: frozenset[tuple[JobState, JobState]] = frozenset(
+    {
+        (JobState.ARRIVED, JobState.ASSIGNED),
+        (JobState.ARRIVED, JobState.REJECTED),
+        (JobState.ASSIGNED, JobState.ASSIGNED),
+        (JobState.ASSIGNED, JobState.ARRIVED),
+        (JobState.ASSIGNED, JobState.IN_PROGRESS),
+        (JobState.ASSIGNED, JobState.FAILED),
+        (JobState.IN_PROGRESS, JobState.COMPLETE),
+        (JobState.IN_PROGRESS, JobState.FAILED),
+    }
+)
+
+_LEGAL = np.zeros((len(JobState), len(JobState)), dtype=np.bool_)
+for _a, _b in LEGAL_JOB_TRANSITIONS:
+    _LEGAL[_a, _b] = True
+#: Boolean matrix LEGAL_JOB_MATRIX[old, new], for vectorised or compiled checks.
+LEGAL_JOB_MATRIX = _LEGAL
+
+TERMINAL_JOB_STATES = (JobState.COMPLETE, JobState.REJECTED, JobState.FAILED)
+
+
+def check_job_transition(old: npt.ArrayLike, new: npt.ArrayLike, jobs: npt.ArrayLike | None = None) -> None:
+    """Raise SimulationError if any old -> new job transition is illegal.
+
+    Args:
+        old: current states, shape (n,) or scalar.
+        new: requested states, same shape.
+        jobs: job ids for the message (defaults to positions).
+
+    >>> check_job_transition(JobState.ARRIVED, JobState.ASSIGNED)
+    >>> check_job_transition(JobState.COMPLETE, JobState.ARRIVED)
+    Traceback (most recent call last):
+    ...
+    evfleet.errors.SimulationError: illegal job transition COMPLETE -> ARRIVED for job 0
+    """
+    o = np.atleast_1d(np.asarray(old, dtype=np.int64))
+    n = np.atleast_1d(np.asarray(new, dtype=np.int64))
+    ok = _LEGAL[o, n]
+    if not ok.all():
+        i = int(np.flatnonzero(~ok)[0])
+        ids = np.arange(o.size) if jobs is None else np.atleast_1d(np.asarray(jobs))
+        raise SimulationError(
+            f"illegal job transition {JobState(o[i]).name} -> {JobState(n[i]).name} for job {ids[i]}"
+        )
