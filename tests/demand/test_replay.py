@@ -81,7 +81,7 @@ def test_slices_partition_the_stream() -> None:
 
 
 def test_share_thins_reproducibly() -> None:
-    """share keeps about that fraction; the same seed keeps the same trips, another seed others."""
+    """Share keeps about that fraction; the same seed keeps the same trips, another seed others."""
     trips, _ = make_demo_trips(SyntheticCityConfig(days=7, trips_per_day=1000), seed=1)
     n = TripReplay(trips, DemandConfig(), seed=0).jobs(0, SECONDS_PER_WEEK).size
     a = TripReplay(trips, DemandConfig(share=0.25), seed=5).jobs(0, SECONDS_PER_WEEK)
@@ -93,7 +93,7 @@ def test_share_thins_reproducibly() -> None:
 
 
 def test_scale_replicates_with_jitter() -> None:
-    """scale = 2.5 gives about 2.5x the jobs; copies stay within the jitter of their original."""
+    """Scale = 2.5 gives about 2.5x the jobs; copies stay within the jitter of their original."""
     trips, _ = make_demo_trips(SyntheticCityConfig(days=7, trips_per_day=500), seed=1)
     base = TripReplay(trips, DemandConfig(), seed=0).jobs(0, SECONDS_PER_WEEK)
     sc = TripReplay(trips, DemandConfig(scale=2.5, jitter_s=300), seed=0).jobs(0, SECONDS_PER_WEEK)
@@ -122,7 +122,8 @@ def test_five_years_on_a_month_keeps_weekly_volume_and_profile(shared_file) -> N
     week = jobs.release_s // SECONDS_PER_WEEK
     per_week = np.bincount(week)[: horizon // SECONDS_PER_WEEK]
     data_weeks = per_week[:4]
-    np.testing.assert_array_equal(per_week[: 4 * (len(per_week) // 4)].reshape(-1, 4), np.tile(data_weeks, (len(per_week) // 4, 1)))
+    cycles = len(per_week) // 4
+    np.testing.assert_array_equal(per_week[: 4 * cycles].reshape(-1, 4), np.tile(data_weeks, (cycles, 1)))
     # weekly profile: trips by (weekday, hour) over 5 years equal the data's profile times the cycles
     pickup = trips.column("pickup_time").cast(pa.int64()).to_numpy()
     start = int(np.datetime64("2024-01-01", "s").astype(np.int64))

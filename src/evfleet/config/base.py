@@ -66,11 +66,11 @@ def _convert(value: Any, tp: Any, path: str) -> Any:
     if tp is Any:
         return value
     if origin in (Union, types.UnionType):
-        args = [a for a in get_args(tp) if a is not type(None)]
+        members = [a for a in get_args(tp) if a is not type(None)]
         if value is None:
             return None
         errors = []
-        for a in args:
+        for a in members:
             try:
                 return _convert(value, a, path)
             except ConfigError as exc:
@@ -144,7 +144,8 @@ def from_dict(cls: type[T], data: Mapping[str, Any], path: str = "") -> T:
         if n not in kwargs and f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING
     ]
     if missing:
-        raise ConfigError(f"missing required key{'s' if len(missing) > 1 else ''}: {', '.join(prefix + m for m in missing)}")
+        plural = "s" if len(missing) > 1 else ""
+        raise ConfigError(f"missing required key{plural}: {', '.join(prefix + m for m in missing)}")
     try:
         return cls(**kwargs)
     except ConfigError as exc:

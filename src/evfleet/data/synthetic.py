@@ -69,7 +69,7 @@ def make_demo_trips(cfg: SyntheticCityConfig, seed: int) -> tuple[pa.Table, npt.
     times = []
     for day in range(cfg.days):
         weekend = (weekday0 + day) % 7 >= 5
-        n = rng.poisson(cfg.trips_per_day * (cfg.weekend_factor if weekend else 1.0))
+        n = int(rng.poisson(cfg.trips_per_day * (cfg.weekend_factor if weekend else 1.0)))
         hours = rng.choice(24, size=n, p=hour_p)
         secs = rng.integers(0, SECONDS_PER_HOUR, size=n)
         times.append(epoch0 + day * SECONDS_PER_DAY + hours * SECONDS_PER_HOUR + secs)

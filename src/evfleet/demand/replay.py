@@ -58,9 +58,9 @@ class JobTable(NamedTuple):
         """Number of jobs."""
         return int(self.release_s.shape[0])
 
-    def take(self, idx: npt.ArrayLike) -> JobTable:
+    def take(self, idx: npt.NDArray[np.int64] | npt.NDArray[np.bool_] | slice) -> JobTable:
         """Rows `idx` of every column."""
-        return JobTable(*(col[idx] for col in self))
+        return JobTable._make(col[idx] for col in self)
 
     @staticmethod
     def concat(parts: list[JobTable]) -> JobTable:
@@ -69,7 +69,7 @@ class JobTable(NamedTuple):
             return _empty_jobs()
         if len(parts) == 1:
             return parts[0]
-        return JobTable(*(np.concatenate(cols) for cols in zip(*parts, strict=True)))
+        return JobTable._make(np.concatenate(cols) for cols in zip(*parts, strict=True))
 
 
 def _empty_jobs() -> JobTable:
