@@ -77,7 +77,7 @@ def make_demo_trips(cfg: SyntheticCityConfig, seed: int) -> tuple[pa.Table, npt.
     n = pickup.shape[0]
 
     o = rng.choice(n_zones, size=n, p=p_origin)
-    u: npt.NDArray[np.float64] = rng.random(n)
+    u = np.asarray(rng.random(size=(n,)))
     d = np.minimum((cdf_dest[o] < u[:, None]).sum(axis=1), n_zones - 1)
     p_o = xy[o] + (rng.random((n, 2)) - 0.5) * cfg.zone_km
     p_d = xy[d] + (rng.random((n, 2)) - 0.5) * cfg.zone_km
