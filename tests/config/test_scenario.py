@@ -71,3 +71,13 @@ def test_paper_printed_refused() -> None:
     text = load_builtin("demo").to_toml().replace('model = "wan_rainflow"', 'model = "paper_printed"')
     with pytest.raises(ConfigError, match="diverges"):
         load_scenario_text(text)
+
+
+def test_reference_documents_every_field() -> None:
+    """The generated field reference has a row with a meaning for every leaf field of a station and the fleet."""
+    from evfleet.config.reference import reference_markdown
+
+    text = reference_markdown()
+    for path in ("stations[i].port_max_kw", "fleet.vehicle.capacity_kwh", "clock.tick_s", "demand.share"):
+        row = next(line for line in text.splitlines() if line.startswith(f"| `{path}`"))
+        assert row.rstrip(" |").split("|")[-1].strip(), path

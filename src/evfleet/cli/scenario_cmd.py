@@ -19,6 +19,8 @@ def register(sub: Any) -> None:
     val = ssub.add_parser("validate", help="validate a scenario file and print its hash")
     val.add_argument("path")
     val.set_defaults(func=_validate)
+    ref = ssub.add_parser("reference", help="print every scenario field with type, default and meaning (Markdown)")
+    ref.set_defaults(func=_reference)
 
 
 def _list(args: argparse.Namespace) -> int:
@@ -41,4 +43,11 @@ def _validate(args: argparse.Namespace) -> int:
 
     s = load_scenario(args.path)
     print(f"{args.path}: ok ({s.name}, hash {s.hash()[:12]})")
+    return 0
+
+
+def _reference(args: argparse.Namespace) -> int:
+    from evfleet.config.reference import reference_markdown
+
+    sys.stdout.write(reference_markdown())
     return 0
