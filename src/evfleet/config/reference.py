@@ -48,7 +48,7 @@ def reference_markdown() -> str:
             default_obj = cls()
         except Exception:  # noqa: BLE001 - sections with required fields have no default instance
             default_obj = None
-        for f in dataclasses.fields(cls):  # type: ignore[arg-type]
+        for f in dataclasses.fields(cls):
             tp = hints[f.name]
             path = f"{prefix}{f.name}"
             inner = get_args(tp)[0] if get_origin(tp) is tuple and get_args(tp) else None
