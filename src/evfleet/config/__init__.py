@@ -3,6 +3,7 @@
 from evfleet.config.base import check_choice, check_range, dump_toml, from_dict, replace_path, stable_hash, to_dict
 from evfleet.config.battery import BatteryConfig
 from evfleet.config.charging import GridConfig, StationConfig
+from evfleet.config.cleaning import CleaningConfig
 from evfleet.config.demand import DemandConfig, SyntheticCityConfig
 from evfleet.config.fleet import FleetConfig, VehicleConfig
 from evfleet.config.rl import RLConfig
@@ -22,7 +23,7 @@ from evfleet.config.sim import ClockConfig, OutputConfig, PolicyConfig
 from evfleet.config.traffic import TrafficConfig
 
 __all__ = [
-    "DATA_ENV_VAR", "BatteryConfig", "ClockConfig", "DemandConfig", "FleetConfig", "GridConfig",
+    "DATA_ENV_VAR", "BatteryConfig", "CleaningConfig", "ClockConfig", "DemandConfig", "FleetConfig", "GridConfig",
     "OutputConfig", "PolicyConfig", "RLConfig", "Scenario", "StationConfig", "SyntheticCityConfig",
     "TrafficConfig", "VehicleConfig", "builtin_names", "check_choice", "check_range", "data_roots",
     "default_cache_dir", "dump_toml", "from_dict", "load_builtin", "load_scenario", "load_scenario_text",

@@ -6,6 +6,7 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 from evfleet.config.base import check_range
+from evfleet.config.cleaning import CleaningConfig
 from evfleet.errors import ConfigError
 
 
@@ -62,6 +63,7 @@ class DemandConfig:
         jitter_s: max absolute jitter of replicated trips' release times, s.
         patience_s: a job not picked up this long after release is REJECTED, s (paper: 1 h).
         synthetic: parameters of the synthetic city when source = "synthetic".
+        cleaning: trip-cleaning thresholds applied when a raw trip file is read.
     """
 
     source: Literal["synthetic", "file"] = "synthetic"
@@ -72,6 +74,7 @@ class DemandConfig:
     jitter_s: int = 600
     patience_s: int = 3600
     synthetic: SyntheticCityConfig = field(default_factory=SyntheticCityConfig)
+    cleaning: CleaningConfig = field(default_factory=CleaningConfig)
 
     def __post_init__(self) -> None:
         check_range("share", self.share, 0.0, 1.0, lo_open=True)
