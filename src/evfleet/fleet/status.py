@@ -1,0 +1,104 @@
+"""Vehicle statuses (paper Fig. "Vehicle State Diagram") and their legal transitions."""
+
+from __future__ import annotations
+
+from enum import IntEnum
+
+import numpy as np
+import numpy.typing as npt
+
+from evfleet.errors import SimulationError
+
+
+class VehicleStatus(IntEnum):
+    """What a vehicle is doing; stored as int8 in fleet arrays and output tables.
+
+    IDLE: parked in a zone, available to the dispatcher (unless held by an IDLE order).
+    TO_PICKUP: driving to a job's pickup zone (the job is ASSIGNED).
+    WITH_PASSENGER: driving a job from pickup to drop-off (the job is IN_PROGRESS).
+    TO_CHARGER: driving to a charging station.
+    WAITING: queued (FIFO) at a station with no free port.
+    CHARGING: plugged into a port (possibly drawing 0 kW when full or throttled).
+    RECOVERY: stranded with an empty battery; out of service until recovered full at its depot.
+    RETIRED: left service for good (state of health below the retirement threshold).
+    """
+
+    IDLE = 0
+    TO_PICKUP = 1
+    WITH_PASSENGER = 2
+    TO_CHARGER = 3
+    WAITING = 4
+    CHARGING = 5
+    RECOVERY = 6
+    RETIRED = 7
+
+
+S = VehicleStatus
+
+#: Allowed (old, new) pairs. Legs are never interrupted (an order that changes a moving vehicle's plan
+#: takes effect when its leg ends); any leg may end in RECOVERY when the battery runs empty.
+LEGAL_VEHICLE_TRANSITIONS: frozenset[tuple[VehicleStatus, VehicleStatus]] = frozenset(
+    {
+        (S.IDLE, S.TO_PICKUP),
+        (S.IDLE, S.TO_CHARGER),
+        (S.IDLE, S.RETIRED),
+        (S.TO_PICKUP, S.WITH_PASSENGER),
+        (S.TO_PICKUP, S.RECOVERY),
+        (S.WITH_PASSENGER, S.IDLE),
+        (S.WITH_PASSENGER, S.TO_CHARGER),  # a deferred charge order, executed at drop-off
+        (S.WITH_PASSENGER, S.RECOVERY),
+        (S.TO_CHARGER, S.CHARGING),
+        (S.TO_CHARGER, S.WAITING),
+        (S.TO_CHARGER, S.TO_CHARGER),  # re-routed to another station on arrival
+        (S.TO_CHARGER, S.TO_PICKUP),  # an explicit serve order, executed on arrival
+        (S.TO_CHARGER, S.IDLE),  # the charge order was withdrawn while driving
+        (S.TO_CHARGER, S.RECOVERY),
+        (S.WAITING, S.CHARGING),
+        (S.WAITING, S.IDLE),
+        (S.WAITING, S.TO_CHARGER),
+        (S.WAITING, S.TO_PICKUP),
+        (S.CHARGING, S.IDLE),
+        (S.CHARGING, S.TO_CHARGER),
+        (S.CHARGING, S.TO_PICKUP),
+        (S.RECOVERY, S.IDLE),
+    }
+)
+
+_LEGAL = np.zeros((len(VehicleStatus), len(VehicleStatus)), dtype=np.bool_)
+for _a, _b in LEGAL_VEHICLE_TRANSITIONS:
+    _LEGAL[_a, _b] = True
+#: Boolean matrix LEGAL_VEHICLE_MATRIX[old, new] for vectorised or compiled checks.
+LEGAL_VEHICLE_MATRIX: npt.NDArray[np.bool_] = _LEGAL
+
+#: Statuses of vehicles that are in service (not stranded, not retired).
+IN_SERVICE = (S.IDLE, S.TO_PICKUP, S.WITH_PASSENGER, S.TO_CHARGER, S.WAITING, S.CHARGING)
+#: Statuses in which a vehicle is driving a leg.
+MOVING = (S.TO_PICKUP, S.WITH_PASSENGER, S.TO_CHARGER)
+#: Statuses in which a vehicle is committed to a job (charge orders are deferred until drop-off).
+ON_JOB = (S.TO_PICKUP, S.WITH_PASSENGER)
+
+
+def check_vehicle_transition(old: npt.ArrayLike, new: npt.ArrayLike, vehicles: npt.ArrayLike | None = None) -> None:
+    """Raise SimulationError if any old -> new vehicle transition is illegal.
+
+    Args:
+        old: current statuses, shape (n,) or scalar.
+        new: requested statuses, same shape.
+        vehicles: vehicle indices for the message (defaults to positions).
+
+    >>> check_vehicle_transition(VehicleStatus.IDLE, VehicleStatus.TO_PICKUP)
+    >>> check_vehicle_transition(VehicleStatus.WITH_PASSENGER, VehicleStatus.CHARGING, vehicles=[7])
+    Traceback (most recent call last):
+    ...
+    evfleet.errors.SimulationError: illegal vehicle transition WITH_PASSENGER -> CHARGING for vehicle 7
+    """
+    o = np.atleast_1d(np.asarray(old, dtype=np.int64))
+    n = np.atleast_1d(np.asarray(new, dtype=np.int64))
+    ok = _LEGAL[o, n]
+    if not ok.all():
+        i = int(np.flatnonzero(~ok)[0])
+        ids = np.arange(o.size) if vehicles is None else np.atleast_1d(np.asarray(vehicles))
+        raise SimulationError(
+            f"illegal vehicle transition {VehicleStatus(o[i]).name} -> {VehicleStatus(n[i]).name} "
+            f"for vehicle {ids[i]}"
+        )

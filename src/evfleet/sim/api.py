@@ -1,0 +1,471 @@
+"""The scheduler API (paper section "Scheduler"): the read-only SimView, vectorised Orders, Policy protocol.
+
+At every decision time (every `clock.decision_interval_s`, paper: 1 h) a policy receives a `SimView` and
+returns `Orders`: one instruction per vehicle, as parallel arrays (no per-vehicle Python objects):
+
+| `kind`      | meaning                                                                                    |
+|-------------|--------------------------------------------------------------------------------------------|
+| `KEEP`      | no change to the vehicle's current plan                                                    |
+| `SERVE`     | serve demand: stop charging / leave the queue and be available to the dispatcher; with     |
+|             | `job >= 0`, take that waiting job now (the dispatcher then leaves the job alone)           |
+| `CHARGE`    | charge at `station` (-1: the station already assigned, else the nearest by expected travel |
+|             | time) at `rate_kw` (grid side; `inf` = the maximum) until `target_soc` (NaN = until told)  |
+| `HOLD`      | the paper's "left to idle": stop charging / leave the queue, stay put, and do not take    |
+|             | jobs until a later SERVE or CHARGE order                                                   |
+
+Rules the simulator enforces (a broken rule raises `SimulationError` naming the vehicle and the rule):
+
+- Legs are never interrupted. A CHARGE order for a vehicle on a job (TO_PICKUP or WITH_PASSENGER) is
+  *deferred*: it is kept and executed at drop-off, never as a detour (`SimView.charge_pending`). SERVE or
+  HOLD for a vehicle driving to a charger takes effect on arrival (it becomes IDLE at the station zone).
+- A vehicle already charging that gets CHARGE at its own station keeps its port and only changes rate and
+  target; another station means unplug and drive there.
+- `job >= 0` must name a waiting (ARRIVED) job, the vehicle must be IDLE, WAITING or CHARGING, and no
+  two vehicles may be ordered to the same job ("no two vehicles chase one job").
+- Orders to vehicles in RECOVERY or RETIRED are ignored (they are out of service); this is not an error,
+  so learned policies may emit a full action every step.
+- `rate_kw >= 0` (0 = plugged in but drawing nothing), `target_soc` in [0, 1] or NaN, `station` in
+  [-1, n_stations).
+
+Later decisions override earlier ones, as in the paper. Between decisions the dispatcher
+(`policy.dispatch`: "nearest-vehicle" or "batch") assigns waiting jobs to available IDLE vehicles every
+tick, and charging ends by itself when a target is reached.
+
+The driving loop (shared by `evfleet run` and the RL env; `evfleet.sim.engine.Simulator`)::
+
+    sim = Simulator(scenario, context)          # no I/O; the recorder collects metrics in arrays
+    policy.reset(sim.view, seed)
+    while not sim.done:
+        sim.apply_orders(policy.decide(sim.view))   # validated; raises SimulationError
+        stats = sim.advance_until(sim.next_decision_s)   # numba kernel over many ticks -> StepStats
+
+Zones in the view are *indices* into `SimView.zone_ids` (the traffic model's sorted zone ids), because
+every array of the travel model is indexed that way.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import IntEnum
+from typing import NamedTuple, Protocol, runtime_checkable
+
+import numpy as np
+import numpy.typing as npt
+
+from evfleet.errors import SimulationError
+
+
+class OrderKind(IntEnum):
+    """Instruction kind of one vehicle's order (see the module docstring)."""
+
+    KEEP = 0
+    SERVE = 1
+    CHARGE = 2
+    HOLD = 3
+
+
+class DispatchRule(IntEnum):
+    """How waiting jobs are matched to available IDLE vehicles each tick."""
+
+    #: Each waiting job, in release order, goes to the closest available vehicle by expected travel time
+    #: (the paper's rule); ties go to the lower vehicle index.
+    NEAREST_VEHICLE = 0
+    #: Min-cost matching of all waiting jobs to all available vehicles (expected pickup time), pairs
+    #: beyond `policy.max_pickup_s` excluded (rectangular linear sum assignment).
+    BATCH = 1
+
+
+DISPATCH_NAMES = {"nearest-vehicle": DispatchRule.NEAREST_VEHICLE, "batch": DispatchRule.BATCH}
+
+
+@dataclass
+class Orders:
+    """Per-vehicle orders as parallel arrays, all of shape (n_vehicles,).
+
+    Attributes:
+        kind: OrderKind values, int8.
+        job: job id to serve for SERVE (-1: leave it to the dispatcher), int64.
+        station: station index for CHARGE (-1: already assigned station, else nearest), int32.
+        rate_kw: requested grid-side charging power for CHARGE, kW (`inf`: the maximum possible).
+        target_soc: stop charging at this SoC for CHARGE (NaN: until told), fraction.
+    """
+
+    kind: npt.NDArray[np.int8]
+    job: npt.NDArray[np.int64]
+    station: npt.NDArray[np.int32]
+    rate_kw: npt.NDArray[np.float64]
+    target_soc: npt.NDArray[np.float64]
+
+    @property
+    def n_vehicles(self) -> int:
+        """Number of vehicles the orders cover."""
+        return int(self.kind.shape[0])
+
+    @classmethod
+    def keep(cls, n_vehicles: int) -> Orders:
+        """Orders that change nothing.
+
+        >>> Orders.keep(3).kind.tolist()
+        [0, 0, 0]
+        """
+        return cls(
+            kind=np.zeros(n_vehicles, np.int8),
+            job=np.full(n_vehicles, -1, np.int64),
+            station=np.full(n_vehicles, -1, np.int32),
+            rate_kw=np.full(n_vehicles, np.inf),
+            target_soc=np.full(n_vehicles, np.nan),
+        )
+
+    @classmethod
+    def from_charge_flags(
+        cls,
+        charge: npt.ArrayLike,
+        rate_kw: npt.ArrayLike = np.inf,
+        target_soc: npt.ArrayLike = np.nan,
+        station: npt.ArrayLike = -1,
+        otherwise: OrderKind = OrderKind.SERVE,
+    ) -> Orders:
+        """The RL-friendly form: CHARGE where `charge` is true, `otherwise` elsewhere.
+
+        Args:
+            charge: bool, shape (n_vehicles,).
+            rate_kw: grid-side kW, scalar or (n_vehicles,).
+            target_soc: fraction or NaN (until told), scalar or (n_vehicles,).
+            station: station index or -1, scalar or (n_vehicles,).
+            otherwise: kind for vehicles not told to charge (SERVE: stop charging and serve; KEEP).
+
+        >>> o = Orders.from_charge_flags([True, False], rate_kw=[20.0, 0.0])
+        >>> o.kind.tolist(), o.rate_kw.tolist()
+        ([2, 1], [20.0, 0.0])
+        """
+        c = np.asarray(charge, dtype=np.bool_)
+        n = c.shape[0]
+        kind = np.where(c, np.int8(OrderKind.CHARGE), np.int8(otherwise)).astype(np.int8)
+        return cls(
+            kind=kind,
+            job=np.full(n, -1, np.int64),
+            station=np.broadcast_to(np.asarray(station, dtype=np.int32), (n,)).copy(),
+            rate_kw=np.broadcast_to(np.asarray(rate_kw, dtype=np.float64), (n,)).copy(),
+            target_soc=np.broadcast_to(np.asarray(target_soc, dtype=np.float64), (n,)).copy(),
+        )
+
+    def validate(self, n_vehicles: int, n_stations: int) -> None:
+        """Check shapes and value ranges (the engine checks the rules that need the state).
+
+        Raises:
+            SimulationError: naming the first offending vehicle and the rule.
+        """
+        for name in ("kind", "job", "station", "rate_kw", "target_soc"):
+            a = getattr(self, name)
+            if not isinstance(a, np.ndarray) or a.shape != (n_vehicles,):
+                shape = getattr(a, "shape", None)
+                raise SimulationError(f"orders.{name} must be an array of shape ({n_vehicles},), got {shape}")
+        bad = (self.kind < 0) | (self.kind > 3)
+        if bad.any():
+            v = int(np.flatnonzero(bad)[0])
+            raise SimulationError(f"vehicle {v}: order kind {int(self.kind[v])} is not an OrderKind (0-3)")
+        charge = self.kind == OrderKind.CHARGE
+        bad = charge & ((self.station < -1) | (self.station >= n_stations))
+        if bad.any():
+            v = int(np.flatnonzero(bad)[0])
+            raise SimulationError(
+                f"vehicle {v}: charge order names station {int(self.station[v])}, but stations are 0..{n_stations - 1}"
+                " (or -1 for the nearest)"
+            )
+        bad = charge & ~(self.rate_kw >= 0.0)  # also catches NaN
+        if bad.any():
+            v = int(np.flatnonzero(bad)[0])
+            raise SimulationError(
+                f"vehicle {v}: charge rate_kw = {float(self.rate_kw[v])!r} must be >= 0 (inf for the maximum)"
+            )
+        t = self.target_soc
+        bad = charge & ~np.isnan(t) & ((t < 0.0) | (t > 1.0))
+        if bad.any():
+            v = int(np.flatnonzero(bad)[0])
+            raise SimulationError(
+                f"vehicle {v}: charge target_soc = {float(t[v])!r} must be in [0, 1] (NaN: until told)"
+            )
+        serve = (self.kind == OrderKind.SERVE) & (self.job >= 0)
+        if serve.any():
+            jobs = self.job[serve]
+            uniq, counts = np.unique(jobs, return_counts=True)
+            if (counts > 1).any():
+                j = int(uniq[np.flatnonzero(counts > 1)[0]])
+                vs = np.flatnonzero(serve & (self.job == j)).tolist()
+                raise SimulationError(f"vehicles {vs}: ordered to the same job {j}; no two vehicles chase one job")
+        bad = (self.kind == OrderKind.SERVE) & (self.job < -1)
+        if bad.any():
+            v = int(np.flatnonzero(bad)[0])
+            raise SimulationError(f"vehicle {v}: serve job = {int(self.job[v])} must be a job id or -1")
+
+
+class WaitingJobs(NamedTuple):
+    """Jobs released and not yet assigned (state ARRIVED), in release order.
+
+    Attributes:
+        job: job ids (global, 0-based in release order over the run), int64.
+        release_s: release times, s, int64.
+        pickup_zone, dropoff_zone: zone indices, int32.
+        distance_km: recorded trip distance, km.
+        fare: the trip's fare (revenue if completed).
+        expires_s: time after which the job is REJECTED (release + patience), s, int64.
+    """
+
+    job: npt.NDArray[np.int64]
+    release_s: npt.NDArray[np.int64]
+    pickup_zone: npt.NDArray[np.int32]
+    dropoff_zone: npt.NDArray[np.int32]
+    distance_km: npt.NDArray[np.float64]
+    fare: npt.NDArray[np.float64]
+    expires_s: npt.NDArray[np.int64]
+
+
+class StepStats(NamedTuple):
+    """What happened during one `advance_until` call (for rewards and progress).
+
+    Attributes:
+        t0_s, t1_s: the interval simulated, s.
+        jobs_released, jobs_completed, jobs_rejected, jobs_failed: job counts in the interval.
+        revenue: fares of jobs completed in the interval.
+        capacity_loss_kwh: fleet capacity lost in the interval, kWh (sum over vehicles).
+        energy_grid_kwh: grid-side charging energy in the interval, kWh.
+        grid_peak_kw: highest tick-mean fleet grid power in the interval, kW.
+        grid_excess_kwh: energy drawn above `delta_kw` (the grid limit, else the RL delta), kWh:
+            sum over ticks of max(0, P_tick - delta) * tick_h.
+        strandings: vehicles that reached 0 kWh in the interval.
+    """
+
+    t0_s: int
+    t1_s: int
+    jobs_released: int
+    jobs_completed: int
+    jobs_rejected: int
+    jobs_failed: int
+    revenue: float
+    capacity_loss_kwh: float
+    energy_grid_kwh: float
+    grid_peak_kw: float
+    grid_excess_kwh: float
+    strandings: int
+
+
+class SimView:
+    """Read-only view of the simulator at a decision time (the policy's only window on it).
+
+    Arrays are read-only numpy views of the live state: they are current whenever read, and must be
+    copied by a policy that wants to keep a snapshot. Vehicle arrays have shape (n_vehicles,), station
+    arrays shape (n_stations,). The engine builds one SimView per Simulator and reuses it.
+
+    Attributes (time):
+        t_s: current time, s since the scenario start (midnight, weekday `start_weekday`).
+        tick_s, decision_interval_s, horizon_s: the clock, s.
+        n_vehicles, n_stations, n_zones: sizes.
+        start_weekday: weekday of t = 0 (0 = Monday).
+        time_bucket: traffic-model time bucket of t_s.
+
+    Attributes (vehicles):
+        status: VehicleStatus values, int8.
+        zone: zone index where the vehicle is (the origin of its current leg while driving), int32.
+        dest_zone: zone index where its current leg ends (= zone when not driving), int32.
+        depot: depot zone index, int32.
+        soc: state of charge, fraction of current capacity.
+        soh: state of health, fraction of nameplate capacity.
+        energy_kwh, capacity_kwh: stored energy and current capacity, kWh.
+        odometer_km: distance driven since t = 0, km.
+        busy_until_s: end of the current leg, charging-to-target estimate or recovery, s (t_s if idle).
+        job: job being served (-1 none), int64.
+        station: station heading to, queued at or plugged into (-1 none), int32.
+        charge_rate_kw: requested grid-side charging power of the active or pending charge order, kW.
+        charge_target_soc: target SoC of that order (NaN: until told).
+        charge_pending: a charge order deferred until drop-off, bool.
+        held: the vehicle is held by a HOLD order (not dispatched), bool.
+        power_kw: grid-side power the vehicle draws now, kW.
+        capacity_nominal_kwh: nameplate capacity, kWh (scalar).
+        vehicle_max_charge_kw: battery-side maximum charging power of the vehicle, kW (scalar).
+
+    Attributes (stations and grid):
+        station_zone: zone index, int32.
+        station_ports: number of ports, int32.
+        station_port_max_kw: port maximum (grid side), kW.
+        station_max_kw: nominal station limit, kW.
+        station_limit_kw: station limit now (nominal times the grid-headroom factor), kW.
+        station_efficiency: grid-to-battery efficiency.
+        station_ports_busy: occupied ports, int32.
+        station_queue_len: vehicles waiting, int32.
+        station_power_kw: grid power drawn now, kW.
+        grid_limit_kw: fleet-wide limit, kW (inf if none).
+        delta_kw: the grid-stress threshold of the indicators (grid limit, else `rl.reward_delta_kw`), kW.
+        grid_power_kw: fleet grid power now, kW.
+
+    Attributes (travel and demand):
+        zone_ids: zone id of each zone index, int32.
+        n_waiting: number of waiting (ARRIVED) jobs.
+        jobs_completed, jobs_rejected, jobs_failed, revenue, strandings: running totals.
+    """
+
+    __slots__ = (
+        "_src", "status", "zone", "dest_zone", "depot", "soc", "soh", "energy_kwh", "capacity_kwh",
+        "odometer_km", "busy_until_s", "job", "station", "charge_rate_kw", "charge_target_soc",
+        "charge_pending", "held", "power_kw", "station_zone", "station_ports", "station_port_max_kw",
+        "station_max_kw", "station_limit_kw", "station_efficiency", "station_ports_busy",
+        "station_queue_len", "station_power_kw", "zone_ids", "tick_s", "decision_interval_s", "horizon_s",
+        "start_weekday", "n_vehicles", "n_stations", "n_zones", "capacity_nominal_kwh",
+        "vehicle_max_charge_kw", "grid_limit_kw", "delta_kw",
+    )
+
+    status: npt.NDArray[np.int8]
+    zone: npt.NDArray[np.int32]
+    dest_zone: npt.NDArray[np.int32]
+    depot: npt.NDArray[np.int32]
+    soc: npt.NDArray[np.float64]
+    soh: npt.NDArray[np.float64]
+    energy_kwh: npt.NDArray[np.float64]
+    capacity_kwh: npt.NDArray[np.float64]
+    odometer_km: npt.NDArray[np.float64]
+    busy_until_s: npt.NDArray[np.float64]
+    job: npt.NDArray[np.int64]
+    station: npt.NDArray[np.int32]
+    charge_rate_kw: npt.NDArray[np.float64]
+    charge_target_soc: npt.NDArray[np.float64]
+    charge_pending: npt.NDArray[np.bool_]
+    held: npt.NDArray[np.bool_]
+    power_kw: npt.NDArray[np.float64]
+    station_zone: npt.NDArray[np.int32]
+    station_ports: npt.NDArray[np.int32]
+    station_port_max_kw: npt.NDArray[np.float64]
+    station_max_kw: npt.NDArray[np.float64]
+    station_limit_kw: npt.NDArray[np.float64]
+    station_efficiency: npt.NDArray[np.float64]
+    station_ports_busy: npt.NDArray[np.int32]
+    station_queue_len: npt.NDArray[np.int32]
+    station_power_kw: npt.NDArray[np.float64]
+    zone_ids: npt.NDArray[np.int32]
+    tick_s: int
+    decision_interval_s: int
+    horizon_s: int
+    start_weekday: int
+    n_vehicles: int
+    n_stations: int
+    n_zones: int
+    capacity_nominal_kwh: float
+    vehicle_max_charge_kw: float
+    grid_limit_kw: float
+    delta_kw: float
+
+    def __init__(self, src: _ViewSource) -> None:
+        self._src = src
+        arrays = src.view_arrays()
+        for name in _VIEW_ARRAYS:
+            a = arrays[name].view()
+            a.flags.writeable = False
+            object.__setattr__(self, name, a)
+        scalars = src.view_scalars()
+        for name in _VIEW_STATIC:
+            object.__setattr__(self, name, scalars[name])
+
+    def __setattr__(self, name: str, value: object) -> None:
+        raise AttributeError(f"SimView is read-only (tried to set {name!r})")
+
+    @property
+    def t_s(self) -> int:
+        """See the class docstring."""
+        return int(self._src.view_dynamic("t_s"))
+
+    @property
+    def time_bucket(self) -> int:
+        """See the class docstring."""
+        return int(self._src.view_dynamic("time_bucket"))
+
+    @property
+    def grid_power_kw(self) -> float:
+        """See the class docstring."""
+        return float(self._src.view_dynamic("grid_power_kw"))
+
+    @property
+    def n_waiting(self) -> int:
+        """See the class docstring."""
+        return int(self._src.view_dynamic("n_waiting"))
+
+    @property
+    def jobs_completed(self) -> int:
+        """See the class docstring."""
+        return int(self._src.view_dynamic("jobs_completed"))
+
+    @property
+    def jobs_rejected(self) -> int:
+        """See the class docstring."""
+        return int(self._src.view_dynamic("jobs_rejected"))
+
+    @property
+    def jobs_failed(self) -> int:
+        """See the class docstring."""
+        return int(self._src.view_dynamic("jobs_failed"))
+
+    @property
+    def revenue(self) -> float:
+        """See the class docstring."""
+        return float(self._src.view_dynamic("revenue"))
+
+    @property
+    def strandings(self) -> int:
+        """See the class docstring."""
+        return int(self._src.view_dynamic("strandings"))
+
+    def waiting_jobs(self) -> WaitingJobs:
+        """The waiting (ARRIVED) jobs, in release order (a fresh copy)."""
+        return self._src.view_waiting_jobs()
+
+    def expected_duration_s(self, bucket: int | None = None) -> npt.NDArray[np.float64]:
+        """Expected travel time between zone indices, s, shape (n_zones, n_zones) (default: current bucket)."""
+        return self._src.view_expected_duration_s(bucket)
+
+    def nearest_station(self, zone: npt.ArrayLike | None = None) -> npt.NDArray[np.int32]:
+        """Nearest station (expected travel time, current bucket) of zone indices (default: vehicle zones)."""
+        return self._src.view_nearest_station(zone)
+
+
+_VIEW_ARRAYS = (
+    "status", "zone", "dest_zone", "depot", "soc", "soh", "energy_kwh", "capacity_kwh", "odometer_km",
+    "busy_until_s", "job", "station", "charge_rate_kw", "charge_target_soc", "charge_pending", "held",
+    "power_kw", "station_zone", "station_ports", "station_port_max_kw", "station_max_kw", "station_limit_kw",
+    "station_efficiency", "station_ports_busy", "station_queue_len", "station_power_kw", "zone_ids",
+)
+_VIEW_STATIC = (
+    "tick_s", "decision_interval_s", "horizon_s", "start_weekday", "n_vehicles", "n_stations", "n_zones",
+    "capacity_nominal_kwh", "vehicle_max_charge_kw", "grid_limit_kw", "delta_kw",
+)
+
+
+class _ViewSource(Protocol):
+    """What a SimView reads from (implemented by `evfleet.sim.engine.Simulator`)."""
+
+    def view_arrays(self) -> dict[str, npt.NDArray[np.generic]]: ...
+
+    def view_scalars(self) -> dict[str, int | float]: ...
+
+    def view_dynamic(self, name: str) -> int | float: ...
+
+    def view_waiting_jobs(self) -> WaitingJobs: ...
+
+    def view_expected_duration_s(self, bucket: int | None) -> npt.NDArray[np.float64]: ...
+
+    def view_nearest_station(self, zone: npt.ArrayLike | None) -> npt.NDArray[np.int32]: ...
+
+
+@runtime_checkable
+class Policy(Protocol):
+    """A charging (and optionally dispatching) policy: reads a SimView, returns Orders.
+
+    Policies are found by name through `evfleet.policies.make_policy` ("eighty-twenty", "threshold",
+    "uncontrolled", "module:Class", or a registered prefix such as "ppo:PATH.zip").
+    """
+
+    name: str
+
+    def reset(self, view: SimView, seed: int) -> None:
+        """Called once before the first decision of a run or episode (seed: the run's policy stream)."""
+        ...
+
+    def decide(self, view: SimView) -> Orders:
+        """Orders for every vehicle at the current decision time."""
+        ...
