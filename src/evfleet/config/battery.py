@@ -30,7 +30,13 @@ class BatteryConfig:
         calendar_k_ref_per_sqrt_yr: calendar rate at SoC 0.5 and 25 C, 1/sqrt(yr).
         calendar_a_soc: SoC sensitivity of the calendar rate.
         calendar_ea_over_r_k: activation energy over R, K.
-        temperature_c: ambient/battery temperature (constant), deg C.
+        temperature_c: mean ambient/battery temperature, deg C (constant unless an amplitude is set).
+        temperature_daily_amplitude_c: amplitude of the daily cosine around the mean, deg C.
+        temperature_daily_peak_h: hour of the day (from scenario start) of the daily maximum, h.
+        temperature_seasonal_amplitude_c: amplitude of the yearly cosine around the mean, deg C.
+        temperature_seasonal_peak_day: day (from scenario start) of the seasonal maximum, days.
+        parameter_set: name of the stage-parameter file in evfleet/battery/params/ (alpha, beta, psi
+            per stage, with its citation and validity range).
         retire_below_soh: vehicles below this SoH leave service; None = never retire.
     """
 
@@ -51,6 +57,11 @@ class BatteryConfig:
     calendar_a_soc: float = 1.4
     calendar_ea_over_r_k: float = 5700.0
     temperature_c: float = 25.0
+    temperature_daily_amplitude_c: float = 0.0
+    temperature_daily_peak_h: float = 15.0
+    temperature_seasonal_amplitude_c: float = 0.0
+    temperature_seasonal_peak_day: float = 196.0
+    parameter_set: str = "wan2024"
     retire_below_soh: float | None = None
 
     def __post_init__(self) -> None:
@@ -70,5 +81,24 @@ class BatteryConfig:
         check_range("c_ref_per_h", self.c_ref_per_h, 0.0, None, lo_open=True)
         check_range("t_clamp_hi_c", self.t_clamp_hi_c, self.t_clamp_lo_c, None)
         check_range("temperature_c", self.temperature_c, -60.0, 80.0)
+        check_range("temperature_daily_amplitude_c", self.temperature_daily_amplitude_c, 0.0, 40.0)
+        check_range("temperature_daily_peak_h", self.temperature_daily_peak_h, 0.0, 24.0, hi_open=True)
+        check_range("temperature_seasonal_amplitude_c", self.temperature_seasonal_amplitude_c, 0.0, 40.0)
+        check_range("temperature_seasonal_peak_day", self.temperature_seasonal_peak_day, 0.0, 365.0, hi_open=True)
+        check_range("t_ref_c", self.t_ref_c, -60.0, 80.0)
+        if self.temp_mode == "celsius":
+            for name, value in (("t_clamp_lo_c", self.t_clamp_lo_c), ("t_ref_c", self.t_ref_c)):
+                if value <= 0.0:
+                    raise ConfigError(
+                        f"{name} = {value!r} must be > 0 with temp_mode = 'celsius': the stress factor "
+                        "exp(-psi (1/T - 1/T_ref)) takes T in deg C and is singular at 0 C (spec section 2.2)"
+                    )
         check_range("calendar_k_ref_per_sqrt_yr", self.calendar_k_ref_per_sqrt_yr, 0.0, 1.0)
+        check_range("calendar_a_soc", self.calendar_a_soc, -2.0, 2.0)
+        check_range("calendar_ea_over_r_k", self.calendar_ea_over_r_k, 0.0, 50_000.0)
+        if not self.parameter_set or not self.parameter_set.replace("_", "").replace("-", "").isalnum():
+            raise ConfigError(
+                f"parameter_set = {self.parameter_set!r} must be a file stem of evfleet/battery/params/ "
+                "(letters, digits, '_' or '-')"
+            )
         check_range("retire_below_soh", self.retire_below_soh, 0.0, 1.0)

@@ -1,0 +1,164 @@
+"""Numpy-level wrappers of the battery kernel for callers that are not compiled (tests, notebooks).
+
+Each wrapper validates and broadcasts its inputs, then runs one compiled loop over the entries in order.
+"""
+
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+import numpy.typing as npt
+
+from evfleet.battery import kernel
+from evfleet.battery.state import BatteryParams, BatteryState
+from evfleet.errors import SimulationError
+
+FloatArray = npt.NDArray[np.float64]
+
+
+@nb.njit(cache=True)
+def _apply_many(p: BatteryParams, st: BatteryState, idx: npt.NDArray[np.int64], de: FloatArray, dur: FloatArray,
+                temp: FloatArray, out: FloatArray) -> None:
+    for i in range(idx.shape[0]):
+        out[i] = kernel.apply_segment(p, st, idx[i], de[i], dur[i], temp[i])
+
+
+@nb.njit(cache=True)
+def _idle_many(p: BatteryParams, st: BatteryState, idx: npt.NDArray[np.int64], dur: FloatArray, temp: FloatArray,
+               out: FloatArray) -> None:
+    for i in range(idx.shape[0]):
+        out[i] = kernel.idle(p, st, idx[i], dur[i], temp[i])
+
+
+@nb.njit(cache=True)
+def _charge_many(p: BatteryParams, st: BatteryState, idx: npt.NDArray[np.int64], p_kw: FloatArray, dur: FloatArray,
+                 target: FloatArray, temp: FloatArray, e_out: FloatArray, t_out: FloatArray) -> None:
+    for i in range(idx.shape[0]):
+        e_out[i], t_out[i] = kernel.charge_for(p, st, idx[i], p_kw[i], dur[i], target[i], temp[i])
+
+
+def _index(st: BatteryState, idx: npt.ArrayLike) -> npt.NDArray[np.int64]:
+    out = np.ascontiguousarray(np.atleast_1d(np.asarray(idx)), dtype=np.int64)
+    n = st.capacity_kwh.shape[0]
+    bad = (out < 0) | (out >= n)
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        raise SimulationError(f"battery: vehicle index idx[{i}] = {out[i]} is outside 0..{n - 1}")
+    return out
+
+
+def _column(name: str, value: float | npt.ArrayLike, m: int) -> FloatArray:
+    arr = np.asarray(value, dtype=np.float64)
+    try:
+        return np.ascontiguousarray(np.broadcast_to(arr, (m,)), dtype=np.float64)
+    except ValueError:
+        raise SimulationError(f"battery: {name} has shape {arr.shape}, expected a scalar or ({m},)") from None
+
+
+def apply_segments(
+    p: BatteryParams,
+    st: BatteryState,
+    idx: npt.ArrayLike,
+    de_kwh: float | npt.ArrayLike,
+    dur_h: float | npt.ArrayLike,
+    temp_c: float | npt.ArrayLike = 25.0,
+) -> FloatArray:
+    """Apply segments (vehicle idx[i], energy de_kwh[i] over dur_h[i]) in the given order.
+
+    Args:
+        p: battery parameters.
+        st: battery state (mutated in place).
+        idx: vehicle index per segment, shape (m,); repeats are applied in order (chronological).
+        de_kwh: battery-side energy per segment, kWh (+ charge, - discharge), scalar or (m,).
+        dur_h: active duration per segment, h, scalar or (m,).
+        temp_c: temperature per segment, deg C, scalar or (m,).
+
+    Returns:
+        Capacity lost per segment, kWh, shape (m,).
+
+    >>> from evfleet.battery import make_params, new_state
+    >>> from evfleet.config import BatteryConfig, VehicleConfig
+    >>> p = make_params(BatteryConfig(), VehicleConfig())
+    >>> st = new_state(1, p, soc0=1.0)
+    >>> loss = apply_segments(p, st, [0, 0], [-71.7, 71.7], [2.0, 2.0])
+    >>> round(float(loss.sum() / 71.7), 10)  # one reference cycle = L_EoL / N_cref
+    0.0003898635
+    """
+    i = _index(st, idx)
+    m = i.shape[0]
+    out = np.zeros(m)
+    _apply_many(p, st, i, _column("de_kwh", de_kwh, m), _column("dur_h", dur_h, m), _column("temp_c", temp_c, m), out)
+    return out
+
+
+def idle_all(
+    p: BatteryParams,
+    st: BatteryState,
+    idx: npt.ArrayLike,
+    dur_h: float | npt.ArrayLike,
+    temp_c: float | npt.ArrayLike = 25.0,
+) -> FloatArray:
+    """Rest vehicles idx for dur_h (calendar aging only); returns capacity lost per entry, kWh."""
+    i = _index(st, idx)
+    m = i.shape[0]
+    out = np.zeros(m)
+    _idle_many(p, st, i, _column("dur_h", dur_h, m), _column("temp_c", temp_c, m), out)
+    return out
+
+
+def charge_all(
+    p: BatteryParams,
+    st: BatteryState,
+    idx: npt.ArrayLike,
+    p_batt_kw: float | npt.ArrayLike,
+    dur_h: float | npt.ArrayLike,
+    target_soc: float | npt.ArrayLike = 1.0,
+    temp_c: float | npt.ArrayLike = 25.0,
+) -> tuple[FloatArray, FloatArray]:
+    """Charge vehicles idx under the taper (kernel.charge_for per entry, in order).
+
+    Returns:
+        (energy_kwh, time_used_h) per entry: battery-side energy stored and charging time.
+    """
+    i = _index(st, idx)
+    m = i.shape[0]
+    e = np.zeros(m)
+    t = np.zeros(m)
+    _charge_many(
+        p, st, i, _column("p_batt_kw", p_batt_kw, m), _column("dur_h", dur_h, m),
+        _column("target_soc", target_soc, m), _column("temp_c", temp_c, m), e, t,
+    )
+    return e, t
+
+
+def soh(p: BatteryParams, st: BatteryState) -> FloatArray:
+    """State of health Q_bar / Q_nom per vehicle, fraction."""
+    return st.capacity_kwh / p.capacity_nom_kwh
+
+
+def soc(st: BatteryState) -> FloatArray:
+    """State of charge E / Q_bar per vehicle, fraction (0 where the capacity is 0)."""
+    q = st.capacity_kwh
+    return np.divide(st.energy_kwh, q, out=np.zeros_like(q), where=q > 0.0)
+
+
+def max_charge_kw_array(p: BatteryParams, soc: npt.ArrayLike) -> FloatArray:
+    """Vectorised kernel.max_charge_kw: CC-CV taper limit per SoC, battery side, kW."""
+    s = np.asarray(soc, dtype=np.float64)
+    if p.taper_knee_soc >= 1.0:
+        return np.full(s.shape, p.max_charge_kw)
+    frac = np.clip((s - p.taper_knee_soc) / (1.0 - p.taper_knee_soc), 0.0, 1.0)
+    return np.asarray(p.max_charge_kw + (p.taper_end_kw - p.max_charge_kw) * frac, dtype=np.float64)
+
+
+def drive_energy_kwh(p: BatteryParams, distance_km: float | npt.ArrayLike) -> FloatArray:
+    """Battery-side energy to drive distance_km, kWh (consumption_kwh_per_km x distance)."""
+    return np.asarray(distance_km, dtype=np.float64) * p.consumption_kwh_per_km
+
+
+def temperature_c_array(p: BatteryParams, t_s: npt.ArrayLike) -> FloatArray:
+    """Vectorised kernel.temperature_c: profile temperature at times t_s (s from start), deg C."""
+    day = np.asarray(t_s, dtype=np.float64) / 86_400.0
+    out = p.temp_mean_c + p.temp_daily_amp_c * np.cos(2.0 * np.pi * (day - p.temp_daily_peak_h / 24.0))
+    out = out + p.temp_seasonal_amp_c * np.cos(2.0 * np.pi * (day - p.temp_seasonal_peak_day) / 365.0)
+    return np.asarray(out, dtype=np.float64)

@@ -1,0 +1,405 @@
+"""Compiled per-vehicle battery kernel: degradation segments, idle, CC-CV taper, charging, temperature.
+
+Every function is `@numba.njit` and works on one vehicle index `v` of a BatteryState (struct of arrays,
+mutated in place) under a BatteryParams; both NamedTuples pass straight into numba. The formulas are
+those of shared/specs/battery-degradation.md (sections cited per function).
+
+Calling contract (spec 3.2): a tick may hold several charge/discharge segments; call `apply_segment`
+once per constant-sign segment, in chronological order, with the time the energy actually flowed, and
+`idle` for the rest of the tick. Never net a charge against a discharge. With that, `wan_rainflow` and
+`wan_kernel` do not depend on the tick length. `yuhas2025_reference` is the authors' per-call formula:
+valid only with 1-h ticks, one discharge call per trip leg and one call per charging tick, with
+`dur_h` = the tick length (1 h), as their simulator does.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+
+from evfleet.battery.state import RF_MAX, BatteryParams, BatteryState
+
+# Plain ints: numba freezes module-level globals as compile-time constants.
+WAN_RAINFLOW = 0
+WAN_KERNEL = 1
+YUHAS2025_REFERENCE = 2
+TEMP_CELSIUS = 0
+TEMP_KELVIN = 1
+KERNEL_SOC = 0
+HOURS_PER_YEAR = 8760.0
+HOURS_PER_DAY = 24.0
+DAYS_PER_YEAR = 365.0
+SECONDS_PER_DAY = 86_400.0
+KELVIN_OFFSET = 273.15
+#: The reference code treats |I| <= 1e-5 kW as idle (no aging, no state change).
+REFERENCE_IDLE_KW = 1e-5
+
+
+@nb.njit(cache=True)
+def stage_of(p: BatteryParams, soh: float) -> int:
+    """Stage index k (0-based) for SoH: the first k with SoH > soh_above[k], else the last (spec 3.3)."""
+    n = p.soh_above.shape[0]
+    for k in range(n):
+        if soh > p.soh_above[k]:
+            return k
+    return n
+
+
+@nb.njit(cache=True)
+def c_rate_factor(p: BatteryParams, k: int, c_per_h: float) -> float:
+    """C-rate stress factor f_C = (clip(c, c_lo, c_hi) / c_ref)^(1/beta_k) (spec 3.4).
+
+    Args:
+        p: battery parameters.
+        k: stage index.
+        c_per_h: mean C-rate |dE| / (dur_h Q_nom) of the segment, 1/h.
+    """
+    c = min(max(c_per_h, p.c_lo_per_h), p.c_hi_per_h)
+    if c == p.c_ref_per_h:
+        return 1.0
+    return (c / p.c_ref_per_h) ** p.inv_beta[k]
+
+
+@nb.njit(cache=True)
+def temperature_factor(p: BatteryParams, k: int, temp_c: float) -> float:
+    """Temperature stress factor f_T = exp(-psi_k (1/T~ - 1/T_ref)), T~ clamped (spec 3.4).
+
+    temp_mode celsius: T in deg C (as the authors coded); kelvin: T + 273.15; off: 1.
+    """
+    if p.temp_mode == TEMP_CELSIUS:
+        t = min(max(temp_c, p.t_lo_c), p.t_hi_c)
+        if t == p.t_ref_c:
+            return 1.0
+        return math.exp(-p.psi[k] * (1.0 / t - 1.0 / p.t_ref_c))
+    if p.temp_mode == TEMP_KELVIN:
+        t = min(max(temp_c, p.t_lo_c), p.t_hi_c) + KELVIN_OFFSET
+        return math.exp(-p.psi[k] * (1.0 / t - 1.0 / (p.t_ref_c + KELVIN_OFFSET)))
+    return 1.0
+
+
+@nb.njit(cache=True)
+def refresh_capacity(p: BatteryParams, st: BatteryState, v: int) -> None:
+    """Recompute Q_bar = max(0, Q_nom (1 - q_init - q_cyc - q_cal)) and cap E at Q_bar (spec 3.4)."""
+    q = p.capacity_nom_kwh * (1.0 - st.q_init[v] - st.q_cyc[v] - st.q_cal[v])
+    if q < 0.0:
+        q = 0.0
+    st.capacity_kwh[v] = q
+    if st.energy_kwh[v] > q:
+        st.energy_kwh[v] = q
+
+
+@nb.njit(cache=True)
+def rainflow_push(p: BatteryParams, st: BatteryState, v: int, x: float, k: int) -> float:
+    """Push signal value x onto vehicle v's rainflow residual; return the damage increment (spec 3.4).
+
+    The increment is closed + D_k(R_after) - D_k(R_before) in reference-cycle units (multiply by
+    L_EoL/N_cref), where D_k(R) = sum of half-cycles 0.5 d^(1/alpha_k) over the residual. It is computed
+    from the few terms each rule changes instead of re-summing R (the slow twin in tests/ re-sums):
+    extending the last range, appending a range, freezing the oldest half (net zero: it moves from the
+    residual to `closed`), and closing an inner 4-point cycle.
+    """
+    rf = st.rf
+    n = st.rf_len[v]
+    ia = p.inv_alpha[k]
+    dd = 0.0
+    last = rf[v, n - 1]
+    if n == 1:
+        if x != last:
+            rf[v, 1] = x
+            n = 2
+            dd += 0.5 * abs(x - last) ** ia
+    else:
+        prev = rf[v, n - 2]
+        if (x - last) * (last - prev) > 0.0:
+            dd += 0.5 * (abs(x - prev) ** ia - abs(last - prev) ** ia)
+            rf[v, n - 1] = x
+        elif x != last:
+            rf[v, n] = x
+            n += 1
+            dd += 0.5 * abs(x - last) ** ia
+    while n > RF_MAX:
+        for i in range(n - 1):
+            rf[v, i] = rf[v, i + 1]
+        n -= 1
+    while n >= 4:
+        a = rf[v, n - 4]
+        b = rf[v, n - 3]
+        c = rf[v, n - 2]
+        d = rf[v, n - 1]
+        bc = abs(b - c)
+        ab = abs(a - b)
+        cd = abs(c - d)
+        if bc <= ab and bc <= cd:
+            dd += 0.5 * (abs(a - d) ** ia - ab**ia + bc**ia - cd**ia)
+            rf[v, n - 3] = d
+            n -= 2
+        else:
+            break
+    st.rf_len[v] = n
+    return dd
+
+
+@nb.njit(cache=True)
+def calendar_loss(p: BatteryParams, q_cal: float, soc: float, temp_c: float, dur_h: float) -> float:
+    """Calendar-loss increment over dur_h at mean SoC and temperature, sqrt-time law (spec 3.6).
+
+    k_cal = k_ref (1 + a_soc (SoC - 0.5)) exp(-(Ea/R)(1/T_K - 1/T_ref,K)); t_eq = (q_cal/k_cal)^2;
+    dq = k_cal (sqrt(t_eq + tau) - sqrt(t_eq)), written as k_cal tau / (sqrt(t_eq + tau) + sqrt(t_eq))
+    to avoid cancellation at short steps. Returns 0 when the calendar term is off.
+    """
+    if not p.calendar or dur_h <= 0.0:
+        return 0.0
+    t_k = temp_c + KELVIN_OFFSET
+    k_cal = (
+        p.cal_k_ref_per_sqrt_yr
+        * (1.0 + p.cal_a_soc * (soc - 0.5))
+        * math.exp(-p.cal_ea_over_r_k * (1.0 / t_k - 1.0 / (p.t_ref_c + KELVIN_OFFSET)))
+    )
+    if k_cal <= 0.0:
+        return 0.0
+    t_eq = (q_cal / k_cal) ** 2
+    tau = dur_h / HOURS_PER_YEAR
+    return k_cal * tau / (math.sqrt(t_eq + tau) + math.sqrt(t_eq))
+
+
+@nb.njit(cache=True)
+def _wan_cycle_loss(p: BatteryParams, st: BatteryState, v: int, de: float, dur_h: float, temp_c: float) -> float:
+    """Cycle loss (fraction of Q_nom) of one clipped segment under wan_rainflow or wan_kernel (3.4, 3.5)."""
+    q = st.capacity_kwh[v]
+    k = stage_of(p, q / p.capacity_nom_kwh)
+    if p.model_id == WAN_RAINFLOW:
+        x = st.rf[v, st.rf_len[v] - 1] + de / q
+        dd = rainflow_push(p, st, v, x, k)
+    else:
+        x0 = min(max(st.energy_kwh[v] / q, 0.0), 1.0)
+        x1 = min(max((st.energy_kwh[v] + de) / q, 0.0), 1.0)
+        if p.kernel_var != KERNEL_SOC:
+            x0 = 1.0 - x0
+            x1 = 1.0 - x1
+        ia = p.inv_alpha[k]
+        dd = 0.5 * abs(x1**ia - x0**ia)
+    if dd <= 0.0:  # rounding only: the increment is >= 0 by majorisation (spec 3.4)
+        return 0.0
+    c = abs(de) / (dur_h * p.capacity_nom_kwh)
+    return p.kappa * dd * p.damage_per_cycle * c_rate_factor(p, k, c) * temperature_factor(p, k, temp_c)
+
+
+@nb.njit(cache=True)
+def _reference_segment(p: BatteryParams, st: BatteryState, v: int, dw: float, dur_h: float, temp_c: float) -> None:
+    """The authors' MultiStageBattery.recalculate_capacity, ported as is (spec 2.1), kappa-scaled."""
+    q = st.capacity_kwh[v]
+    if q <= 0.0:
+        return
+    e = st.energy_kwh[v]
+    soc = e / q
+    k = stage_of(p, q / p.capacity_nom_kwh)
+    x = (e + dw) / q
+    if x <= 0.0:
+        x = 0.0
+        dw = q  # sic: the reference code sets dW = Q_bar here; harmless since x = 0 gives theta = 0
+    if x >= 1.0:
+        x = 1.0
+        dw = (1.0 - soc) * q
+    current_kw = dw / dur_h
+    if abs(current_kw) <= REFERENCE_IDLE_KW:
+        return
+    i_ref_kw = p.c_ref_per_h * p.capacity_nom_kwh
+    # abs() of the complex power the code takes for negative currents equals |I/I_ref|^(1/beta).
+    theta = abs(
+        x ** p.inv_alpha[k]
+        * abs(current_kw / i_ref_kw) ** p.inv_beta[k]
+        * math.exp(-p.psi[k] * (1.0 / temp_c - 1.0 / p.t_ref_c))
+    )
+    loss_kwh = p.kappa * theta / p.n_cref
+    st.fec[v] += abs(x * q - e) / (2.0 * p.capacity_nom_kwh)
+    st.q_cyc[v] += loss_kwh / p.capacity_nom_kwh
+    refresh_capacity(p, st, v)
+    st.energy_kwh[v] = x * st.capacity_kwh[v]  # the reference keeps the SoC fraction, not the kWh
+
+
+@nb.njit(cache=True)
+def apply_segment(p: BatteryParams, st: BatteryState, v: int, de_kwh: float, dur_h: float, temp_c: float) -> float:
+    """Apply one constant-sign charge (+) or discharge (-) segment to vehicle v (spec 3.2, 3.4).
+
+    dE is clipped to [-E, Q_bar - E]; the cycle loss follows the configured model; with the calendar
+    term on, calendar aging over dur_h at the segment's mean SoC is added. Updates E, q_cyc, q_cal,
+    Q_bar, FEC and the rainflow residual in place.
+
+    Args:
+        p: battery parameters.
+        st: battery state (mutated).
+        v: vehicle index.
+        de_kwh: battery-side energy of the segment, kWh (+ charge, - discharge).
+        dur_h: time during which the energy flowed, h (> 0 whenever de_kwh != 0).
+        temp_c: battery temperature during the segment, deg C.
+
+    Returns:
+        Capacity lost by this segment, kWh (>= 0).
+    """
+    if dur_h <= 0.0:
+        if de_kwh != 0.0:
+            raise ValueError("apply_segment: dur_h must be > 0 when de_kwh != 0 (the C-rate is |dE|/dur_h)")
+        return 0.0
+    q_before = st.capacity_kwh[v]
+    e0 = st.energy_kwh[v]
+    if p.model_id == YUHAS2025_REFERENCE:
+        _reference_segment(p, st, v, de_kwh, dur_h, temp_c)
+        soc_mean = st.energy_kwh[v] / st.capacity_kwh[v] if st.capacity_kwh[v] > 0.0 else 0.0
+    else:
+        de = min(max(de_kwh, -e0), q_before - e0)
+        soc_mean = 0.0
+        if q_before > 0.0:
+            soc_mean = (e0 + 0.5 * de) / q_before
+        if de != 0.0:
+            dq = _wan_cycle_loss(p, st, v, de, dur_h, temp_c)
+            st.energy_kwh[v] = e0 + de
+            st.q_cyc[v] += dq
+            st.fec[v] += abs(de) / (2.0 * p.capacity_nom_kwh)
+            refresh_capacity(p, st, v)
+    if p.calendar:
+        st.q_cal[v] += calendar_loss(p, st.q_cal[v], soc_mean, temp_c, dur_h)
+        refresh_capacity(p, st, v)
+    return q_before - st.capacity_kwh[v]
+
+
+@nb.njit(cache=True)
+def idle(p: BatteryParams, st: BatteryState, v: int, dur_h: float, temp_c: float) -> float:
+    """Let vehicle v rest for dur_h with no current: calendar aging only (spec 3.2, 3.6).
+
+    Returns:
+        Capacity lost, kWh; exactly 0.0 (and no state change) when the calendar term is off.
+    """
+    if not p.calendar or dur_h <= 0.0:
+        return 0.0
+    q_before = st.capacity_kwh[v]
+    soc = st.energy_kwh[v] / q_before if q_before > 0.0 else 0.0
+    st.q_cal[v] += calendar_loss(p, st.q_cal[v], soc, temp_c, dur_h)
+    refresh_capacity(p, st, v)
+    return q_before - st.capacity_kwh[v]
+
+
+@nb.njit(cache=True)
+def max_charge_kw(p: BatteryParams, soc: float) -> float:
+    """Vehicle (battery-side) charging limit at SoC under the CC-CV taper, kW (spec section 6).
+
+    Full power up to the knee SoC, then linear down to taper_end_kw (taper_end_c_rate x Q_nom) at SoC 1.
+    """
+    if soc <= p.taper_knee_soc:
+        return p.max_charge_kw
+    if soc >= 1.0:
+        return p.taper_end_kw
+    frac = (soc - p.taper_knee_soc) / (1.0 - p.taper_knee_soc)
+    return p.max_charge_kw + (p.taper_end_kw - p.max_charge_kw) * frac
+
+
+@nb.njit(cache=True)
+def charge_power_kw(p: BatteryParams, port_kw: float, efficiency: float, soc: float) -> float:
+    """Battery-side charging power from a port: min(efficiency x P_port, P_vehicle_max(SoC)) (spec 3.1).
+
+    Args:
+        p: battery parameters.
+        port_kw: grid-side power the port offers, kW.
+        efficiency: grid-to-battery efficiency in (0, 1]; the grid energy is battery energy / efficiency.
+        soc: current SoC, fraction.
+    """
+    return min(efficiency * port_kw, max_charge_kw(p, soc))
+
+
+@nb.njit(cache=True)
+def charge_energy(p: BatteryParams, capacity_kwh: float, energy_kwh: float, p_batt_kw: float, dur_h: float,
+                  target_soc: float) -> tuple[float, float]:
+    """Energy a battery takes in dur_h at offered power p_batt_kw under the CC-CV taper (no state change).
+
+    Solves dE/dt = min(p_batt_kw, max_charge_kw(E/Q)) exactly: constant power until the taper binds,
+    then an exponential approach (the taper is linear in SoC), stopping at target_soc or after dur_h.
+
+    Args:
+        p: battery parameters.
+        capacity_kwh: current capacity Q_bar (held fixed over the step), kWh.
+        energy_kwh: stored energy at the start, kWh.
+        p_batt_kw: battery-side power available, kW.
+        dur_h: time available, h.
+        target_soc: stop when SoC reaches this (capped at 1), fraction.
+
+    Returns:
+        (energy_kwh, time_used_h): battery-side energy taken and time spent charging (<= dur_h).
+    """
+    q = capacity_kwh
+    target = min(target_soc, 1.0)
+    if q <= 0.0 or dur_h <= 0.0 or p_batt_kw <= 0.0 or energy_kwh >= target * q:
+        return 0.0, 0.0
+    s0 = energy_kwh / q
+    pf = p.max_charge_kw
+    pe = p.taper_end_kw
+    knee = p.taper_knee_soc
+    preq = min(p_batt_kw, pf)
+    s_bind = 1.0  # SoC where the taper falls below the offered power
+    if preq > pe and knee < 1.0:
+        s_bind = knee + (pf - preq) / (pf - pe) * (1.0 - knee)
+    s = s0
+    t = 0.0
+    if s < s_bind:
+        s_end = min(s_bind, target)
+        t1 = (s_end - s) * q / preq
+        if t1 >= dur_h:
+            return preq * dur_h, dur_h
+        t = t1
+        s = s_end
+    if s < target:
+        g = (pf - pe) / (1.0 - knee)  # > 0 here: the taper binds only when pf > pe and knee < 1
+        u1 = max_charge_kw(p, s)
+        ut = max_charge_kw(p, target)
+        left = dur_h - t
+        if ut > 0.0 and q / g * math.log(u1 / ut) <= left:
+            t += q / g * math.log(u1 / ut)
+            s = target
+        else:
+            u = u1 * math.exp(-g * left / q)
+            s = knee + (pf - u) / g
+            t = dur_h
+    return (min(s, target) - s0) * q, t
+
+
+@nb.njit(cache=True)
+def charge_for(p: BatteryParams, st: BatteryState, v: int, p_batt_kw: float, dur_h: float, target_soc: float,
+               temp_c: float) -> tuple[float, float]:
+    """Charge vehicle v for up to dur_h at battery-side power p_batt_kw under the taper; age it.
+
+    The engine calls this each tick for a plugged vehicle (then `idle` for any time left); the grid
+    energy is energy / station efficiency, which the engine applies.
+
+    Args:
+        p: battery parameters.
+        st: battery state (mutated: one `apply_segment` of the charged energy).
+        v: vehicle index.
+        p_batt_kw: battery-side power offered (after efficiency and site allocation), kW.
+        dur_h: time available in this tick, h.
+        target_soc: stop at this SoC (fraction of current capacity).
+        temp_c: battery temperature, deg C.
+
+    Returns:
+        (energy_kwh, time_used_h): battery-side energy stored and the time it took (<= dur_h).
+    """
+    e, t = charge_energy(p, st.capacity_kwh[v], st.energy_kwh[v], p_batt_kw, dur_h, target_soc)
+    if e > 0.0 and t > 0.0:
+        apply_segment(p, st, v, e, t, temp_c)
+    return e, t
+
+
+@nb.njit(cache=True)
+def drive_energy_kwh(p: BatteryParams, distance_km: float) -> float:
+    """Battery-side energy to drive distance_km, kWh (spec 3.1: e_km x d, battery side)."""
+    return p.consumption_kwh_per_km * distance_km
+
+
+@nb.njit(cache=True)
+def temperature_c(p: BatteryParams, t_s: float) -> float:
+    """Battery temperature at t_s seconds from scenario start: mean + daily and seasonal cosines, deg C."""
+    day = t_s / SECONDS_PER_DAY
+    out = p.temp_mean_c
+    if p.temp_daily_amp_c != 0.0:
+        out += p.temp_daily_amp_c * math.cos(2.0 * math.pi * (day - p.temp_daily_peak_h / HOURS_PER_DAY))
+    if p.temp_seasonal_amp_c != 0.0:
+        out += p.temp_seasonal_amp_c * math.cos(2.0 * math.pi * (day - p.temp_seasonal_peak_day) / DAYS_PER_YEAR)
+    return out

@@ -1,0 +1,300 @@
+"""Numba-friendly battery parameters and per-vehicle battery state (spec battery-degradation.md 3.1).
+
+`BatteryParams` is a NamedTuple of ints, floats, bools and small float64 arrays, so it can be passed
+straight into `@numba.njit` functions (see evfleet.battery.kernel). `BatteryState` is a struct of
+per-vehicle arrays, mutated in place by the kernel.
+"""
+
+from __future__ import annotations
+
+import warnings
+from enum import IntEnum
+from typing import NamedTuple
+
+import numpy as np
+import numpy.typing as npt
+
+from evfleet.battery.presets import load_stage_table
+from evfleet.config.battery import BatteryConfig, DegradationName
+from evfleet.config.fleet import VehicleConfig
+from evfleet.errors import ConfigError
+
+#: Rainflow residual capacity per vehicle: at most 32 turning points survive a push (spec 3.4), plus one
+#: slot for the point being pushed.
+RF_MAX = 32
+RF_SIZE = RF_MAX + 1
+
+
+class ModelId(IntEnum):
+    """Degradation model ids as the compiled kernel sees them (spec section 3.5)."""
+
+    WAN_RAINFLOW = 0
+    WAN_KERNEL = 1
+    YUHAS2025_REFERENCE = 2
+
+
+class TempMode(IntEnum):
+    """How the temperature stress factor reads T (spec section 3.4)."""
+
+    CELSIUS = 0
+    KELVIN = 1
+    OFF = 2
+
+
+class KernelVar(IntEnum):
+    """The SoC variable of `wan_kernel`: SoC (as coded) or 1 - SoC (as printed)."""
+
+    SOC = 0
+    DOD_FROM_FULL = 1
+
+
+#: Typed registry from the config's model name to the kernel's id; "paper_printed" is refused upstream.
+MODEL_IDS: dict[DegradationName, ModelId] = {
+    "wan_rainflow": ModelId.WAN_RAINFLOW,
+    "wan_kernel": ModelId.WAN_KERNEL,
+    "yuhas2025_reference": ModelId.YUHAS2025_REFERENCE,
+}
+TEMP_MODES = {"celsius": TempMode.CELSIUS, "kelvin": TempMode.KELVIN, "off": TempMode.OFF}
+KERNEL_VARS = {"soc": KernelVar.SOC, "dod_from_full": KernelVar.DOD_FROM_FULL}
+
+
+class BatteryParams(NamedTuple):
+    """Every constant the battery kernel needs, resolved from BatteryConfig + VehicleConfig.
+
+    Attributes:
+        model_id: ModelId of the degradation model.
+        kernel_var: KernelVar of wan_kernel.
+        soh_above: stage k applies while SoH > soh_above[k]; shape (n_stages - 1,), fraction.
+        inv_alpha: 1/alpha_k per stage (the reference variant's alphas for yuhas2025_reference).
+        inv_beta: 1/beta_k per stage.
+        psi: psi_k per stage, in the unit of T (deg C).
+        damage_per_cycle: l_eol / n_cref, fraction of nameplate lost per reference full cycle.
+        n_cref: reference cycles to end of life (the reference variant's kWh divisor), cycles.
+        kappa: cycle_aging_scale multiplier, dimensionless.
+        c_lo_per_h, c_hi_per_h: C-rate clamp of the stress factor, 1/h.
+        c_ref_per_h: reference C-rate, 1/h.
+        temp_mode: TempMode.
+        t_lo_c, t_hi_c: temperature clamp of the stress factor, deg C.
+        t_ref_c: reference temperature, deg C.
+        calendar: whether the sqrt-time calendar term is on.
+        cal_k_ref_per_sqrt_yr: calendar rate at SoC 0.5 and T_ref, 1/sqrt(yr).
+        cal_a_soc: SoC sensitivity of the calendar rate, dimensionless.
+        cal_ea_over_r_k: activation energy over R, K.
+        temp_mean_c: mean temperature of the profile, deg C.
+        temp_daily_amp_c: daily cosine amplitude, deg C.
+        temp_daily_peak_h: hour (from scenario start) of the daily maximum, h.
+        temp_seasonal_amp_c: yearly cosine amplitude, deg C.
+        temp_seasonal_peak_day: day (from scenario start) of the seasonal maximum, days.
+        capacity_nom_kwh: nameplate capacity Q_nom, kWh.
+        consumption_kwh_per_km: battery-side driving consumption, kWh/km.
+        max_charge_kw: vehicle (battery-side) charging limit below the taper knee, kW.
+        taper_knee_soc: CC-CV knee, fraction.
+        taper_end_kw: charging limit at SoC 1, kW (taper_end_c_rate x Q_nom, at most max_charge_kw).
+    """
+
+    model_id: int
+    kernel_var: int
+    soh_above: npt.NDArray[np.float64]
+    inv_alpha: npt.NDArray[np.float64]
+    inv_beta: npt.NDArray[np.float64]
+    psi: npt.NDArray[np.float64]
+    damage_per_cycle: float
+    n_cref: float
+    kappa: float
+    c_lo_per_h: float
+    c_hi_per_h: float
+    c_ref_per_h: float
+    temp_mode: int
+    t_lo_c: float
+    t_hi_c: float
+    t_ref_c: float
+    calendar: bool
+    cal_k_ref_per_sqrt_yr: float
+    cal_a_soc: float
+    cal_ea_over_r_k: float
+    temp_mean_c: float
+    temp_daily_amp_c: float
+    temp_daily_peak_h: float
+    temp_seasonal_amp_c: float
+    temp_seasonal_peak_day: float
+    capacity_nom_kwh: float
+    consumption_kwh_per_km: float
+    max_charge_kw: float
+    taper_knee_soc: float
+    taper_end_kw: float
+
+
+class BatteryState(NamedTuple):
+    """Per-vehicle battery state (struct of arrays, indexed by vehicle), mutated in place by the kernel.
+
+    Invariants: capacity_kwh = Q_nom (1 - q_init - q_cyc - q_cal) floored at 0; 0 <= energy_kwh <=
+    capacity_kwh; rf[v, rf_len[v] - 1] is the rainflow signal s (spec 3.1), which starts at the initial
+    SoC and moves only with energy flow.
+
+    Attributes:
+        capacity_kwh: current capacity Q_bar, shape (n,), kWh.
+        energy_kwh: stored energy E, shape (n,), kWh.
+        q_init: capacity already lost at creation (1 - soh0), shape (n,), fraction of Q_nom.
+        q_cyc: accumulated cycle loss, shape (n,), fraction of Q_nom.
+        q_cal: accumulated calendar loss, shape (n,), fraction of Q_nom.
+        fec: full equivalent cycles sum |dE| / (2 Q_nom), shape (n,).
+        rf: rainflow residual (turning points of s), shape (n, RF_SIZE), SoC units.
+        rf_len: number of valid entries of each rf row (>= 1), shape (n,).
+    """
+
+    capacity_kwh: npt.NDArray[np.float64]
+    energy_kwh: npt.NDArray[np.float64]
+    q_init: npt.NDArray[np.float64]
+    q_cyc: npt.NDArray[np.float64]
+    q_cal: npt.NDArray[np.float64]
+    fec: npt.NDArray[np.float64]
+    rf: npt.NDArray[np.float64]
+    rf_len: npt.NDArray[np.int64]
+
+
+def _f64(values: tuple[float, ...]) -> npt.NDArray[np.float64]:
+    return np.array(values, dtype=np.float64)
+
+
+def make_params(battery: BatteryConfig, vehicle: VehicleConfig) -> BatteryParams:
+    """Resolve the kernel constants from the battery and vehicle configs and the stage-parameter file.
+
+    Warns (UserWarning) when the configured temperature range leaves the parameter set's validity range
+    (the stress factor is clamped there, so results are extrapolations).
+
+    Args:
+        battery: degradation model and constants.
+        vehicle: pack size, consumption, charging limit and taper.
+
+    Returns:
+        A fresh BatteryParams (its arrays are new copies).
+
+    Raises:
+        ConfigError: the parameter file is missing or malformed, or the reference variant is asked to
+            evaluate its deg C temperature factor at or below 0 C.
+
+    >>> p = make_params(BatteryConfig(), VehicleConfig())
+    >>> p.capacity_nom_kwh, round(p.damage_per_cycle, 10), round(p.taper_end_kw, 2)
+    (71.7, 0.0003898635, 7.17)
+    """
+    table = load_stage_table(battery.parameter_set)
+    model_id = MODEL_IDS[battery.model]
+    alpha = table.reference_alpha if model_id == ModelId.YUHAS2025_REFERENCE else table.alpha
+    t_lo = battery.temperature_c - battery.temperature_daily_amplitude_c - battery.temperature_seasonal_amplitude_c
+    t_hi = battery.temperature_c + battery.temperature_daily_amplitude_c + battery.temperature_seasonal_amplitude_c
+    if model_id == ModelId.YUHAS2025_REFERENCE and t_lo <= 0.0:
+        raise ConfigError(
+            f"battery.model = 'yuhas2025_reference' with temperatures down to {t_lo:g} C: the authors' "
+            "factor exp(-psi (1/T - 1/25)) takes T in deg C unclamped and is singular at 0 C "
+            "(spec section 2.2); use wan_rainflow (clamped) or keep temperatures above 0 C"
+        )
+    v_lo, v_hi = table.validity_temperature_c
+    if battery.temp_mode != "off" and (t_lo < v_lo or t_hi > v_hi):
+        warnings.warn(
+            f"battery temperatures {t_lo:g}..{t_hi:g} C leave the validity range {v_lo:g}..{v_hi:g} C of "
+            f"parameter set {table.name!r}; the stress factor is clamped to "
+            f"[{battery.t_clamp_lo_c:g}, {battery.t_clamp_hi_c:g}] C",
+            UserWarning,
+            stacklevel=2,
+        )
+    return BatteryParams(
+        model_id=int(model_id),
+        kernel_var=int(KERNEL_VARS[battery.kernel_var]),
+        soh_above=_f64(table.soh_above),
+        inv_alpha=1.0 / _f64(alpha),
+        inv_beta=1.0 / _f64(table.beta),
+        psi=_f64(table.psi),
+        damage_per_cycle=battery.l_eol / battery.n_cref,
+        n_cref=battery.n_cref,
+        kappa=battery.cycle_aging_scale,
+        c_lo_per_h=battery.c_clamp_lo_per_h,
+        c_hi_per_h=battery.c_clamp_hi_per_h,
+        c_ref_per_h=battery.c_ref_per_h,
+        temp_mode=int(TEMP_MODES[battery.temp_mode]),
+        t_lo_c=battery.t_clamp_lo_c,
+        t_hi_c=battery.t_clamp_hi_c,
+        t_ref_c=battery.t_ref_c,
+        calendar=battery.calendar,
+        cal_k_ref_per_sqrt_yr=battery.calendar_k_ref_per_sqrt_yr,
+        cal_a_soc=battery.calendar_a_soc,
+        cal_ea_over_r_k=battery.calendar_ea_over_r_k,
+        temp_mean_c=battery.temperature_c,
+        temp_daily_amp_c=battery.temperature_daily_amplitude_c,
+        temp_daily_peak_h=battery.temperature_daily_peak_h,
+        temp_seasonal_amp_c=battery.temperature_seasonal_amplitude_c,
+        temp_seasonal_peak_day=battery.temperature_seasonal_peak_day,
+        capacity_nom_kwh=vehicle.capacity_kwh,
+        consumption_kwh_per_km=vehicle.consumption_kwh_per_km,
+        max_charge_kw=vehicle.max_charge_kw,
+        taper_knee_soc=vehicle.taper_knee_soc,
+        taper_end_kw=min(vehicle.taper_end_c_rate_per_h * vehicle.capacity_kwh, vehicle.max_charge_kw),
+    )
+
+
+def _per_vehicle(
+    name: str, value: float | npt.ArrayLike, n: int, lo: float, hi: float, lo_open: bool
+) -> npt.NDArray[np.float64]:
+    arr = np.array(np.broadcast_to(np.asarray(value, dtype=np.float64), (n,)), dtype=np.float64)
+    bad = ~np.isfinite(arr) | (arr <= lo if lo_open else arr < lo) | (arr > hi)
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        left = "(" if lo_open else "["
+        raise ConfigError(f"new_state: {name}[{i}] = {arr[i]!r} is out of range: allowed {left}{lo}, {hi}]")
+    return arr
+
+
+def new_state(
+    n: int, params: BatteryParams, soc0: float | npt.ArrayLike = 1.0, soh0: float | npt.ArrayLike = 1.0
+) -> BatteryState:
+    """Allocate the battery state of `n` vehicles.
+
+    Args:
+        n: number of vehicles.
+        params: resolved battery parameters (for Q_nom).
+        soc0: initial SoC, scalar or shape (n,), fraction of the initial capacity in [0, 1].
+        soh0: initial SoH, scalar or shape (n,), fraction of Q_nom in (0, 1]; the missing part is recorded
+            in q_init, so the stage selection starts from it.
+
+    Returns:
+        A fresh BatteryState; the rainflow signal starts at soc0.
+
+    Raises:
+        ConfigError: n < 0 or soc0/soh0 out of range (the message names the index).
+
+    >>> st = new_state(2, make_params(BatteryConfig(), VehicleConfig()), soc0=0.5, soh0=[1.0, 0.9])
+    >>> st.energy_kwh.round(3).tolist(), st.rf_len.tolist()
+    ([35.85, 32.265], [1, 1])
+    """
+    if n < 0:
+        raise ConfigError(f"new_state: n = {n} must be >= 0")
+    soc = _per_vehicle("soc0", soc0, n, 0.0, 1.0, lo_open=False)
+    sohv = _per_vehicle("soh0", soh0, n, 0.0, 1.0, lo_open=True)
+    q_init = 1.0 - sohv
+    capacity = params.capacity_nom_kwh * (1.0 - q_init)  # the kernel's formula, bit for bit
+    rf = np.zeros((n, RF_SIZE), dtype=np.float64)
+    rf[:, 0] = soc
+    return BatteryState(
+        capacity_kwh=capacity,
+        energy_kwh=soc * capacity,
+        q_init=q_init,
+        q_cyc=np.zeros(n),
+        q_cal=np.zeros(n),
+        fec=np.zeros(n),
+        rf=rf,
+        rf_len=np.ones(n, dtype=np.int64),
+    )
+
+
+def copy_state(st: BatteryState) -> BatteryState:
+    """Deep copy of a BatteryState (every array copied)."""
+    return BatteryState(
+        capacity_kwh=st.capacity_kwh.copy(),
+        energy_kwh=st.energy_kwh.copy(),
+        q_init=st.q_init.copy(),
+        q_cyc=st.q_cyc.copy(),
+        q_cal=st.q_cal.copy(),
+        fec=st.fec.copy(),
+        rf=st.rf.copy(),
+        rf_len=st.rf_len.copy(),
+    )
+
