@@ -17,12 +17,19 @@ class TrafficConfig:
         cache_dir: where on-the-fly fits are cached; None = the user cache (~/.cache/evfleet/traffic).
         tod_bucket_hours: start hours of the time-of-day buckets (first must be 0).
         split_weekend: condition on weekday vs weekend.
-        split_season: condition on season (only used when the data spans several seasons).
-        min_trips_per_bucket: below this a bucket falls back to the pair's pooled distribution.
-        min_trips_per_pair: pairs with fewer observed trips are composed from paths.
-        max_support_per_pair: cap of stored KDE support points per pair and bucket.
+        split_season: condition on season (DJF/MAM/JJA/SON; only used when the data spans several).
+        min_trips_per_bucket: below this a pair's bucket falls back to the pair's pooled distribution
+            (shifted by the city-wide duration factor of the bucket).
+        min_trips_per_pair: pairs with fewer observed trips are composed from least-expected-time paths.
+        max_support_per_pair: cap of stored KDE support points per pair and bucket (random subsample).
+        bandwidth_scale: multiplier on Scott's rule bandwidth factor n**(-1/6) (2-D KDE).
+        bandwidth_prior_trips: weight, in trips, of the city-wide within-pair covariance that is blended
+            into each pair's covariance before the bandwidth is applied (stabilises thin pairs).
+        min_log_bandwidth: floor of the kernel standard deviation in log space (fraction, e.g. 0.02 = 2 %).
         min_speed_kmh, max_speed_kmh: trips outside are dropped at fit time (counted).
         min_duration_s, max_duration_s: trips outside are dropped at fit time (counted).
+        min_distance_km, max_distance_km: trips outside are dropped at fit time (counted).
+        fit_seed: seed of the support subsampling, so a fit is reproducible.
     """
 
     model_path: str | None = None
@@ -33,10 +40,16 @@ class TrafficConfig:
     min_trips_per_bucket: int = 10
     min_trips_per_pair: int = 3
     max_support_per_pair: int = 256
+    bandwidth_scale: float = 1.0
+    bandwidth_prior_trips: float = 5.0
+    min_log_bandwidth: float = 0.02
     min_speed_kmh: float = 1.0
     max_speed_kmh: float = 120.0
     min_duration_s: float = 30.0
     max_duration_s: float = 4 * 3600.0
+    min_distance_km: float = 0.05
+    max_distance_km: float = 300.0
+    fit_seed: int = 0
 
     def __post_init__(self) -> None:
         h = self.tod_bucket_hours
@@ -45,7 +58,18 @@ class TrafficConfig:
         check_range("min_trips_per_bucket", self.min_trips_per_bucket, 1, None)
         check_range("min_trips_per_pair", self.min_trips_per_pair, 1, None)
         check_range("max_support_per_pair", self.max_support_per_pair, 1, 100_000)
+        check_range("bandwidth_scale", self.bandwidth_scale, 0.0, 10.0, lo_open=True)
+        check_range("bandwidth_prior_trips", self.bandwidth_prior_trips, 0.0, None)
+        check_range("min_log_bandwidth", self.min_log_bandwidth, 0.0, 1.0, lo_open=True)
         check_range("min_speed_kmh", self.min_speed_kmh, 0.0, None)
         check_range("max_speed_kmh", self.max_speed_kmh, self.min_speed_kmh, None, lo_open=True)
-        check_range("min_duration_s", self.min_duration_s, 0.0, None)
+        check_range("min_duration_s", self.min_duration_s, 0.0, None, lo_open=True)
         check_range("max_duration_s", self.max_duration_s, self.min_duration_s, None, lo_open=True)
+        check_range("min_distance_km", self.min_distance_km, 0.0, None, lo_open=True)
+        check_range("max_distance_km", self.max_distance_km, self.min_distance_km, None, lo_open=True)
+        check_range("fit_seed", self.fit_seed, 0, None)
+
+    @property
+    def n_tod_buckets(self) -> int:
+        """Number of time-of-day buckets."""
+        return len(self.tod_bucket_hours)

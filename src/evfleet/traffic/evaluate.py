@@ -1,0 +1,243 @@
+"""Evaluate a travel model on a held-out trip table: KS statistics, expected-duration error, coverage."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from evfleet.config.base import from_dict
+from evfleet.config.traffic import TrafficConfig
+from evfleet.errors import DataError
+from evfleet.traffic.fit import FitReport, _clean, bucket_of_timestamps
+from evfleet.traffic.model import OBSERVED, KdeTravelModel
+
+
+@dataclass
+class PairSamples:
+    """Observed and sampled travel times of one pair (for plots).
+
+    Attributes:
+        origin, dest: zone ids.
+        observed_s: held-out durations, s.
+        sampled_s: model draws at the same times, s.
+        ks_duration: two-sample KS statistic of the two.
+    """
+
+    origin: int
+    dest: int
+    observed_s: npt.NDArray[np.float64]
+    sampled_s: npt.NDArray[np.float64]
+    ks_duration: float
+
+
+@dataclass
+class EvaluationReport:
+    """Quality of a travel model against held-out trips.
+
+    Attributes:
+        n_trips_in: rows of the held-out table.
+        n_trips_used: rows kept after the model's own cleaning rules.
+        n_trips_outside_zone_set: rows with a zone the model does not know (not evaluated).
+        coverage: share of evaluated trips whose pair was observed (fitted from its own trips).
+        coverage_any: share whose pair had at least one clean trip at fit time.
+        min_trips: pairs with at least this many held-out trips get a per-pair KS.
+        n_pairs_evaluated: number of such pairs; n_trips_in_evaluated_pairs: their trips.
+        ks_duration_median, ks_distance_median: median per-pair two-sample KS statistics.
+        ks_duration_p90, ks_distance_p90: 90th percentiles of the per-pair KS statistics.
+        ks_duration_overall, ks_distance_overall: KS of all held-out trips against all draws.
+        mape_expected_duration: median absolute percentage error of the model's expected duration
+            against the held-out mean duration, over (pair, bucket) cells with >= min_cell_trips trips.
+        mape_by_bucket: the same per bucket label (None where no cell qualifies).
+        n_cells_by_bucket: qualifying cells per bucket label.
+        min_cell_trips: trips needed for a (pair, bucket) cell to enter the error.
+        samples_per_trip: model draws per held-out trip.
+        pairs: per-pair rows {origin, dest, n, kind, ks_duration, ks_distance}.
+    """
+
+    n_trips_in: int = 0
+    n_trips_used: int = 0
+    n_trips_outside_zone_set: int = 0
+    coverage: float = 0.0
+    coverage_any: float = 0.0
+    min_trips: int = 30
+    n_pairs_evaluated: int = 0
+    n_trips_in_evaluated_pairs: int = 0
+    ks_duration_median: float | None = None
+    ks_distance_median: float | None = None
+    ks_duration_p90: float | None = None
+    ks_distance_p90: float | None = None
+    ks_duration_overall: float = 0.0
+    ks_distance_overall: float = 0.0
+    mape_expected_duration: float | None = None
+    mape_by_bucket: dict[str, float | None] = field(default_factory=dict)
+    n_cells_by_bucket: dict[str, int] = field(default_factory=dict)
+    min_cell_trips: int = 10
+    samples_per_trip: int = 10
+    pairs: list[dict[str, Any]] = field(default_factory=list)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain JSON-able dict."""
+        return asdict(self)
+
+    def summary(self) -> str:
+        """Human-readable lines."""
+
+        def f(v: float | None) -> str:
+            return "n/a" if v is None else f"{v:.3f}"
+
+        lines = [
+            f"held-out trips: {self.n_trips_in} in, {self.n_trips_used} evaluated "
+            f"({self.n_trips_outside_zone_set} outside the zone set)",
+            f"coverage: {self.coverage:.3f} of trips on observed pairs ({self.coverage_any:.3f} on pairs seen at all)",
+            f"pairs with >= {self.min_trips} trips: {self.n_pairs_evaluated} ({self.n_trips_in_evaluated_pairs} trips)",
+            f"KS duration: median {f(self.ks_duration_median)}, p90 {f(self.ks_duration_p90)}, "
+            f"overall {self.ks_duration_overall:.3f}",
+            f"KS distance: median {f(self.ks_distance_median)}, p90 {f(self.ks_distance_p90)}, "
+            f"overall {self.ks_distance_overall:.3f}",
+            f"expected-duration median APE (cells >= {self.min_cell_trips} trips): "
+            f"{f(self.mape_expected_duration)}",
+        ]
+        for label, v in self.mape_by_bucket.items():
+            lines.append(f"  {label:24s} {f(v)}  ({self.n_cells_by_bucket.get(label, 0)} cells)")
+        return "\n".join(lines)
+
+
+def fit_settings(model: KdeTravelModel) -> TrafficConfig:
+    """The TrafficConfig a model was fitted with (from its metadata; defaults for missing keys)."""
+    return from_dict(TrafficConfig, dict(model.meta.get("fit_settings", {})), "fit_settings")
+
+
+def ks_statistic(a: npt.NDArray[np.float64], b: npt.NDArray[np.float64]) -> float:
+    """Two-sample Kolmogorov-Smirnov statistic sup |F_a - F_b| (ties handled exactly).
+
+    >>> ks_statistic(np.array([1.0, 2.0]), np.array([1.0, 2.0]))
+    0.0
+    >>> ks_statistic(np.array([1.0, 2.0]), np.array([3.0, 4.0]))
+    1.0
+    """
+    if a.size == 0 or b.size == 0:
+        raise DataError("ks_statistic needs two non-empty samples")
+    a = np.sort(a)
+    b = np.sort(b)
+    grid = np.concatenate([a, b])
+    fa = np.searchsorted(a, grid, side="right") / a.size
+    fb = np.searchsorted(b, grid, side="right") / b.size
+    return float(np.max(np.abs(fa - fb)))
+
+
+def evaluate_model(
+    model: KdeTravelModel,
+    trips: Any,
+    *,
+    min_trips: int = 30,
+    min_cell_trips: int = 10,
+    samples_per_trip: int = 10,
+    seed: int = 0,
+    n_plot_pairs: int = 0,
+) -> tuple[EvaluationReport, list[PairSamples]]:
+    """Compare a model with held-out trips.
+
+    Held-out trips are cleaned with the model's own fit settings. Each trip gets `samples_per_trip`
+    draws for its pair at its own time bucket, so per-pair comparisons weight buckets as the data does.
+
+    Args:
+        model: a fitted model.
+        trips: canonical trip table (held out: not the one the model was fitted on).
+        min_trips: pairs need this many held-out trips for a per-pair KS.
+        min_cell_trips: (pair, bucket) cells need this many trips for the expected-duration error.
+        samples_per_trip: draws per held-out trip.
+        seed: seed of the draws.
+        n_plot_pairs: return observed and sampled durations of this many busiest pairs.
+
+    Returns:
+        (report, busiest pairs' samples).
+    """
+    cfg = fit_settings(model)
+    fr = FitReport()
+    t_s, oi, di, dur, dist = _clean(trips, model.zone_ids, cfg, fr)
+    rep = EvaluationReport(
+        n_trips_in=fr.n_trips_in,
+        n_trips_used=fr.n_trips_used,
+        n_trips_outside_zone_set=fr.dropped_unknown_zone,
+        min_trips=min_trips,
+        min_cell_trips=min_cell_trips,
+        samples_per_trip=samples_per_trip,
+    )
+    if t_s.size == 0:
+        raise DataError("no held-out trips left to evaluate after cleaning")
+    n = model.n_zones
+    bucket = bucket_of_timestamps(t_s, model.tod_of_hour, model.n_daytypes, model.n_seasons)
+    kind = model.pair_kind[oi, di]
+    rep.coverage = float(np.mean(kind == OBSERVED))
+    rep.coverage_any = float(np.mean(model.pair_trips[oi, di] > 0))
+
+    rng = np.random.default_rng(np.random.SeedSequence(entropy=seed, spawn_key=(0xE7A1,)))
+    k = samples_per_trip
+    zo = model.zone_ids[np.repeat(oi, k)]
+    zd = model.zone_ids[np.repeat(di, k)]
+    s_dur, s_dist = model.sample_buckets(zo, zd, np.repeat(bucket, k), rng)
+    rep.ks_duration_overall = ks_statistic(dur, s_dur)
+    rep.ks_distance_overall = ks_statistic(dist, s_dist)
+
+    pair = oi * n + di
+    order = np.argsort(pair, kind="stable")
+    ps = pair[order]
+    starts = np.flatnonzero(np.r_[True, ps[1:] != ps[:-1]])
+    counts = np.diff(np.r_[starts, ps.size])
+    big = np.flatnonzero(counts >= min_trips)
+    big = big[np.argsort(-counts[big], kind="stable")]
+    ks_d: list[float] = []
+    ks_x: list[float] = []
+    plots: list[PairSamples] = []
+    s_dur2 = s_dur.reshape(-1, k)
+    s_dist2 = s_dist.reshape(-1, k)
+    for g in big:
+        rows = order[starts[g]:starts[g] + counts[g]]
+        kd = ks_statistic(dur[rows], s_dur2[rows].ravel())
+        kx = ks_statistic(dist[rows], s_dist2[rows].ravel())
+        ks_d.append(kd)
+        ks_x.append(kx)
+        o, d = divmod(int(ps[starts[g]]), n)
+        rep.pairs.append(
+            {
+                "origin": int(model.zone_ids[o]),
+                "dest": int(model.zone_ids[d]),
+                "n": int(counts[g]),
+                "kind": int(model.pair_kind[o, d]),
+                "ks_duration": kd,
+                "ks_distance": kx,
+            }
+        )
+        if len(plots) < n_plot_pairs:
+            plots.append(PairSamples(int(model.zone_ids[o]), int(model.zone_ids[d]), dur[rows],
+                                     s_dur2[rows].ravel(), kd))
+    rep.n_pairs_evaluated = int(big.size)
+    rep.n_trips_in_evaluated_pairs = int(counts[big].sum())
+    if ks_d:
+        rep.ks_duration_median = float(np.median(ks_d))
+        rep.ks_distance_median = float(np.median(ks_x))
+        rep.ks_duration_p90 = float(np.quantile(ks_d, 0.9))
+        rep.ks_distance_p90 = float(np.quantile(ks_x, 0.9))
+
+    # Expected-duration error per (pair, bucket) cell.
+    nb = model.n_buckets
+    cell = pair * nb + bucket
+    ccount = np.bincount(cell, minlength=n * n * nb)
+    csum = np.bincount(cell, weights=dur, minlength=n * n * nb)
+    ok = np.flatnonzero(ccount >= min_cell_trips)
+    obs_mean = csum[ok] / ccount[ok]
+    cp, cb = np.divmod(ok, nb)
+    co, cd = np.divmod(cp, n)
+    pred = model.expected_duration_s[cb, co, cd]
+    ape = np.abs(pred - obs_mean) / obs_mean
+    labels = model.bucket_labels
+    if ape.size:
+        rep.mape_expected_duration = float(np.median(ape))
+    for b, label in enumerate(labels):
+        sel = ape[cb == b]
+        rep.mape_by_bucket[label] = float(np.median(sel)) if sel.size else None
+        rep.n_cells_by_bucket[label] = int(sel.size)
+    return rep, plots

@@ -1,0 +1,621 @@
+"""Fit a KDE travel model from a canonical trip table (paper "Traffic Model").
+
+Method (all steps vectorised; see tests/traffic for the rules they satisfy):
+
+1. **Cleaning.** Trips with a non-finite value, a zone outside `zone_ids`, or a duration, distance or
+   mean speed outside the `TrafficConfig` bounds are dropped and counted in the `FitReport` (never
+   silently).
+2. **Buckets.** Each trip's pickup time gives a bucket: time of day (`tod_bucket_hours`) x weekday /
+   weekend (Saturday, Sunday) x season (DJF, MAM, JJA, SON; only with `split_season` and data that spans
+   at least two seasons).
+3. **Distributions.** Each pair with at least `min_trips_per_pair` trips gets, per bucket, a 2-D
+   Gaussian KDE of (log duration_s, log distance_km) (Chen 2017, the paper's KDE reference), so
+   draws are always positive. The kernel covariance is `h^2 * S`, where `h = bandwidth_scale *
+   n^(-1/6)` is Scott's rule for d = 2 (n = support points) and `S` is the pair's sample covariance
+   shrunk towards the city-wide within-pair covariance with weight `bandwidth_prior_trips`
+   (so a pair of 3 trips does not get a degenerate kernel); the kernel standard deviation is
+   floored at `min_log_bandwidth`. At most `max_support_per_pair` support points are stored per pair
+   and bucket (a seeded random subsample, `fit_seed`).
+4. **Thin buckets.** A bucket with fewer than `min_trips_per_bucket` trips of the pair uses the pair's
+   pooled distribution, built from all its trips after removing the city-wide bucket effect, and
+   shifted back by the city-wide log-duration and log-distance effect of the bucket (the mean residual
+   of log duration about each pair's mean, over all trips of the bucket).
+5. **Intra-zone trips** (origin == destination) are fitted like any pair when the zone has enough of
+   them; otherwise they use the city-wide distribution of all intra-zone trips, or, when the data
+   has fewer than `min_trips_per_pair` of those, the city-wide distribution of all trips halved in
+   both duration and distance.
+6. **Sparse connectivity** (Miller-Hooks and Mahmassani 2000 in the time-invariant case). Pairs
+   with too few trips are *composed*: per bucket, the least-expected-time path through the graph of
+   observed pairs (Dijkstra on the buckets' expected durations); a draw is the sum of one draw per leg,
+   and the expected values are the sums of the legs' expected values. Before that, an unobserved pair
+   whose reverse is observed draws from the reverse pair (green taxis rarely pick up in Manhattan, so
+   its zones would otherwise be sinks); such pairs are legs of the graph too, which makes it
+   symmetric. A pair with no path at all (a zone without any trip, e.g. NYC 264/265 "Unknown")
+   draws from the city-wide distribution of all trips; those zones are named in a
+   `DisconnectedZonesWarning` and counted in the report.
+
+No step leaves a pair without a distribution, so every ordered pair is sampleable, positive and finite.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import warnings
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import connected_components, dijkstra
+
+from evfleet.config.base import to_dict
+from evfleet.config.traffic import TrafficConfig
+from evfleet.errors import DataError
+from evfleet.traffic.kernel import PATH, path_sums
+from evfleet.traffic.model import (
+    CITY_FALLBACK,
+    COMPOSED,
+    INTRA_FALLBACK,
+    OBSERVED,
+    REVERSE,
+    SEASON_OF_MONTH,
+    KdeTravelModel,
+)
+
+_REQUIRED_COLUMNS = ("pickup_time", "pickup_zone", "dropoff_zone", "distance_km", "duration_s")
+_SECONDS_PER_DAY = 86_400
+_LOG_HALF = float(np.log(0.5))
+
+
+class DisconnectedZonesWarning(UserWarning):
+    """Some zones are not connected to the rest by observed trips; their pairs use a fallback."""
+
+
+@dataclass
+class FitReport:
+    """What a fit did with its input (counts of trips, pairs and fallbacks).
+
+    Attributes:
+        n_trips_in: rows of the input table.
+        n_trips_used: rows kept after cleaning.
+        dropped_nonfinite: rows with a NaN/inf duration or distance.
+        dropped_unknown_zone: rows whose pickup or drop-off zone is not in `zone_ids`.
+        unknown_zone_ids: those zone ids (sorted).
+        dropped_duration: rows with a duration outside [min_duration_s, max_duration_s].
+        dropped_distance: rows with a distance outside [min_distance_km, max_distance_km].
+        dropped_speed: rows with a mean speed outside [min_speed_kmh, max_speed_kmh].
+        n_zones: size of the zone set.
+        n_buckets: number of time buckets; bucket_labels: their names.
+        n_pairs: n_zones ** 2 ordered pairs (all sampleable).
+        n_pairs_observed: pairs (intra-zone included) fitted from their own trips.
+        n_pairs_composed: pairs composed along their least-expected-time path.
+        n_pairs_reverse: unobserved pairs drawing from their observed reverse pair.
+        n_pairs_intra_fallback: intra-zone pairs using the city-wide intra-zone distribution.
+        n_pairs_city_fallback: pairs using the city-wide distribution (no path either way).
+        n_pairs_thin: pairs with 1 .. min_trips_per_pair - 1 trips (treated as unobserved).
+        n_cells_own_bucket: observed (pair, bucket) cells fitted from the bucket's own trips.
+        n_cells_pooled_bucket: observed (pair, bucket) cells using the pair's pooled distribution.
+        n_support_points: stored support points in all.
+        zones_without_trips: zone ids with no clean trip in or out.
+        zones_disconnected: zone ids outside the largest strongly connected component of observed pairs.
+        bucket_log_duration_shift: city-wide log-duration effect of each bucket.
+        max_path_legs: most legs on any composed path.
+        warnings: the warning messages issued.
+    """
+
+    n_trips_in: int = 0
+    n_trips_used: int = 0
+    dropped_nonfinite: int = 0
+    dropped_unknown_zone: int = 0
+    unknown_zone_ids: list[int] = field(default_factory=list)
+    dropped_duration: int = 0
+    dropped_distance: int = 0
+    dropped_speed: int = 0
+    n_zones: int = 0
+    n_buckets: int = 0
+    bucket_labels: list[str] = field(default_factory=list)
+    n_pairs: int = 0
+    n_pairs_observed: int = 0
+    n_pairs_composed: int = 0
+    n_pairs_reverse: int = 0
+    n_pairs_intra_fallback: int = 0
+    n_pairs_city_fallback: int = 0
+    n_pairs_thin: int = 0
+    n_cells_own_bucket: int = 0
+    n_cells_pooled_bucket: int = 0
+    n_support_points: int = 0
+    zones_without_trips: list[int] = field(default_factory=list)
+    zones_disconnected: list[int] = field(default_factory=list)
+    bucket_log_duration_shift: list[float] = field(default_factory=list)
+    max_path_legs: int = 0
+    warnings: list[str] = field(default_factory=list)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain JSON-able dict of the report."""
+        return asdict(self)
+
+    def summary(self) -> str:
+        """A few human-readable lines."""
+        dropped = self.n_trips_in - self.n_trips_used
+        return "\n".join(
+            [
+                f"trips: {self.n_trips_in} in, {self.n_trips_used} used, {dropped} dropped "
+                f"(non-finite {self.dropped_nonfinite}, unknown zone {self.dropped_unknown_zone}, "
+                f"duration {self.dropped_duration}, distance {self.dropped_distance}, "
+                f"speed {self.dropped_speed})",
+                f"zones: {self.n_zones}, buckets: {self.n_buckets}, pairs: {self.n_pairs} "
+                f"(observed {self.n_pairs_observed}, composed {self.n_pairs_composed}, "
+                f"reverse {self.n_pairs_reverse}, intra fallback {self.n_pairs_intra_fallback}, "
+                f"city fallback {self.n_pairs_city_fallback}; thin {self.n_pairs_thin})",
+                f"cells: {self.n_cells_own_bucket} own bucket, {self.n_cells_pooled_bucket} pooled; "
+                f"support points {self.n_support_points}; longest composed path {self.max_path_legs} legs",
+            ]
+            + [f"warning: {w}" for w in self.warnings]
+        )
+
+
+def _column(trips: Any, name: str) -> npt.NDArray[Any]:
+    try:
+        col = trips.column(name)
+    except (KeyError, AttributeError):
+        raise DataError(f"trip table has no column {name!r} (required: {', '.join(_REQUIRED_COLUMNS)})") from None
+    if getattr(col, "null_count", 0):
+        raise DataError(f"trip table column {name!r} has {col.null_count} null value(s)")
+    return np.asarray(col.to_numpy())
+
+
+def _pickup_seconds(trips: Any) -> npt.NDArray[np.int64]:
+    t = _column(trips, "pickup_time")
+    if t.dtype.kind != "M":
+        raise DataError(f"trip table column 'pickup_time' must be a timestamp, got {t.dtype}")
+    return t.astype("datetime64[s]").astype(np.int64)
+
+
+def trip_table_hash(trips: Any) -> str:
+    """sha256 of the columns a fit reads (pickup time, zones, distance, duration), in row order."""
+    h = hashlib.sha256()
+    h.update(_pickup_seconds(trips).tobytes())
+    for name in _REQUIRED_COLUMNS[1:]:
+        h.update(np.ascontiguousarray(_column(trips, name)).tobytes())
+    return h.hexdigest()
+
+
+def tod_of_hour(cfg: TrafficConfig) -> npt.NDArray[np.int64]:
+    """Time-of-day bucket of each hour 0..23 from `cfg.tod_bucket_hours`.
+
+    >>> tod_of_hour(TrafficConfig(tod_bucket_hours=(0, 6, 20))).tolist()[:7]
+    [0, 0, 0, 0, 0, 0, 1]
+    """
+    return (np.searchsorted(np.asarray(cfg.tod_bucket_hours), np.arange(24), side="right") - 1).astype(np.int64)
+
+
+def bucket_of_timestamps(
+    pickup_s: npt.NDArray[np.int64],
+    tod_hour: npt.NDArray[np.int64],
+    n_daytypes: int,
+    n_seasons: int,
+) -> npt.NDArray[np.int64]:
+    """Bucket index of naive local timestamps (s since 1970-01-01) for a model's bucket layout."""
+    days = np.floor_divide(pickup_s, _SECONDS_PER_DAY)
+    hour = (pickup_s - days * _SECONDS_PER_DAY) // 3600
+    tod = tod_hour[hour]
+    n_tod = int(tod_hour.max()) + 1
+    daytype = ((days + 3) % 7 >= 5).astype(np.int64) if n_daytypes == 2 else np.zeros_like(days)  # 1970-01-01 = Thu
+    if n_seasons > 1:
+        month = pickup_s.astype("datetime64[s]").astype("datetime64[M]").astype(np.int64) % 12
+        season = SEASON_OF_MONTH[month]
+    else:
+        season = np.zeros_like(days)
+    return ((season * n_daytypes + daytype) * n_tod + tod).astype(np.int64)
+
+
+def _clean(
+    trips: Any, zone_ids: npt.NDArray[np.int32], cfg: TrafficConfig, report: FitReport
+) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64], npt.NDArray[np.int64], npt.NDArray[np.float64],
+           npt.NDArray[np.float64]]:
+    """Apply the sanity filters; return (pickup_s, origin idx, dest idx, duration_s, distance_km) kept."""
+    t = _pickup_seconds(trips)
+    pu = _column(trips, "pickup_zone").astype(np.int64)
+    do = _column(trips, "dropoff_zone").astype(np.int64)
+    dur = _column(trips, "duration_s").astype(np.float64)
+    dist = _column(trips, "distance_km").astype(np.float64)
+    report.n_trips_in = int(t.shape[0])
+    keep = np.isfinite(dur) & np.isfinite(dist)
+    report.dropped_nonfinite = int((~keep).sum())
+    oi = np.searchsorted(zone_ids, pu).clip(0, zone_ids.size - 1)
+    di = np.searchsorted(zone_ids, do).clip(0, zone_ids.size - 1)
+    known = (zone_ids[oi] == pu) & (zone_ids[di] == do)
+    bad = keep & ~known
+    report.dropped_unknown_zone = int(bad.sum())
+    if report.dropped_unknown_zone:
+        ids = np.union1d(pu[bad & (zone_ids[oi] != pu)], do[bad & (zone_ids[di] != do)])
+        report.unknown_zone_ids = [int(z) for z in ids]
+    keep &= known
+    ok_dur = (dur >= cfg.min_duration_s) & (dur <= cfg.max_duration_s)
+    report.dropped_duration = int((keep & ~ok_dur).sum())
+    keep &= ok_dur
+    ok_dist = (dist >= cfg.min_distance_km) & (dist <= cfg.max_distance_km)
+    report.dropped_distance = int((keep & ~ok_dist).sum())
+    keep &= ok_dist
+    with np.errstate(divide="ignore", invalid="ignore"):
+        speed_kmh = dist / dur * 3600.0
+    ok_speed = (speed_kmh >= cfg.min_speed_kmh) & (speed_kmh <= cfg.max_speed_kmh)
+    report.dropped_speed = int((keep & ~ok_speed).sum())
+    keep &= ok_speed
+    report.n_trips_used = int(keep.sum())
+    return t[keep], oi[keep], di[keep], dur[keep], dist[keep]
+
+
+def _bucket_shift(
+    values: npt.NDArray[np.float64],
+    group: npt.NDArray[np.int64],
+    bucket: npt.NDArray[np.int64],
+    usable: npt.NDArray[np.bool_],
+    n_groups: int,
+    n_buckets: int,
+    n_base: int,
+    min_count: int,
+) -> npt.NDArray[np.float64]:
+    """City-wide effect of each bucket: mean residual of `values` about each group's mean.
+
+    Buckets with fewer than `min_count` usable trips inherit the effect of the same time of day and
+    day type pooled over seasons (`n_base` = buckets per season), or 0 when that is thin too.
+    """
+    g = group[usable]
+    v = values[usable]
+    b = bucket[usable]
+    cnt = np.bincount(g, minlength=n_groups)
+    mean = np.bincount(g, weights=v, minlength=n_groups) / np.maximum(cnt, 1)
+    resid = v - mean[g]
+    bc = np.bincount(b, minlength=n_buckets).astype(np.float64)
+    bs = np.bincount(b, weights=resid, minlength=n_buckets)
+    base_c = bc.reshape(-1, n_base).sum(axis=0)
+    base_s = bs.reshape(-1, n_base).sum(axis=0)
+    base = np.where(base_c >= min_count, base_s / np.maximum(base_c, 1), 0.0)
+    own = bs / np.maximum(bc, 1)
+    return np.where(bc >= min_count, own, np.tile(base, n_buckets // n_base))
+
+
+def fit_travel_model(
+    trips: Any,
+    zone_ids: npt.ArrayLike,
+    cfg: TrafficConfig | None = None,
+    *,
+    data_hash: str | None = None,
+) -> tuple[KdeTravelModel, FitReport]:
+    """Fit a complete travel model over `zone_ids` from a canonical trip table.
+
+    Args:
+        trips: canonical trip table (pyarrow Table with `evfleet.data.schema.TRIP_SCHEMA` columns;
+            pickup_time, pickup_zone, dropoff_zone, distance_km and duration_s are read).
+        zone_ids: the zone set of the city (e.g. 1..265 for NYC); every ordered pair of it is modelled,
+            whether or not trips were seen.
+        cfg: fit settings (defaults: `TrafficConfig()`).
+        data_hash: identity of the data recorded in the model's metadata (default: `trip_table_hash`).
+
+    Returns:
+        (model, report). A `DisconnectedZonesWarning` names the zones whose pairs need a fallback.
+
+    Raises:
+        DataError: missing columns, duplicate zone ids, or no trip left after cleaning.
+    """
+    cfg = cfg or TrafficConfig()
+    zones = np.asarray(zone_ids, dtype=np.int64)
+    if zones.ndim != 1 or zones.size == 0:
+        raise DataError("zone_ids must be a non-empty 1-D array of zone ids")
+    uniq = np.unique(zones)
+    if uniq.size != zones.size:
+        vals, cnt = np.unique(zones, return_counts=True)
+        raise DataError(f"zone_ids has duplicates: {vals[cnt > 1][:20].tolist()}")
+    if uniq[0] < 0 or uniq[-1] > np.iinfo(np.int32).max:
+        raise DataError("zone ids must be non-negative int32 values")
+    zids = uniq.astype(np.int32)
+    n = int(zids.size)
+    report = FitReport(n_zones=n, n_pairs=n * n)
+    t_s, oi, di, dur_s, dist_km = _clean(trips, zids, cfg, report)
+    if t_s.size == 0:
+        raise DataError(
+            f"no trips left to fit the traffic model: {report.n_trips_in} in, all dropped "
+            f"({report.summary().splitlines()[0]})"
+        )
+
+    # ---- buckets --------------------------------------------------------------------------------
+    tod_hour = tod_of_hour(cfg)
+    n_tod = cfg.n_tod_buckets
+    n_daytypes = 2 if cfg.split_weekend else 1
+    months = t_s.astype("datetime64[s]").astype("datetime64[M]").astype(np.int64) % 12
+    n_seasons = 4 if cfg.split_season and np.unique(SEASON_OF_MONTH[months]).size >= 2 else 1
+    nb = n_seasons * n_daytypes * n_tod
+    bucket = bucket_of_timestamps(t_s, tod_hour, n_daytypes, n_seasons)
+
+    # ---- pairs ------------------------------------------------------------------------------------
+    x = np.log(dur_s)
+    y = np.log(dist_km)
+    pair = oi * n + di
+    pair_count = np.bincount(pair, minlength=n * n)
+    observed = pair_count >= cfg.min_trips_per_pair
+    report.n_pairs_thin = int(((pair_count > 0) & ~observed).sum())
+    usable = observed[pair]
+    n_base = n_daytypes * n_tod
+    shift_x = _bucket_shift(x, pair, bucket, usable, n * n, nb, n_base, cfg.min_trips_per_bucket)
+    shift_y = _bucket_shift(y, pair, bucket, usable, n * n, nb, n_base, cfg.min_trips_per_bucket)
+    report.bucket_log_duration_shift = [float(v) for v in shift_x]
+    xd = x - shift_x[bucket]
+    yd = y - shift_y[bucket]
+
+    # Pseudo-pairs: real pairs 0..n^2-1, then the city-wide intra-zone and all-trip pools.
+    city_intra = n * n
+    city_all = n * n + 1
+    slots = nb + 1  # slot nb = the pooled (de-trended) distribution
+    intra = oi == di
+    u = usable
+    ui = intra
+    key_parts = [
+        pair[u] * slots + bucket[u],
+        pair[u] * slots + nb,
+        city_all * slots + bucket,
+        np.full(t_s.size, city_all * slots + nb, dtype=np.int64),
+        city_intra * slots + bucket[ui],
+        np.full(int(ui.sum()), city_intra * slots + nb, dtype=np.int64),
+    ]
+    keys = np.concatenate(key_parts)
+    xs = np.concatenate([x[u], xd[u], x, xd, x[ui], xd[ui]])
+    ys = np.concatenate([y[u], yd[u], y, yd, y[ui], yd[ui]])
+
+    # Group rows by key in a random order within each group (seeded), so the first
+    # max_support_per_pair rows of a group are a uniform subsample.
+    rng = np.random.default_rng(np.random.SeedSequence(entropy=cfg.fit_seed, spawn_key=(0x7AF,)))
+    perm = rng.permutation(keys.size)
+    order = perm[np.argsort(keys[perm], kind="stable")]
+    ks, xs, ys = keys[order], xs[order], ys[order]
+    starts = np.flatnonzero(np.r_[True, ks[1:] != ks[:-1]])
+    counts = np.diff(np.r_[starts, ks.size])
+    gkey = ks[starts]
+    gpp, gslot = np.divmod(gkey, slots)
+    own_bucket = gslot < nb
+    keep_group = np.where(
+        own_bucket, counts >= cfg.min_trips_per_bucket, (gpp != city_intra) | (counts >= cfg.min_trips_per_pair)
+    )
+
+    # Group moments (on all rows of the group).
+    sx = np.add.reduceat(xs, starts)
+    sy = np.add.reduceat(ys, starts)
+    mx, my = sx / counts, sy / counts
+    rep_mx = np.repeat(mx, counts)
+    rep_my = np.repeat(my, counts)
+    dx, dy = xs - rep_mx, ys - rep_my
+    sxx = np.add.reduceat(dx * dx, starts)
+    sxy = np.add.reduceat(dx * dy, starts)
+    syy = np.add.reduceat(dy * dy, starts)
+    within = (gslot == nb) & (gpp < n * n)
+    dof = np.maximum(counts[within] - 1, 0).sum()
+    if dof > 0:
+        prior = np.array([sxx[within].sum(), sxy[within].sum(), syy[within].sum()]) / dof
+    else:
+        prior = np.array([cfg.min_log_bandwidth**2 * 100, 0.0, cfg.min_log_bandwidth**2 * 100])
+    w_own = np.maximum(counts - 1, 0).astype(np.float64)
+    w_prior = float(cfg.bandwidth_prior_trips)
+    denom = np.maximum(w_own + w_prior, 1e-12)
+    cxx = (sxx + w_prior * prior[0]) / denom
+    cxy = (sxy + w_prior * prior[1]) / denom
+    cyy = (syy + w_prior * prior[2]) / denom
+    no_info = (w_own + w_prior) <= 0
+    cxx[no_info], cxy[no_info], cyy[no_info] = prior[0], prior[1], prior[2]
+
+    # Support subsample and bandwidth.
+    cap = cfg.max_support_per_pair
+    rank = np.arange(ks.size) - np.repeat(starts, counts)
+    gid_row = np.repeat(np.arange(starts.size), counts)
+    take = (rank < cap) & keep_group[gid_row]
+    support = np.stack([xs[take], ys[take]], axis=1)
+    n_sup = np.minimum(counts, cap)
+    kept_gid = np.flatnonzero(keep_group)
+    block_len = n_sup[kept_gid].astype(np.int64)
+    block_start = np.r_[0, np.cumsum(block_len)[:-1]].astype(np.int64)
+    h2 = (cfg.bandwidth_scale * n_sup[kept_gid].astype(np.float64) ** (-1.0 / 6.0)) ** 2
+    hxx, hxy, hyy = h2 * cxx[kept_gid], h2 * cxy[kept_gid], h2 * cyy[kept_gid]
+    floor2 = cfg.min_log_bandwidth**2
+    hxx = np.maximum(hxx, floor2)
+    hyy = np.maximum(hyy, floor2)
+    l11 = np.sqrt(hxx)
+    l21 = hxy / l11
+    l22 = np.sqrt(np.maximum(hyy - l21 * l21, (0.1 * cfg.min_log_bandwidth) ** 2))
+    chol = np.stack([l11, l21, l22], axis=1)
+    mean_exp_x = np.add.reduceat(np.exp(support[:, 0]), block_start)
+    mean_exp_y = np.add.reduceat(np.exp(support[:, 1]), block_start)
+    mean_exp_x /= block_len
+    mean_exp_y /= block_len
+
+    # Block index of each (pseudo-pair, slot); -1 when the group was not kept.
+    n_pp = n * n + 2
+    block_flat = np.full(n_pp * slots, -1, dtype=np.int64)
+    block_flat[gkey[kept_gid]] = np.arange(kept_gid.size)
+    block_of = block_flat.reshape(n_pp, slots)
+
+    # ---- distributions: one per (pseudo-pair, bucket) ----------------------------------------------
+    has_pool = block_of[:, nb] >= 0
+    pps = np.flatnonzero(has_pool)  # observed real pairs, then city_intra (if kept), then city_all
+    own = block_of[pps, :nb]  # (n_pp_kept, nb)
+    pool = np.repeat(block_of[pps, nb][:, None], nb, axis=1)
+    use_own = own >= 0
+    d_block = np.where(use_own, own, pool).ravel()
+    d_shift = np.stack(
+        [np.where(use_own, 0.0, shift_x[None, :]).ravel(), np.where(use_own, 0.0, shift_y[None, :]).ravel()],
+        axis=1,
+    )
+    real = pps < n * n
+    report.n_cells_own_bucket = int(use_own[real].sum())
+    report.n_cells_pooled_bucket = int((~use_own[real]).sum())
+    # The city-all pool halved: intra-zone fallback when the data has too few intra-zone trips.
+    ca_row = int(np.searchsorted(pps, city_all))
+    half_block = d_block[ca_row * nb:(ca_row + 1) * nb]
+    half_shift = d_shift[ca_row * nb:(ca_row + 1) * nb] + _LOG_HALF
+    d_block = np.r_[d_block, half_block]
+    d_shift = np.r_[d_shift, half_shift]
+    dist_of_pp = np.full(n_pp, -1, dtype=np.int64)
+    dist_of_pp[pps] = np.arange(pps.size) * nb  # + bucket
+    half_base = pps.size * nb
+
+    dist_start = block_start[d_block]
+    dist_len = block_len[d_block]
+    dist_chol = chol[d_block]
+    e_dur_d = mean_exp_x[d_block] * np.exp(d_shift[:, 0] + 0.5 * dist_chol[:, 0] ** 2)
+    e_dist_d = mean_exp_y[d_block] * np.exp(d_shift[:, 1] + 0.5 * (dist_chol[:, 1] ** 2 + dist_chol[:, 2] ** 2))
+
+    # ---- entries, composed paths and fallbacks ---------------------------------------------------
+    obs_pairs = np.flatnonzero(observed)
+    kind = np.full(n * n, -1, dtype=np.int8)
+    kind[obs_pairs] = OBSERVED
+    entry = np.full((nb, n * n), -1, dtype=np.int64)
+    bidx = np.arange(nb)
+    entry[:, obs_pairs] = (dist_of_pp[obs_pairs][None, :] + bidx[:, None])
+
+    diag = np.arange(n) * (n + 1)
+    intra_missing = diag[~observed[diag]]
+    if intra_missing.size:
+        kind[intra_missing] = INTRA_FALLBACK
+        if dist_of_pp[city_intra] >= 0:
+            entry[:, intra_missing] = dist_of_pp[city_intra] + bidx[:, None]
+        else:
+            entry[:, intra_missing] = half_base + bidx[:, None]
+    report.n_pairs_observed = int(obs_pairs.size)
+    report.n_pairs_intra_fallback = int(intra_missing.size)
+
+    # Unobserved pairs whose reverse is observed draw from the reverse pair (streets are mostly two-way;
+    # without this, zones where green taxis only drop off, like most of Manhattan, would be sinks).
+    rev_of = (np.arange(n * n) % n) * n + np.arange(n * n) // n
+    rev = (kind < 0) & observed[rev_of]
+    kind[rev] = REVERSE
+    entry[:, rev] = entry[:, rev_of[rev]]
+    report.n_pairs_reverse = int(rev.sum())
+
+    direct = kind >= 0
+    edges = np.flatnonzero(direct & (np.arange(n * n) // n != np.arange(n * n) % n))
+    e_src, e_dst = edges // n, edges % n
+    expected_dur = np.zeros((nb, n * n))
+    expected_dist = np.zeros((nb, n * n))
+    next_hop = np.full((nb, n, n), -1, dtype=np.int32)
+    expected_dur[:, direct] = e_dur_d[entry[:, direct]]
+    expected_dist[:, direct] = e_dist_d[entry[:, direct]]
+    reach = np.zeros((n, n), dtype=bool)
+    for b in range(nb):
+        w = expected_dur[b, edges]
+        # Dijkstra on the transposed graph from every destination gives, for each node, its successor
+        # on a least-expected-time path towards that destination (a consistent next-hop tree).
+        g_t = csr_matrix((w, (e_dst, e_src)), shape=(n, n))
+        dist_t, pred_t = dijkstra(g_t, directed=True, return_predecessors=True)
+        nh = pred_t.T.astype(np.int32)  # nh[cur, dest]
+        nh[nh < 0] = -1
+        next_hop[b] = nh
+        if b == 0:
+            reach = np.isfinite(dist_t.T)
+        ev_dur = np.zeros((n, n))
+        ev_dist = np.zeros((n, n))
+        ev_dur[e_src, e_dst] = w
+        ev_dist[e_src, e_dst] = expected_dist[b, edges]
+        pd = path_sums(ev_dur, nh).ravel()
+        pdist = path_sums(ev_dist, nh).ravel()
+        expected_dur[b] = np.where(direct, expected_dur[b], pd)
+        expected_dist[b] = np.where(direct, expected_dist[b], pdist)
+    free = kind < 0
+    comp = free & reach.ravel()
+    city = free & ~reach.ravel()
+    kind[comp], kind[city] = COMPOSED, CITY_FALLBACK
+    entry[:, comp] = PATH
+    entry[:, city] = dist_of_pp[city_all] + bidx[:, None]
+    city_cells = entry[:, city]
+    expected_dur[:, city] = e_dur_d[city_cells]
+    expected_dist[:, city] = e_dist_d[city_cells]
+    report.n_pairs_composed = int(comp.sum())
+    report.n_pairs_city_fallback = int(city.sum())
+    report.n_support_points = int(support.shape[0])
+    if comp.any():
+        report.max_path_legs = _path_legs(next_hop[0], np.flatnonzero(comp), n)
+
+    # ---- connectivity report ---------------------------------------------------------------------
+    touched = np.zeros(n, dtype=bool)
+    touched[oi] = True
+    touched[di] = True
+    report.zones_without_trips = [int(z) for z in zids[~touched]]
+    if edges.size:
+        _, labels = connected_components(
+            csr_matrix((np.ones(edges.size), (e_src, e_dst)), shape=(n, n)), directed=True, connection="strong"
+        )
+        main = np.bincount(labels).argmax()
+        report.zones_disconnected = [int(z) for z in zids[labels != main]]
+    else:
+        report.zones_disconnected = [int(z) for z in zids]
+    if report.zones_without_trips or report.n_pairs_city_fallback:
+        msg = (
+            f"traffic model: {len(report.zones_without_trips)} zone(s) without any clean trip "
+            f"{_ids(report.zones_without_trips)}; {len(report.zones_disconnected)} zone(s) outside the main "
+            f"strongly connected component of observed pairs {_ids(report.zones_disconnected)}; "
+            f"{report.n_pairs_city_fallback} pair(s) have no path of observed pairs and draw from the "
+            f"city-wide distribution of all trips"
+        )
+        report.warnings.append(msg)
+        warnings.warn(msg, DisconnectedZonesWarning, stacklevel=2)
+    if report.unknown_zone_ids:
+        msg = (
+            f"traffic model: dropped {report.dropped_unknown_zone} trip(s) with zone ids outside the zone set: "
+            f"{_ids(report.unknown_zone_ids)}"
+        )
+        report.warnings.append(msg)
+        warnings.warn(msg, UserWarning, stacklevel=2)
+
+    labels_b = _bucket_labels(cfg, n_daytypes, n_seasons)
+    report.n_buckets = nb
+    report.bucket_labels = labels_b
+    settings = to_dict(cfg)
+    settings.pop("model_path", None)
+    settings.pop("cache_dir", None)
+    meta = {
+        "data_hash": data_hash if data_hash is not None else trip_table_hash(trips),
+        "fit_settings": settings,
+        "bucket_labels": labels_b,
+        "report": report.to_dict(),
+    }
+    model = KdeTravelModel(
+        zone_ids=zids,
+        tod_of_hour=tod_hour,
+        n_daytypes=n_daytypes,
+        n_seasons=n_seasons,
+        expected_duration_s=np.ascontiguousarray(expected_dur.reshape(nb, n, n)),
+        expected_distance_km=np.ascontiguousarray(expected_dist.reshape(nb, n, n)),
+        entry=np.ascontiguousarray(entry.reshape(nb, n, n).astype(np.int32)),
+        next_hop=next_hop,
+        dist_start=np.ascontiguousarray(dist_start, dtype=np.int64),
+        dist_len=np.ascontiguousarray(dist_len, dtype=np.int64),
+        dist_chol=np.ascontiguousarray(dist_chol, dtype=np.float64),
+        dist_shift=np.ascontiguousarray(d_shift, dtype=np.float64),
+        support=np.ascontiguousarray(support, dtype=np.float64),
+        pair_kind=kind.reshape(n, n),
+        pair_trips=pair_count.reshape(n, n).astype(np.int64),
+        meta=meta,
+    )
+    return model, report
+
+
+def _path_legs(nh: npt.NDArray[np.int32], cells: npt.NDArray[np.int64], n: int) -> int:
+    """Most legs on the composed paths of `cells` (flat pair indices) in one bucket's next-hop tree."""
+    cur, dst = cells // n, cells % n
+    legs = 0
+    active = cur != dst
+    while active.any() and legs < n:
+        cur = np.where(active, nh[cur, dst], cur)
+        legs += 1
+        active = cur != dst
+    return legs
+
+
+def _ids(ids: list[int]) -> str:
+    return "[" + ", ".join(map(str, ids[:30])) + (", ..." if len(ids) > 30 else "") + "]"
+
+
+def _bucket_labels(cfg: TrafficConfig, n_daytypes: int, n_seasons: int) -> list[str]:
+    hours = list(cfg.tod_bucket_hours) + [24]
+    tods = [f"{a:02d}-{b:02d}h" for a, b in zip(hours, hours[1:], strict=False)]
+    days = ["weekday", "weekend"] if n_daytypes == 2 else ["all days"]
+    seasons = ["DJF", "MAM", "JJA", "SON"] if n_seasons == 4 else [""]
+    return [f"{s} {d} {t}".strip() for s in seasons for d in days for t in tods]

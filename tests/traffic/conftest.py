@@ -1,0 +1,32 @@
+"""Fixtures of the traffic tests: canonical tables of the real NYC and Chicago files."""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Callable
+from pathlib import Path
+
+import pyarrow as pa
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from tables import chicago_day, nyc_green  # noqa: E402
+
+
+@pytest.fixture(scope="session")
+def nyc_green_2024_01(shared_file: Callable[[str], Path]) -> pa.Table:
+    """Canonical table of NYC green 2024-01 (all rows with zones)."""
+    return nyc_green(shared_file("nyc/green/green_tripdata_2024-01.parquet"))
+
+
+@pytest.fixture(scope="session")
+def nyc_green_2024_07(shared_file: Callable[[str], Path]) -> pa.Table:
+    """Canonical table of NYC green 2024-07 (held out)."""
+    return nyc_green(shared_file("nyc/green/green_tripdata_2024-07.parquet"))
+
+
+@pytest.fixture(scope="session")
+def chicago_2022_03_01(shared_file: Callable[[str], Path]) -> pa.Table:
+    """Canonical table of the Chicago 2022-03-01 day (rows with both community areas)."""
+    return chicago_day(shared_file("chicago/trips/Taxi_Trips_2022-03-01_full_day.parquet"))
