@@ -391,7 +391,7 @@ def _draw_soh(ax: Axes, items: Sequence[tuple[Series, SohBand]], colors: dict[st
     ax.set_ylabel("state of health (fraction of nameplate)")
     ax.set_title(title)
     ax.grid(True, alpha=0.3)
-    ax.legend(loc="lower left", fontsize="small")
+    ax.legend(loc="best", fontsize="small")
 
 
 def _draw_revenue(ax: Axes, items: Sequence[tuple[Series, RevenueCurve]], colors: dict[str, str],
@@ -561,9 +561,14 @@ def plot_power_dist(series: Sequence[Series], png: Path, data: Path, *, title: s
         for s, p in items:
             if not any(s is m for m in members):
                 continue
-            ax.bar(p.bin_lo_kw, p.share * 100.0, width=p.bin_hi_kw - p.bin_lo_kw, align="edge",
-                   color=colors[s.label], alpha=0.5,
-                   label=f"{s.label} (0 kW {p.idle_share * 100:.1f} % of time)")
+            label = f"{s.label} (0 kW {p.idle_share * 100:.1f} % of time)"
+            edges, values = _stair_grid(p)
+            if edges is None:
+                ax.bar(p.bin_lo_kw, p.share * 100.0, width=p.bin_hi_kw - p.bin_lo_kw, align="edge",
+                       color=colors[s.label], alpha=0.5, label=label)
+            else:
+                ax.stairs(values * 100.0, edges, color=colors[s.label], linewidth=1.5, label=label)
+                ax.stairs(values * 100.0, edges, color=colors[s.label], alpha=0.15, fill=True)
         ax.set_yscale("log")
         ax.set_xlabel("instantaneous fleet charging power (kW)")
         ax.set_ylabel("share of time (%)")
@@ -575,6 +580,25 @@ def plot_power_dist(series: Sequence[Series], png: Path, data: Path, *, title: s
     _save(fig, png)
     return FigureFiles("power_dist", png, data,
                        "Share of time at each fleet charging power (10 kW bins, log scale) over the whole run.")
+
+
+def _stair_grid(p: PowerShares) -> tuple[npt.NDArray[np.float64] | None, npt.NDArray[np.float64]]:
+    """Put equal-width bins (possibly with empty ones left out) on one contiguous grid for `stairs`.
+
+    Returns (None, empty) when the bins are not on a common grid, so the caller draws bars instead.
+    """
+    if p.share.size == 0:
+        return None, np.zeros(0)
+    width = p.bin_hi_kw - p.bin_lo_kw
+    w = float(width.min())
+    pos = (p.bin_lo_kw - p.bin_lo_kw.min()) / w
+    idx = np.round(pos).astype(np.int64)
+    if w <= 0 or not np.allclose(width, w) or not np.allclose(pos, idx) or np.unique(idx).size != idx.size:
+        return None, np.zeros(0)
+    values = np.zeros(int(idx.max()) + 1)
+    values[idx] = p.share
+    edges = p.bin_lo_kw.min() + w * np.arange(values.size + 1, dtype=np.float64)
+    return edges, values
 
 
 def plot_sensitivity(series: Sequence[Series], png: Path, data: Path, *, title: str = "") -> FigureFiles:

@@ -1,0 +1,324 @@
+"""Self-contained HTML reports comparing runs: indicators, figures (embedded PNG), scenarios, data quality.
+
+The report is one file with inline CSS and figures as base64 `data:` URIs; it loads nothing from the
+network and runs no script, so it opens anywhere, offline. `write_report(run_dirs, out_path)` is the
+entry point for any set of run directories; `render_report` builds the page from already drawn figures
+(the paper reproduction uses it with its own figures and headline table).
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import json
+import math
+import tempfile
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+from evfleet import __version__
+from evfleet.errors import DataError
+from evfleet.experiments.plots import FigureFiles, applicable_figures, default_series, make_figure
+from evfleet.experiments.rundir import RunDir, read_run
+
+
+@dataclass(frozen=True)
+class HeadlineRow:
+    """One line of the "ours vs the paper" table.
+
+    Attributes:
+        quantity: what is compared, in words.
+        ours: our value (None when it could not be computed).
+        paper: the paper's reported value, as text (e.g. "≈ 0.75", "> 200").
+        unit: unit of both values ("" for fractions or yes/no).
+        status: "agrees", "differs" or "n/a".
+        reason: one line explaining a gap or why the value is missing ("" when it agrees).
+        ours_text: display text of our value (default: formatted `ours`).
+    """
+
+    quantity: str
+    ours: float | None
+    paper: str
+    unit: str
+    status: str
+    reason: str = ""
+    ours_text: str = ""
+
+    @property
+    def display(self) -> str:
+        """Our value as shown in the table."""
+        if self.ours_text:
+            return self.ours_text
+        if self.ours is None or math.isnan(self.ours):
+            return "n/a"
+        return f"{self.ours:.3g}" if abs(self.ours) < 1000 else f"{self.ours:,.0f}"
+
+
+@dataclass(frozen=True)
+class Table:
+    """A plain table for the report (e.g. the battery-model sensitivity).
+
+    Attributes:
+        title: section heading.
+        header: column names.
+        rows: cell texts.
+        note: optional sentence shown under the table.
+    """
+
+    title: str
+    header: Sequence[str]
+    rows: Sequence[Sequence[str]]
+    note: str = ""
+
+
+_CSS = """
+body{font-family:system-ui,-apple-system,'Segoe UI',Roboto,sans-serif;margin:24px auto;max-width:1280px;
+color:#222;padding:0 16px;background:#fff}
+h1{font-size:1.6em;margin-bottom:.2em}h2{border-bottom:2px solid #ddd;padding-bottom:4px;margin-top:1.6em}
+.meta{color:#666;font-size:.9em}.note{background:#fff4d6;border-left:4px solid #e0a800;padding:8px 12px;
+margin:8px 0}.cards{display:flex;gap:16px;flex-wrap:wrap}.card{flex:1 1 360px;border:1px solid #ddd;
+border-radius:6px;padding:8px 12px;background:#fafafa}.card h3{margin:.3em 0 .5em}
+table{border-collapse:collapse;font-size:.88em;margin:6px 0}th,td{border:1px solid #ddd;padding:3px 7px;
+text-align:right;vertical-align:top}th{background:#f0f0f0}td:first-child,th:first-child{text-align:left}
+td.text{text-align:left}figure{margin:16px 0;border:1px solid #eee;padding:8px}
+figure img{max-width:100%;height:auto;display:block}figcaption{color:#444;font-size:.9em;margin-top:4px}
+.agrees{color:#176b2c;font-weight:600}.differs{color:#a4161a;font-weight:600}.na{color:#777}
+pre{background:#f6f6f6;padding:8px;overflow-x:auto;font-size:.8em}details{margin:4px 0 12px}
+"""
+
+
+def write_report(
+    run_dirs: Sequence[str | Path | RunDir],
+    out_path: str | Path,
+    *,
+    title: str = "evfleet report",
+    notes: Sequence[str] = (),
+) -> Path:
+    """Write one self-contained HTML report comparing the given runs, and return its path.
+
+    The figures that apply to the runs (`plots.applicable_figures`) are drawn into a temporary folder and
+    embedded; a figure that cannot be drawn from the saved files is replaced by a note saying why.
+
+    Args:
+        run_dirs: finished run directories (paths or already read `RunDir`s), in display order.
+        out_path: the HTML file to write (parent folders are created).
+        title: page title.
+        notes: sentences shown at the top of the report.
+    """
+    runs = [r if isinstance(r, RunDir) else read_run(r) for r in run_dirs]
+    if not runs:
+        raise DataError("a report needs at least one run directory")
+    series = default_series(runs)
+    all_notes = list(notes)
+    with tempfile.TemporaryDirectory(prefix="evfleet-report-") as tmp:
+        figures = []
+        for name in applicable_figures(runs):
+            try:
+                figures.append(make_figure(name, series, Path(tmp)))
+            except DataError as exc:
+                all_notes.append(f"Figure '{name}' was not drawn: {exc}")
+        page = render_report([(s.label, s.run) for s in series], figures, title=title, notes=all_notes)
+    return _write_text(Path(out_path), page)
+
+
+def render_report(
+    runs: Sequence[tuple[str, RunDir]],
+    figures: Sequence[FigureFiles],
+    *,
+    title: str = "evfleet report",
+    notes: Sequence[str] = (),
+    headline: Sequence[HeadlineRow] = (),
+    tables: Sequence[Table] = (),
+) -> str:
+    """The report page as HTML text (figures read from their PNG files and embedded).
+
+    Args:
+        runs: (label, run) pairs in display order.
+        figures: drawn figures to embed, in display order.
+        title: page title.
+        notes: sentences shown at the top (e.g. what is missing and why).
+        headline: the "ours vs the paper" rows, if any.
+        tables: further tables (e.g. battery-model sensitivity).
+    """
+    now = datetime.now(tz=UTC).strftime("%Y-%m-%d %H:%M UTC")
+    parts = [
+        "<!DOCTYPE html>",
+        '<html lang="en"><head><meta charset="utf-8">',
+        '<meta name="viewport" content="width=device-width, initial-scale=1">',
+        f"<title>{_e(title)}</title><style>{_CSS}</style></head><body>",
+        f"<h1>{_e(title)}</h1>",
+        f'<p class="meta">Generated {now} by evfleet {_e(__version__)} from {len(runs)} run(s).</p>',
+    ]
+    parts += [f'<p class="note">{_e(n)}</p>' for n in notes]
+    parts.append(_indicators(runs))
+    if headline:
+        parts.append(_headline(headline))
+    for t in tables:
+        parts.append(_table_section(t))
+    if figures:
+        parts.append('<section id="figures"><h2>Figures</h2>')
+        parts += [_figure(f) for f in figures]
+        parts.append("</section>")
+    parts.append(_scenarios(runs))
+    parts.append(_data_quality(runs))
+    parts.append("</body></html>")
+    return "\n".join(parts) + "\n"
+
+
+def _indicators(runs: Sequence[tuple[str, RunDir]]) -> str:
+    profit = _html_table(
+        ["run", "revenue", "jobs completed / released", "service rate", "rejected", "strandings", "retired"],
+        [[lab, _money(r.summary.revenue_total), f"{r.summary.jobs_completed:,} / {r.summary.jobs_released:,}",
+          _pct(r.summary.service_rate), f"{r.summary.jobs_rejected:,}", f"{r.summary.strandings:,}",
+          f"{r.summary.vehicles_retired} / {r.summary.n_vehicles}"] for lab, r in runs],
+    )
+    health = _html_table(
+        ["run", "days", "median SoH at end", "IQR at end", "median SoH by year"],
+        [[lab, f"{r.summary.horizon_days:g}", _pct(r.summary.soh_median_end),
+          f"{_pct(r.summary.soh_q25_end)} – {_pct(r.summary.soh_q75_end)}",
+          ", ".join(f"y{y.year}: {_pct(y.median)}" for y in r.summary.soh_yearly) or "—"] for lab, r in runs],
+    )
+    grid = _html_table(
+        ["run", "peak kW", "p95 kW", "limit kW", "hours above limit", "grid energy MWh"],
+        [[lab, f"{r.summary.grid_peak_kw:,.1f}", f"{r.summary.grid_p95_kw:,.1f}", _limit(r),
+          f"{r.summary.hours_above_limit:,.1f}", f"{r.summary.energy_charged_grid_kwh / 1000:,.1f}"]
+         for lab, r in runs],
+    )
+    return (
+        '<section id="indicators"><h2>Indicators</h2><div class="cards">'
+        f'<div class="card" id="ind-profit"><h3>Profitability</h3>{profit}</div>'
+        f'<div class="card" id="ind-health"><h3>Battery health</h3>{health}</div>'
+        f'<div class="card" id="ind-grid"><h3>Grid stress</h3>{grid}</div>'
+        "</div></section>"
+    )
+
+
+def _headline(rows: Sequence[HeadlineRow]) -> str:
+    body = []
+    for h in rows:
+        cls = {"agrees": "agrees", "differs": "differs"}.get(h.status, "na")
+        body.append(
+            f"<tr><td>{_e(h.quantity)}</td><td>{_e(h.display)}</td><td>{_e(h.paper)}</td><td>{_e(h.unit)}</td>"
+            f'<td class="{cls}">{_e(h.status)}</td><td class="text">{_e(h.reason)}</td></tr>'
+        )
+    head = "".join(f"<th>{c}</th>" for c in ("quantity", "ours", "paper", "unit", "status", "reason for a gap"))
+    return (f'<section id="headline"><h2>Headline numbers: ours vs the paper</h2><table><tr>{head}</tr>'
+            + "".join(body) + "</table></section>")
+
+
+def _table_section(t: Table) -> str:
+    note = f"<p>{_e(t.note)}</p>" if t.note else ""
+    return f"<section><h2>{_e(t.title)}</h2>{_html_table(t.header, t.rows)}{note}</section>"
+
+
+def _figure(f: FigureFiles) -> str:
+    data = base64.b64encode(f.png.read_bytes()).decode("ascii")
+    return (
+        f'<figure id="fig-{_e(f.name)}"><img alt="figure {_e(f.name)}" src="data:image/png;base64,{data}">'
+        f"<figcaption><b>{_e(f.name)}</b>: {_e(f.caption)} Data: <code>{_e(f.data.name)}</code>.</figcaption>"
+        "</figure>"
+    )
+
+
+def _scenarios(runs: Sequence[tuple[str, RunDir]]) -> str:
+    out = ['<section id="scenarios"><h2>Scenarios</h2>']
+    for lab, r in runs:
+        s = r.scenario
+        stations = "; ".join(
+            f"{n} (zone {st.zone}, {st.ports}×{st.port_max_kw:g} kW, site {st.max_kw:g} kW)"
+            for n, st in zip(s.station_names, s.stations, strict=True)
+        )
+        demand = (f"{s.demand.city}: {s.demand.path}" if s.demand.source == "file" else f"{s.demand.city} (embedded)")
+        retire = "never" if s.battery.retire_below_soh is None else f"below {s.battery.retire_below_soh:g} SoH"
+        rows = [
+            ["scenario", f"{s.name}: {s.description}"], ["directory", str(r.path)], ["policy", r.policy],
+            ["seed", str(s.seed)], ["fleet", f"{s.fleet.size} × {s.fleet.vehicle.preset} "
+                                              f"({s.fleet.vehicle.capacity_kwh:g} kWh)"],
+            ["stations", stations], ["grid limit", _limit(r)], ["demand", demand],
+            ["demand share / scale", f"{s.demand.share:g} / {s.demand.scale:g}"],
+            ["clock", f"tick {s.clock.tick_s} s, decisions every {s.clock.decision_interval_s} s, "
+                      f"{s.clock.horizon_days:g} days"],
+            ["battery model", f"{s.battery.model} (κ = {s.battery.cycle_aging_scale:g})"], ["retirement", retire],
+            ["scenario hash", s.hash()],
+        ]
+        out.append(f"<h3>{_e(lab)}</h3>{_kv_table(rows)}")
+        out.append(f"<details><summary>scenario.toml</summary><pre>{_e(r.scenario_text)}</pre></details>")
+    out.append("</section>")
+    return "".join(out)
+
+
+def _data_quality(runs: Sequence[tuple[str, RunDir]]) -> str:
+    out = ['<section id="data-quality"><h2>Data quality and provenance</h2>']
+    for lab, r in runs:
+        m = r.manifest
+        rows = [
+            ["status", m.status], ["evfleet version", m.evfleet_version], ["git revision", m.git_rev or "unknown"],
+            ["started / finished", f"{m.started_at} / {m.finished_at}"], ["wall time", f"{m.wall_time_s:,.1f} s"],
+            ["scenario hash", m.scenario_hash],
+        ]
+        rows += [[f"input {p}", h] for p, h in m.input_hashes.items()]
+        out.append(f"<h3>{_e(lab)}</h3>{_kv_table(rows)}")
+        if r.data_quality is None:
+            out.append("<p>No data_quality.json: the run read no raw demand file (synthetic or canonical input).</p>")
+        else:
+            flat = list(_flatten(r.data_quality))
+            shown = flat[:300]
+            more = f"<p>… {len(flat) - len(shown)} more entries in data_quality.json.</p>" if len(flat) > 300 else ""
+            out.append(f"<details open><summary>demand cleaning report (data_quality.json)</summary>"
+                       f"{_kv_table(shown)}{more}</details>")
+    out.append("</section>")
+    return "".join(out)
+
+
+def _flatten(obj: Any, prefix: str = "") -> Iterable[list[str]]:
+    if isinstance(obj, Mapping):
+        for k, v in obj.items():
+            yield from _flatten(v, f"{prefix}.{k}" if prefix else str(k))
+    elif isinstance(obj, list) and any(isinstance(v, Mapping | list) for v in obj):
+        for i, v in enumerate(obj):
+            yield from _flatten(v, f"{prefix}[{i}]")
+    else:
+        yield [prefix or "value", obj if isinstance(obj, str) else json.dumps(obj)]
+
+
+def _html_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
+    head = "".join(f"<th>{_e(h)}</th>" for h in header)
+    body = "".join("<tr>" + "".join(f"<td>{_e(c)}</td>" for c in row) + "</tr>" for row in rows)
+    return f"<table><tr>{head}</tr>{body}</table>"
+
+
+def _kv_table(rows: Sequence[Sequence[str]]) -> str:
+    body = "".join(f'<tr><th>{_e(k)}</th><td class="text">{_e(v)}</td></tr>' for k, v in rows)
+    return f"<table>{body}</table>"
+
+
+def _limit(r: RunDir) -> str:
+    if r.summary.grid_limit_kw is not None:
+        return f"{r.summary.grid_limit_kw:,.0f}"
+    return f"none (RL δ {r.scenario.rl.reward_delta_kw:g})"
+
+
+def _money(v: float) -> str:
+    return f"{v:,.0f}"
+
+
+def _pct(v: float) -> str:
+    return "n/a" if math.isnan(v) else f"{v * 100:.1f} %"
+
+
+def _e(v: object) -> str:
+    return html.escape(str(v), quote=True)
+
+
+def _write_text(path: Path, text: str) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text, encoding="utf-8")
+    tmp.replace(path)
+    return path
+
+
+__all__ = ["HeadlineRow", "Table", "render_report", "write_report"]
