@@ -1,0 +1,190 @@
+"""Zone tables: NYC taxi zones and Chicago community areas, with centroids from GeoJSON when present."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import numpy.typing as npt
+import pyarrow as pa
+
+from evfleet.data.files import StrPath, data_roots, find_in_roots
+from evfleet.data.schema import ZONE_SCHEMA
+from evfleet.errors import DataError
+
+#: Zone ids a trip may carry, inclusive. NYC 264/265 are the TLC's "Unknown" placeholders (no place),
+#: so they are not valid trip zones; Chicago has 77 community areas.
+ZONE_ID_RANGE: dict[str, tuple[int, int]] = {"nyc": (1, 263), "chicago": (1, 77)}
+
+#: Zone lookup and geometry files, relative to a data root (the shared-data / download-cache layout).
+ZONE_FILES: dict[str, tuple[str, str]] = {
+    "nyc": ("nyc/zones/taxi_zone_lookup.csv", "nyc/zones/taxi_zones.geojson"),
+    "chicago": ("chicago/community_areas/community_areas.csv", "chicago/community_areas/community_areas.geojson"),
+}
+
+#: The 77 official Chicago community area names by number (City of Chicago), used when no file is present.
+CHICAGO_COMMUNITY_AREAS: tuple[str, ...] = (
+    "Rogers Park", "West Ridge", "Uptown", "Lincoln Square", "North Center", "Lake View", "Lincoln Park",
+    "Near North Side", "Edison Park", "Norwood Park", "Jefferson Park", "Forest Glen", "North Park",
+    "Albany Park", "Portage Park", "Irving Park", "Dunning", "Montclare", "Belmont Cragin", "Hermosa",
+    "Avondale", "Logan Square", "Humboldt Park", "West Town", "Austin", "West Garfield Park",
+    "East Garfield Park", "Near West Side", "North Lawndale", "South Lawndale", "Lower West Side", "Loop",
+    "Near South Side", "Armour Square", "Douglas", "Oakland", "Fuller Park", "Grand Boulevard", "Kenwood",
+    "Washington Park", "Hyde Park", "Woodlawn", "South Shore", "Chatham", "Avalon Park", "South Chicago",
+    "Burnside", "Calumet Heights", "Roseland", "Pullman", "South Deering", "East Side", "West Pullman",
+    "Riverdale", "Hegewisch", "Garfield Ridge", "Archer Heights", "Brighton Park", "McKinley Park",
+    "Bridgeport", "New City", "West Elsdon", "Gage Park", "Clearing", "West Lawn", "Chicago Lawn",
+    "West Englewood", "Englewood", "Greater Grand Crossing", "Ashburn", "Auburn Gresham", "Beverly",
+    "Washington Heights", "Mount Greenwood", "Morgan Park", "O'Hare", "Edgewater",
+)
+
+
+def _check_city(city: str) -> str:
+    if city not in ZONE_ID_RANGE:
+        raise DataError(f"unknown city {city!r}; choose one of {', '.join(map(repr, ZONE_ID_RANGE))}")
+    return city
+
+
+def valid_zone_ids(city: str) -> npt.NDArray[np.int32]:
+    """Sorted zone ids a trip of `city` may carry (no files needed): NYC 1..263, Chicago 1..77.
+
+    >>> valid_zone_ids("chicago")[[0, -1]].tolist()
+    [1, 77]
+    """
+    lo, hi = ZONE_ID_RANGE[_check_city(city)]
+    return np.arange(lo, hi + 1, dtype=np.int32)
+
+
+def load_zones(city: str, data_dir: StrPath | None = None) -> pa.Table:
+    """The zone table of `city` (schema ZONE_SCHEMA), one row per valid zone id, sorted by id.
+
+    Looks for the files of ZONE_FILES under `data_dir`, $EVFLEET_DATA, then the download cache. Centroids
+    (`lon`, `lat`, WGS84 degrees) come from the GeoJSON when present (area-weighted over a zone's
+    polygons; NaN for a zone without geometry or when the GeoJSON is absent). NYC needs the TLC zone
+    lookup CSV; Chicago falls back to the built-in community area names when its CSV is absent.
+
+    Raises:
+        DataError: unknown city, NYC lookup not found, or a malformed file.
+    """
+    _check_city(city)
+    lookup_rel, geo_rel = ZONE_FILES[city]
+    lookup = find_in_roots(lookup_rel, data_dir)
+    ids = valid_zone_ids(city)
+    if city == "nyc":
+        if lookup is None:
+            looked = ", ".join(str(r / lookup_rel) for r in data_roots(data_dir))
+            raise DataError(
+                f"NYC taxi zone lookup not found; looked in: {looked}. Download it with "
+                f"`evfleet data download nyc --service green --month 2024-01` (fetches the zone lookup too) "
+                f"or point --data-dir / $EVFLEET_DATA at the shared data folder"
+            )
+        names, boroughs, service = _read_nyc_lookup(lookup, ids)
+    else:
+        names = _read_chicago_names(lookup, ids) if lookup is not None else list(CHICAGO_COMMUNITY_AREAS)
+        boroughs = ["Chicago"] * len(ids)
+        service = [None] * len(ids)
+    lon = np.full(len(ids), np.nan)
+    lat = np.full(len(ids), np.nan)
+    geo = find_in_roots(geo_rel, data_dir)
+    if geo is not None:
+        id_field = "LocationID" if city == "nyc" else "area_numbe"
+        for zone, (x, y) in zone_centroids(geo, id_field).items():
+            if ids[0] <= zone <= ids[-1]:
+                lon[zone - ids[0]], lat[zone - ids[0]] = x, y
+    return pa.table(
+        {"zone": pa.array(ids, pa.int32()), "name": names, "borough": boroughs, "service_zone": service,
+         "lon": lon, "lat": lat},
+        schema=ZONE_SCHEMA,
+    )
+
+
+def _read_nyc_lookup(path: Path, ids: npt.NDArray[np.int32]) -> tuple[list[str | None], ...]:
+    import pyarrow.csv as pacsv
+
+    try:
+        t = pacsv.read_csv(path)
+    except (pa.ArrowException, OSError) as exc:
+        raise DataError(f"{path}: cannot read the taxi zone lookup: {exc}") from None
+    need = ["LocationID", "Borough", "Zone", "service_zone"]
+    missing = [c for c in need if c not in t.column_names]
+    if missing:
+        raise DataError(f"{path}: taxi zone lookup lacks column(s) {', '.join(missing)}")
+    rows = {int(r["LocationID"]): r for r in t.select(need).to_pylist() if r["LocationID"] is not None}
+    absent = [int(i) for i in ids if int(i) not in rows]
+    if absent:
+        raise DataError(f"{path}: taxi zone lookup has no row for LocationID {absent[:10]}")
+    return (
+        [rows[int(i)]["Zone"] for i in ids],
+        [rows[int(i)]["Borough"] for i in ids],
+        [rows[int(i)]["service_zone"] for i in ids],
+    )
+
+
+def _read_chicago_names(path: Path, ids: npt.NDArray[np.int32]) -> list[str | None]:
+    import pyarrow.csv as pacsv
+
+    try:
+        t = pacsv.read_csv(path)
+    except (pa.ArrowException, OSError) as exc:
+        raise DataError(f"{path}: cannot read the community area table: {exc}") from None
+    if not {"area_number", "community"} <= set(t.column_names):
+        raise DataError(f"{path}: community area table needs columns area_number and community")
+    names = {int(r["area_number"]): r["community"] for r in t.select(["area_number", "community"]).to_pylist()}
+    return [names.get(int(i)) for i in ids]
+
+
+def zone_centroids(path: Path, id_field: str) -> dict[int, tuple[float, float]]:
+    """Area-weighted centroid (lon, lat) per zone id of a GeoJSON FeatureCollection of (Multi)Polygons.
+
+    Planar shoelace formula in degrees (zones span a few km, so the error against a geodesic centroid is
+    negligible); holes subtract; a zone with several features (NYC 56, 103) combines them by area.
+
+    Raises:
+        DataError: the file is not a GeoJSON FeatureCollection or a feature lacks `id_field`.
+    """
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+        features = doc["features"]
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise DataError(f"{path}: not a GeoJSON FeatureCollection: {exc}") from None
+    acc: dict[int, list[float]] = {}
+    for i, feat in enumerate(features):
+        try:
+            zone = int(feat["properties"][id_field])
+            geom = feat["geometry"]
+            polys = [geom["coordinates"]] if geom["type"] == "Polygon" else geom["coordinates"]
+        except (KeyError, TypeError, ValueError) as exc:
+            raise DataError(f"{path}: feature {i}: cannot read {id_field!r} and polygon geometry: {exc}") from None
+        a = acc.setdefault(zone, [0.0, 0.0, 0.0])
+        for poly in polys:
+            for k, ring in enumerate(poly):
+                area, cx, cy = ring_centroid(np.asarray(ring, dtype=np.float64))
+                w = abs(area) if k == 0 else -abs(area)
+                a[0] += w
+                a[1] += w * cx
+                a[2] += w * cy
+    return {z: (a[1] / a[0], a[2] / a[0]) for z, a in acc.items() if a[0] > 0}
+
+
+def ring_centroid(xy: npt.NDArray[np.float64]) -> tuple[float, float, float]:
+    """Signed area and centroid (area, cx, cy) of a closed ring, shape (k, 2), by the shoelace formula.
+
+    >>> ring_centroid(np.array([[0.0, 0.0], [2.0, 0.0], [2.0, 2.0], [0.0, 2.0], [0.0, 0.0]]))
+    (4.0, 1.0, 1.0)
+    """
+    if xy.shape[0] < 3:
+        return 0.0, float("nan"), float("nan")
+    if not np.array_equal(xy[0], xy[-1]):
+        xy = np.vstack([xy, xy[:1]])
+    x, y = xy[:, 0], xy[:, 1]
+    # Shift to the first vertex to keep the cross products well conditioned.
+    x0, y0 = x[0], y[0]
+    x, y = x - x0, y - y0
+    cross = x[:-1] * y[1:] - x[1:] * y[:-1]
+    area = float(cross.sum() / 2.0)
+    if area == 0.0:
+        return 0.0, float("nan"), float("nan")
+    cx = float(((x[:-1] + x[1:]) * cross).sum() / (6.0 * area)) + float(x0)
+    cy = float(((y[:-1] + y[1:]) * cross).sum() / (6.0 * area)) + float(y0)
+    return area, cx, cy
