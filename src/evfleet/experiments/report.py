@@ -79,8 +79,8 @@ body{font-family:system-ui,-apple-system,'Segoe UI',Roboto,sans-serif;margin:24p
 color:#222;padding:0 16px;background:#fff}
 h1{font-size:1.6em;margin-bottom:.2em}h2{border-bottom:2px solid #ddd;padding-bottom:4px;margin-top:1.6em}
 .meta{color:#666;font-size:.9em}.note{background:#fff4d6;border-left:4px solid #e0a800;padding:8px 12px;
-margin:8px 0}.cards{display:flex;gap:16px;flex-wrap:wrap}.card{flex:1 1 360px;border:1px solid #ddd;
-border-radius:6px;padding:8px 12px;background:#fafafa}.card h3{margin:.3em 0 .5em}
+margin:8px 0}.cards{display:grid;gap:12px;grid-template-columns:repeat(auto-fit,minmax(330px,1fr))}
+.card{border:1px solid #ddd;border-radius:6px;padding:8px 10px;background:#fafafa;overflow-x:auto}.card h3{margin:.3em 0 .5em}
 table{border-collapse:collapse;font-size:.88em;margin:6px 0}th,td{border:1px solid #ddd;padding:3px 7px;
 text-align:right;vertical-align:top}th{background:#f0f0f0}td:first-child,th:first-child{text-align:left}
 td.text{text-align:left}figure{margin:16px 0;border:1px solid #eee;padding:8px}
