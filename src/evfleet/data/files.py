@@ -6,7 +6,7 @@ import contextlib
 import gzip
 import hashlib
 import os
-import tempfile
+import secrets
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -37,7 +37,9 @@ def sha256_file(path: StrPath) -> str:
 
 @contextlib.contextmanager
 def atomic_path(path: StrPath) -> Iterator[Path]:
-    """Yield a temporary path beside `path`; on success it is renamed onto `path`, on error removed.
+    """Yield a temporary path beside `path` for the caller to write; on success it is renamed onto `path`.
+
+    On an exception the temporary file (if the caller created it) is removed and nothing appears at `path`.
 
     The temporary file lives in the same directory (so the rename is atomic on POSIX) and is hidden
     (leading dot), so a crashed writer never leaves a file under the final name.
@@ -51,9 +53,8 @@ def atomic_path(path: StrPath) -> Iterator[Path]:
     """
     final = Path(path)
     final.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp_name = tempfile.mkstemp(prefix=f".{final.name}.", suffix=".tmp", dir=final.parent)
-    os.close(fd)
-    tmp = Path(tmp_name)
+    # The writer creates the file itself (normal permissions under the umask, unlike mkstemp's 0600).
+    tmp = final.with_name(f".{final.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp")
     try:
         yield tmp
         os.replace(tmp, final)

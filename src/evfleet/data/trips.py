@@ -150,6 +150,7 @@ def read_canonical(path: StrPath, city: str | None = None) -> tuple[pa.Table, Da
         table = pq.read_table(p)
     except (pa.ArrowException, OSError) as exc:
         raise DataError(f"{p}: cannot read Parquet data (truncated or corrupt?): {exc}") from None
+    table = _restore_time_unit(table)
     check_trip_table(table, str(p))
     meta = get_metadata(table)
     file_city = meta.get("city")
@@ -175,6 +176,22 @@ def read_canonical(path: StrPath, city: str | None = None) -> tuple[pa.Table, Da
                                   period_basis="metadata"),),
         )
     return table, report
+
+
+def _restore_time_unit(table: pa.Table) -> pa.Table:
+    """Cast naive pickup/dropoff timestamps back to seconds (Parquet stores timestamp[s] as [ms])."""
+    for name in ("pickup_time", "dropoff_time"):
+        if name not in table.column_names:
+            continue
+        typ = table.schema.field(name).type
+        if pa.types.is_timestamp(typ) and typ.tz is None and typ.unit != "s":
+            try:
+                col = table[name].cast(pa.timestamp("s"))
+            except pa.ArrowInvalid:
+                continue  # sub-second values: not canonical; check_trip_table reports the type
+            i = table.column_names.index(name)
+            table = table.set_column(i, TRIP_SCHEMA.field(name), col)
+    return table
 
 
 def write_trips(table: pa.Table, path: StrPath, report: DataQualityReport) -> Path:
