@@ -13,12 +13,13 @@ from evfleet.battery import apply_segments, idle_all, make_params, new_state
 from evfleet.config import BatteryConfig, VehicleConfig
 
 Q_NOM = 71.7
+FloatArray = npt.NDArray[np.float64]
 
 
 def random_sequences(
     rng: np.random.Generator, n_seq: int, length: int
-) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.bool_]]:
-    """Segments (de_kwh, dur_h, temp_c, is_idle) of shape (n_seq, length) from four families.
+) -> tuple[FloatArray, FloatArray, FloatArray, npt.NDArray[np.bool_], npt.NDArray[np.int64]]:
+    """Segments (de_kwh, dur_h, temp_c, is_idle) of shape (n_seq, length) and each row's family.
 
     Families: random signs and sizes (often clipping at empty/full), same-sign runs, converging
     oscillations (the rainflow residual grows past 32 points and freezes), and tiny steps.
@@ -31,15 +32,16 @@ def random_sequences(
         elif family[i] == 1:
             signs = np.repeat(rng.choice([-1.0, 1.0], length // 4 + 1), 4)[:length]
             de[i] = signs * rng.uniform(0.0, 8.0, length)
-        elif family[i] == 2:
-            amp = 30.0 * np.exp(-np.arange(length) / (3.0 * length)) + rng.uniform(0.0, 0.5, length)
+        elif family[i] == 2:  # strictly shrinking ranges: no 4-point closure ever fires
+            amp = 20.0 * np.exp(-np.arange(length) / (3.0 * length)) * (1.0 + 1e-3 * rng.random(length))
             de[i] = amp * np.where(np.arange(length) % 2 == 0, -1.0, 1.0)
         else:
             de[i] = rng.normal(0.0, 0.05, length)
     dur = rng.uniform(0.01, 6.0, (n_seq, length))
     temp = rng.uniform(5.0, 45.0, (n_seq, length))
     is_idle = rng.random((n_seq, length)) < 0.1
-    return de, dur, temp, is_idle
+    is_idle[family == 2] = False  # a skipped step would merge two same-sign steps and close cycles
+    return de, dur, temp, is_idle, family
 
 
 def check_parity(seed: int, n_seq: int, length: int, **battery: Any) -> npt.NDArray[np.int64]:
@@ -47,8 +49,8 @@ def check_parity(seed: int, n_seq: int, length: int, **battery: Any) -> npt.NDAr
     cfg = BatteryConfig(**battery)
     p = make_params(cfg, VehicleConfig())
     rng = np.random.default_rng(seed)
-    de, dur, temp, is_idle = random_sequences(rng, n_seq, length)
-    soc0 = rng.uniform(0.0, 1.0, n_seq)
+    de, dur, temp, is_idle, family = random_sequences(rng, n_seq, length)
+    soc0 = np.where(family == 2, rng.uniform(0.4, 1.0, n_seq), rng.uniform(0.0, 1.0, n_seq))
     soh0 = rng.choice([1.0, 0.95, 0.933, 0.9, 0.866, 0.82], n_seq)
     st = new_state(n_seq, p, soc0=soc0, soh0=soh0)
     loss = np.zeros((n_seq, length))
