@@ -132,7 +132,7 @@ class RunOutcome:
             "status": self.status, "error": self.error, "traceback": self.traceback,
             "task_s": self.task_s, "prepare_s": self.prepare_s, "run_s": self.run_s,
             "context_reused": self.context_reused, "worker": self.worker,
-            "finished_at": _now_iso(), "overrides": dict(overrides), "summary": self.summary,
+            "finished_at": now_iso(), "overrides": dict(overrides), "summary": self.summary,
         }
 
 
@@ -218,7 +218,8 @@ def _one_line(exc: BaseException) -> str:
 # ------------------------------------------------------------------------------------------ files
 
 
-def _now_iso() -> str:
+def now_iso() -> str:
+    """The current UTC time as ISO 8601 text (seconds)."""
     return datetime.now(tz=UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
 
 
@@ -566,7 +567,7 @@ def run_sweep(
     ex = executor if executor is not None else LocalPoolExecutor()
     meta: dict[str, Any] = {
         "kind": "sweep", "name": config.name, "description": config.description, "evfleet_version": __version__,
-        "n_runs": len(runs), "executor": ex.describe(), "started_at": _now_iso(), "finished_at": None,
+        "n_runs": len(runs), "executor": ex.describe(), "started_at": now_iso(), "finished_at": None,
         "resumed": resume, "reused": len(outcomes), "complete": None, "failed": None,
         "override_paths": list(dict.fromkeys(k for r in runs for k in r.overrides)),
     }
@@ -596,7 +597,7 @@ def run_sweep(
         if own_executor:
             ex.close(cancel=interrupted)
         flush()
-        meta.update(finished_at=None if interrupted else _now_iso(), interrupted=interrupted,
+        meta.update(finished_at=None if interrupted else now_iso(), interrupted=interrupted,
                     complete=sum(o.status == "complete" for o in outcomes.values()),
                     failed=sum(o.status == "failed" for o in outcomes.values()))
         atomic_write_json(out / SWEEP_FILE, meta)
@@ -797,6 +798,6 @@ def is_sweep_dir(path: str | os.PathLike[str]) -> bool:
 __all__ = [
     "CONTEXT_CACHE_SIZE", "INDICATORS", "RunOutcome", "RunStore", "RunTask", "SimulateFn", "SweepResult",
     "atomic_write_bytes", "atomic_write_json", "clear_context_cache", "context_key", "dominated_by",
-    "execute_run", "is_sweep_dir", "pareto_mask", "read_table", "run_sweep", "run_tasks", "sweep_report_section",
-    "sweep_rows", "write_table",
+    "execute_run", "is_sweep_dir", "now_iso", "pareto_mask", "read_table", "run_sweep", "run_tasks",
+    "sweep_report_section", "sweep_rows", "write_table",
 ]

@@ -1,0 +1,429 @@
+"""Policy search: tune scenario (policy) fields on the indicators with Optuna, run through the sweep executor.
+
+`run_search` asks Optuna's multi-objective sampler (NSGA-II or TPE) for a batch of trials, turns each
+into a scenario (the base, the fixed overrides, the sampled values), runs the batch on the executor with
+`sweep.execute_run` (local pool or Ray, the same code path as a sweep), tells Optuna the indicators, and
+repeats until `trials` runs were evaluated. Reference policies (80-20, and a learned PPO policy when
+one is given or packaged) are run once on the same base and marked on the front. A search directory::
+
+    search.json         kind, name, objectives, tuned paths, sampler, counts, executor
+    search.toml         the search file as given
+    base.toml           the base scenario with the fixed overrides
+    study.journal       the Optuna study (journal storage; `--resume` continues it)
+    runs/<run_id>/      one run directory per evaluated trial / reference
+    records/<run_id>.json   the outcome of each run
+    trials.parquet, trials.csv  one row per trial and reference (params, status, indicators, pareto)
+    pareto.parquet, pareto.csv  the non-dominated trials, then the references
+    pareto.png          the Pareto plot (revenue vs median SoH vs peak grid power)
+
+A sampled point the scenario rejects (e.g. low_soc above high_soc) is told to Optuna as a failed trial
+with the reason and does not count towards `trials`; a run that fails is recorded and does count.
+Optuna is imported only in this module; a missing Optuna raises DependencyNotInstalled("optuna", "search").
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import re
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from evfleet import __version__
+from evfleet.config import Scenario
+from evfleet.config.sweep import SearchConfig, apply_overrides
+from evfleet.errors import ConfigError, DependencyNotInstalled
+from evfleet.experiments.executor import Executor, LocalPoolExecutor
+from evfleet.experiments.rundir import policy_label
+from evfleet.experiments.sweep import (
+    Progress,
+    RunOutcome,
+    RunStore,
+    RunTask,
+    SimulateFn,
+    atomic_write_bytes,
+    atomic_write_json,
+    check_out_dir,
+    dominated_by,
+    now_iso,
+    pareto_mask,
+    run_tasks,
+    write_table,
+)
+
+SEARCH_FILE = "search.json"
+JOURNAL_FILE = "study.journal"
+WINDOW_FLAG = "window"
+
+#: Trials asked for while at most this many in a row are rejected by the scenario, per wanted trial.
+_MAX_INFEASIBLE_PER_TRIAL = 20
+
+
+def import_optuna() -> Any:
+    """Import and return `optuna` (logging quietened), or raise DependencyNotInstalled with the pip command."""
+    try:
+        import optuna
+    except ImportError:
+        raise DependencyNotInstalled("optuna", "search") from None
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    return optuna
+
+
+def packaged_ppo_models() -> list[str]:
+    """`ppo:` policy names of the model files shipped in evfleet/rl/models (none when absent)."""
+    root = Path(__file__).resolve().parents[1] / "rl" / "models"
+    return [f"ppo:{p}" for p in sorted(root.glob("*.zip"))] if root.is_dir() else []
+
+
+def reference_policies(config: SearchConfig) -> list[str]:
+    """The reference policies of a search: as configured, else 80-20 plus any packaged PPO model."""
+    if config.references is not None:
+        return list(config.references)
+    return ["eighty-twenty", *packaged_ppo_models()]
+
+
+def suggest(trial: Any, config: SearchConfig) -> dict[str, Any]:
+    """Ask an Optuna trial for every tuned value; return {param name: value} (window flag included).
+
+    Args:
+        trial: an `optuna.Trial`.
+        config: the search (its params and window).
+    """
+    params: dict[str, Any] = {}
+    for p in config.params:
+        if p.kind == "categorical":
+            params[p.path] = trial.suggest_categorical(p.path, list(p.choices))
+        elif p.kind == "int":
+            assert p.low is not None and p.high is not None
+            params[p.path] = trial.suggest_int(p.path, int(p.low), int(p.high), step=int(p.step or 1), log=p.log)
+        else:
+            assert p.low is not None and p.high is not None
+            params[p.path] = trial.suggest_float(p.path, p.low, p.high, step=p.step, log=p.log)
+    w = config.window
+    if w is not None:
+        use = trial.suggest_categorical(WINDOW_FLAG, [False, True]) if w.optional else True
+        params[WINDOW_FLAG] = bool(use)
+        if use:
+            params["policy.window_start_h"] = trial.suggest_float("policy.window_start_h", *w.start_h, step=w.step_h)
+            params["policy.window_end_h"] = trial.suggest_float("policy.window_end_h", *w.end_h, step=w.step_h)
+    return params
+
+
+def params_to_overrides(params: Mapping[str, Any]) -> dict[str, Any]:
+    """The scenario overrides of a trial's params (the window flag is not a scenario field)."""
+    return {k: v for k, v in params.items() if k != WINDOW_FLAG}
+
+
+def _slug(text: str) -> str:
+    return re.sub(r"[^A-Za-z0-9._-]+", "-", text).strip("-")[:40] or "ref"
+
+
+@dataclass(frozen=True)
+class SearchResult:
+    """A finished search.
+
+    Attributes:
+        out_dir: the search directory.
+        rows: one dict per trial and reference (the trials table).
+        front: the rows of the non-dominated trials.
+        references: the rows of the reference policies.
+        n_complete, n_failed, n_infeasible: trial counts (references not counted).
+        wall_time_s: wall time of this invocation, s.
+    """
+
+    out_dir: Path
+    rows: tuple[dict[str, Any], ...]
+    front: tuple[dict[str, Any], ...]
+    references: tuple[dict[str, Any], ...]
+    n_complete: int
+    n_failed: int
+    n_infeasible: int
+    wall_time_s: float
+
+
+def _make_sampler(optuna: Any, config: SearchConfig) -> Any:
+    if config.sampler == "tpe":
+        return optuna.samplers.TPESampler(seed=config.sampler_seed)
+    pop = config.population_size or max(2, min(50, config.trials))
+    return optuna.samplers.NSGAIISampler(population_size=pop, seed=config.sampler_seed)
+
+
+def _objective_values(summary: Mapping[str, Any] | None, config: SearchConfig) -> list[float] | None:
+    if summary is None:
+        return None
+    out = []
+    for o in config.objectives:
+        v = summary.get(o.key)
+        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(float(v)):
+            return None
+        out.append(float(v))
+    return out
+
+
+def run_search(
+    config: SearchConfig,
+    out_dir: str | os.PathLike[str],
+    *,
+    executor: Executor | None = None,
+    resume: bool = False,
+    data_dir: str | os.PathLike[str] | None = None,
+    progress: bool = True,
+    simulate: SimulateFn | None = None,
+    source_text: str | None = None,
+) -> SearchResult:
+    """Run a policy search into `out_dir` (see the module doc for what it writes).
+
+    Args:
+        config: the search.
+        out_dir: the search directory (new or empty unless `resume`).
+        executor: where runs execute; None = a local pool on all cores (closed at the end).
+        resume: continue the study in `out_dir` up to `config.trials` evaluated trials; runs complete
+            on disk are reused by scenario hash.
+        data_dir: data root for every run (overrides config.data_dir).
+        progress: show the progress bar on stderr.
+        simulate: replace the engine (toy objectives in tests); see `sweep.SimulateFn`.
+        source_text: the SEARCH.toml text, copied into the directory.
+
+    Raises:
+        ConfigError: a tuned path or value the base scenario rejects (before anything runs), an `out_dir`
+            that holds something else, or a search space the scenario rejects almost everywhere.
+        DependencyNotInstalled: Optuna is missing.
+    """
+    t_start = time.perf_counter()
+    optuna = import_optuna()
+    base = config.validate()
+    out = Path(out_dir).resolve()
+    check_out_dir(out, SEARCH_FILE, resume, "search")
+    store = RunStore(out)
+    store.make()
+    ddir = str(data_dir) if data_dir is not None else config.data_dir
+    if source_text is not None:
+        atomic_write_bytes(out / "search.toml", source_text.encode())
+    atomic_write_bytes(out / "base.toml", base.to_toml().encode())
+
+    directions = [o.direction for o in config.objectives]
+    storage = optuna.storages.JournalStorage(
+        optuna.storages.journal.JournalFileBackend(str(out / JOURNAL_FILE))
+    )
+    try:
+        study = optuna.create_study(study_name=config.name, storage=storage, directions=directions,
+                                    sampler=_make_sampler(optuna, config), load_if_exists=True)
+    except ValueError as exc:
+        raise ConfigError(f"{out / JOURNAL_FILE}: cannot continue the stored study: {exc}") from None
+    if list(study.directions) != [optuna.study.StudyDirection.MAXIMIZE if d == "maximize" else
+                                  optuna.study.StudyDirection.MINIMIZE for d in directions]:
+        raise ConfigError(f"{out / JOURNAL_FILE}: the stored study has other objectives than {config.source}")
+    state = optuna.trial.TrialState
+    # Trials left running by an interrupted search: fail them and ask for the same point again.
+    for t in study.get_trials(deepcopy=False, states=(state.RUNNING,)):
+        study.tell(t.number, state=state.FAIL, skip_if_finished=True)
+        study.enqueue_trial(t.params, skip_if_exists=False)
+
+    ex = executor if executor is not None else LocalPoolExecutor()
+    own_executor = executor is None
+    batch = config.batch_size or ex.n_workers
+    known: dict[str, tuple[RunOutcome, Path]] = {}  # scenario hash -> outcome and run dir
+    for h, d in store.complete_runs().items():
+        known[h] = (store.reuse(d, -1, d.name, h), d)
+
+    refs = reference_policies(config)
+    ref_rows_src: list[tuple[str, Scenario, str]] = []
+    for name in refs:
+        sc = apply_overrides(base, {"policy.name": name}, f"{config.source}: reference {name!r}")
+        ref_rows_src.append((name, sc, sc.hash()))
+
+    def evaluated(trials: Sequence[Any]) -> int:
+        return sum(t.state == state.COMPLETE or (t.state == state.FAIL and t.user_attrs.get("outcome") == "failed")
+                   for t in trials)
+
+    n_done = evaluated(study.get_trials(deepcopy=False))
+    total = config.trials + len(refs)
+    ref_done = sum(h in known for _, _, h in ref_rows_src)
+    bar = Progress(total, min(n_done, config.trials) + ref_done, config.name, progress)
+    meta: dict[str, Any] = {
+        "kind": "search", "name": config.name, "description": config.description, "evfleet_version": __version__,
+        "objectives": [{"key": o.key, "direction": o.direction} for o in config.objectives],
+        "param_paths": [p.path for p in config.params] + (
+            [WINDOW_FLAG, "policy.window_start_h", "policy.window_end_h"] if config.window else []),
+        "sampler": config.sampler, "sampler_seed": config.sampler_seed, "trials": config.trials,
+        "references": refs, "executor": ex.describe(), "started_at": now_iso(), "finished_at": None,
+    }
+    atomic_write_json(out / SEARCH_FILE, meta)
+    infeasible_streak = 0
+    interrupted = True
+    try:
+        # References first (they share the executor with the first batch of trials).
+        pending_refs = [(n, sc, h) for n, sc, h in ref_rows_src if h not in known]
+        while n_done < config.trials or pending_refs:
+            want = max(0, min(batch, config.trials - n_done))
+            asked: list[tuple[Any, dict[str, Any], Scenario, str]] = []
+            while len(asked) < want:
+                t = study.ask()
+                params = suggest(t, config)
+                try:
+                    sc = apply_overrides(base, params_to_overrides(params), f"trial {t.number}")
+                except ConfigError as exc:
+                    t.set_user_attr("outcome", "infeasible")
+                    t.set_user_attr("error", str(exc))
+                    study.tell(t, state=state.FAIL)
+                    infeasible_streak += 1
+                    if infeasible_streak > _MAX_INFEASIBLE_PER_TRIAL * max(want, 1):
+                        raise ConfigError(
+                            f"{config.source}: {infeasible_streak} sampled points in a row were rejected by the "
+                            f"scenario (last: {exc}); narrow the [[param]] ranges so they fit together"
+                        ) from None
+                    continue
+                infeasible_streak = 0
+                asked.append((t, params, sc, sc.hash()))
+            tasks: list[RunTask] = []
+            planned: set[str] = set()
+            for name, sc, h in pending_refs:
+                rid = f"ref-{_slug(policy_label(name))}-{h[:8]}"
+                store.clear_incomplete(rid)
+                tasks.append(RunTask(-1, rid, sc, h, str(store.run_dir(rid)), ddir, simulate))
+                planned.add(h)
+            for t, _, sc, h in asked:
+                if h in known or h in planned:
+                    continue
+                rid = f"trial-{t.number:04d}-{h[:8]}"
+                store.clear_incomplete(rid)
+                tasks.append(RunTask(t.number, rid, sc, h, str(store.run_dir(rid)), ddir, simulate))
+                planned.add(h)
+            by_hash = {task.scenario_hash: task for task in tasks}
+            overrides = {h: params_to_overrides(p) for _, p, _, h in asked}
+            for outcome in run_tasks(tasks, ex):
+                task = by_hash[outcome.scenario_hash]
+                known[outcome.scenario_hash] = (outcome, Path(task.run_dir))
+                if task.index < 0:
+                    store.write_record(outcome, {"policy.name": task.scenario.policy.name})
+                    bar.update(outcome)
+                else:
+                    store.write_record(outcome, overrides[outcome.scenario_hash])
+            pending_refs = []
+            # Tell in trial order, so a seeded sampler gives the same study whatever the completion order.
+            for t, _, _, h in asked:
+                outcome, run_dir = known[h]
+                values = _objective_values(outcome.summary, config)
+                t.set_user_attr("run_id", run_dir.name)
+                t.set_user_attr("scenario_hash", h)
+                ok = outcome.status == "complete" and values is not None
+                if ok:
+                    study.tell(t, values)
+                else:
+                    keys = ", ".join(o.key for o in config.objectives)
+                    t.set_user_attr("outcome", "failed")
+                    t.set_user_attr("error", outcome.error or f"summary lacks a finite value of {keys}")
+                    study.tell(t, state=state.FAIL)
+                bar.update(RunOutcome(t.number, run_dir.name, h, "complete" if ok else "failed"))
+                n_done += 1
+        interrupted = False
+    finally:
+        bar.close()
+        if own_executor:
+            ex.close(cancel=interrupted)
+    rows = _trial_rows(study, config, known, ref_rows_src, out)
+    front = tuple(r for r in rows if r.get("pareto"))
+    references = tuple(r for r in rows if r["role"] == "reference")
+    write_table(rows, out / "trials.parquet", out / "trials.csv")
+    write_table([*front, *references], out / "pareto.parquet", out / "pareto.csv")
+    _write_plot(rows, config, out / "pareto.png")
+    trial_rows = [r for r in rows if r["role"] == "trial"]
+    n_complete = sum(r["status"] == "complete" for r in trial_rows)
+    n_failed = sum(r["status"] == "failed" for r in trial_rows)
+    n_infeasible = sum(r["status"] == "infeasible" for r in trial_rows)
+    meta.update(finished_at=now_iso(), complete=n_complete, failed=n_failed, infeasible=n_infeasible,
+                pareto=len(front))
+    atomic_write_json(out / SEARCH_FILE, meta)
+    return SearchResult(out, tuple(rows), front, references, n_complete, n_failed, n_infeasible,
+                        time.perf_counter() - t_start)
+
+
+def _trial_rows(
+    study: Any,
+    config: SearchConfig,
+    known: Mapping[str, tuple[RunOutcome, Path]],
+    refs: Sequence[tuple[str, Scenario, str]],
+    out: Path,
+) -> list[dict[str, Any]]:
+    """The trials table: one row per trial (all states), then one per reference policy."""
+    import optuna
+
+    state = optuna.trial.TrialState
+    rows: list[dict[str, Any]] = []
+    names = [o.key for o in config.objectives]
+    for t in study.get_trials(deepcopy=False):
+        if t.state in (state.RUNNING, state.WAITING):
+            continue
+        h = t.user_attrs.get("scenario_hash")
+        run = known.get(h) if isinstance(h, str) else None
+        status = ("complete" if t.state == state.COMPLETE else
+                  "infeasible" if t.user_attrs.get("outcome") == "infeasible" else "failed")
+        row: dict[str, Any] = {
+            "trial": t.number, "role": "trial", "label": f"trial {t.number}",
+            "run_id": t.user_attrs.get("run_id"), "status": status, "error": t.user_attrs.get("error"),
+            "run_dir": os.path.relpath(run[1], out) if run else None,
+        }
+        row.update({k: v for k, v in t.params.items()})
+        values = list(t.values) if t.state == state.COMPLETE and t.values is not None else [math.nan] * len(names)
+        row.update(dict(zip(names, values, strict=True)))
+        row["pareto"] = False
+        if run is not None and run[0].summary:
+            row.update({k: v for k, v in run[0].summary.items() if k not in row})
+        rows.append(row)
+    for name, _, h in refs:
+        run = known.get(h)
+        o = run[0] if run else None
+        vals = _objective_values(o.summary if o else None, config)
+        row = {
+            "trial": -1, "role": "reference", "label": policy_label(name), "run_id": run[1].name if run else None,
+            "status": o.status if o else "failed", "error": o.error if o else "not run",
+            "run_dir": os.path.relpath(run[1], out) if run else None, "policy.name": name,
+        }
+        row.update(dict(zip(names, vals if vals is not None else [math.nan] * len(names), strict=True)))
+        row["pareto"] = False
+        if o is not None and o.summary:
+            row.update({k: v for k, v in o.summary.items() if k not in row})
+        rows.append(row)
+    maxi = [o.direction == "maximize" for o in config.objectives]
+    trial_idx = [i for i, r in enumerate(rows) if r["role"] == "trial" and r["status"] == "complete"]
+    if trial_idx:
+        trial_vals = np.array([[float(rows[i][n]) for n in names] for i in trial_idx])
+        mask = pareto_mask(trial_vals, maxi)
+        for i, m in zip(trial_idx, mask, strict=True):
+            rows[i]["pareto"] = bool(m)
+        for r in rows:
+            if r["role"] == "reference" and r["status"] == "complete":
+                r["dominated_by_trials"] = int(dominated_by([float(r[n]) for n in names], trial_vals, maxi).sum())
+    return rows
+
+
+def _write_plot(rows: Sequence[Mapping[str, Any]], config: SearchConfig, path: Path) -> None:
+    try:
+        from evfleet.experiments.sweep_plots import pareto_png
+    except ImportError:  # pragma: no cover - matplotlib is an optional extra
+        return
+    names = [o.key for o in config.objectives]
+    maxi = [o.direction == "maximize" for o in config.objectives]
+    ok = [r for r in rows if r["status"] == "complete"]
+    trials = [r for r in ok if r["role"] == "trial"]
+    refs = [r for r in ok if r["role"] == "reference"]
+    v = np.array([[float(r[n]) for n in names] for r in trials]).reshape(-1, len(names))
+    rv = np.array([[float(r[n]) for n in names] for r in refs]).reshape(-1, len(names))
+    front = np.array([bool(r["pareto"]) for r in trials], dtype=bool)
+    try:
+        png = pareto_png(v, names, maxi, front, rv, [str(r["label"]) for r in refs],
+                         title=f"{config.name}: {len(trials)} trials, {int(front.sum())} on the Pareto front")
+    except DependencyNotInstalled:
+        return
+    atomic_write_bytes(path, png)
+
+
+__all__ = [
+    "SEARCH_FILE", "SearchResult", "import_optuna", "packaged_ppo_models", "params_to_overrides",
+    "reference_policies", "run_search", "suggest",
+]
