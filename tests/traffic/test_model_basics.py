@@ -300,3 +300,45 @@ def test_model_satisfies_protocol_and_kernel_fields() -> None:
     for arr in (k.expected_duration_s, k.expected_distance_km):
         assert arr.dtype == np.float64 and arr.shape == (k.n_buckets, 4, 4)
         assert np.all(np.isfinite(arr)) and np.all(arr > 0)
+
+
+def _line_city(rng: np.random.Generator, n_zones: int = 14, reach: int = 2, per_pair: int = 60) -> Any:
+    """Zones on a line 1 km apart; trips only between zones at most `reach` apart; 120 s + 60 s/km."""
+    t, o, d, dur, dist = [], [], [], [], []
+    for a in range(1, n_zones + 1):
+        for b in range(1, n_zones + 1):
+            if a != b and abs(a - b) <= reach:
+                km = float(abs(a - b))
+                t.append(_times(rng, per_pair))
+                o.append(np.full(per_pair, a))
+                d.append(np.full(per_pair, b))
+                dur.append((120.0 + 60.0 * km) * rng.lognormal(0, 0.05, per_pair))
+                dist.append(km * rng.lognormal(0, 0.05, per_pair))
+    return canonical(*(np.concatenate(v) for v in (t, o, d, dur, dist)))
+
+
+def test_path_calibration_brings_composed_pairs_closer_to_direct_trips() -> None:
+    """Leave-one-out calibration scales leg sums below 1 on a line city, and composed draws are scaled leg sums."""
+    rng = np.random.default_rng(15)
+    table = _line_city(rng)
+    zones = list(range(1, 15))
+    plain, _ = _fit(table, zones, split_weekend=False, tod_bucket_hours=(0,), calibrate_paths=False)
+    model, report = _fit(table, zones, split_weekend=False, tod_bucket_hours=(0,))
+    assert report.n_calibration_pairs >= 10
+    assert 0.3 < report.path_scale[0] < 1.0
+    assert np.array_equal(plain.path_scale, [1.0, 1.0])
+    truth_s = 120.0 + 60.0 * 6  # zones 1 and 7 are 6 km apart
+    i1, i7 = (int(v) for v in model.zone_index([1, 7]))
+    assert model.pair_kind[i1, i7] == COMPOSED
+    e_cal = model.expected(1, 7, 0)[0]
+    e_plain = plain.expected(1, 7, 0)[0]
+    assert abs(e_cal - truth_s) < abs(e_plain - truth_s)
+    # A calibrated composed draw equals path_scale times the plain model's draw (same legs, same stream).
+    k_cal, k_plain = model.kernel(), plain.kernel()
+    s_a = kernel_state(np.random.default_rng(1))
+    s_b = s_a.copy()
+    for _ in range(50):
+        a = sample_travel(k_cal, i1, i7, 0, s_a)
+        b = sample_travel(k_plain, i1, i7, 0, s_b)
+        assert a[0] == pytest.approx(b[0] * model.path_scale[0], rel=1e-12)
+        assert a[1] == pytest.approx(b[1] * model.path_scale[1], rel=1e-12)

@@ -20,7 +20,10 @@ class TrafficConfig:
         split_season: condition on season (DJF/MAM/JJA/SON; only used when the data spans several).
         min_trips_per_bucket: below this a pair's bucket falls back to the pair's pooled distribution
             (shifted by the city-wide duration factor of the bucket).
-        min_trips_per_pair: pairs with fewer observed trips are composed from least-expected-time paths.
+        min_trips_per_pair: pairs with fewer observed trips are composed from least-expected-time paths
+            (a pair with even 1 trip gets a KDE: its kernel covariance is then the city-wide prior).
+        min_trips_per_leg: observed pairs with fewer trips are not used as legs of composed paths
+            (one odd trip must not become a shortcut for many pairs).
         max_support_per_pair: cap of stored KDE support points per pair and bucket (random subsample).
         bandwidth_scale: multiplier on Scott's rule bandwidth factor n**(-1/6) (2-D KDE).
         bandwidth_prior_trips: weight, in trips, of the city-wide within-pair covariance that is blended
@@ -29,7 +32,11 @@ class TrafficConfig:
         min_speed_kmh, max_speed_kmh: trips outside are dropped at fit time (counted).
         min_duration_s, max_duration_s: trips outside are dropped at fit time (counted).
         min_distance_km, max_distance_km: trips outside are dropped at fit time (counted).
-        fit_seed: seed of the support subsampling, so a fit is reproducible.
+        calibrate_paths: scale composed-path draws by the leave-one-out ratio direct / path measured on
+            busy observed pairs (False = plain sums of leg draws).
+        calibration_min_trips: trips an observed pair needs to serve in that calibration.
+        calibration_pairs: at most this many pairs are used (seeded subsample).
+        fit_seed: seed of the support and calibration subsampling, so a fit is reproducible.
     """
 
     model_path: str | None = None
@@ -38,7 +45,8 @@ class TrafficConfig:
     split_weekend: bool = True
     split_season: bool = False
     min_trips_per_bucket: int = 10
-    min_trips_per_pair: int = 3
+    min_trips_per_pair: int = 1
+    min_trips_per_leg: int = 2
     max_support_per_pair: int = 256
     bandwidth_scale: float = 1.0
     bandwidth_prior_trips: float = 5.0
@@ -49,6 +57,9 @@ class TrafficConfig:
     max_duration_s: float = 4 * 3600.0
     min_distance_km: float = 0.05
     max_distance_km: float = 300.0
+    calibrate_paths: bool = True
+    calibration_min_trips: int = 10
+    calibration_pairs: int = 300
     fit_seed: int = 0
 
     def __post_init__(self) -> None:
@@ -57,6 +68,7 @@ class TrafficConfig:
             raise ConfigError(f"tod_bucket_hours = {list(h)} must start at 0, increase and stay below 24")
         check_range("min_trips_per_bucket", self.min_trips_per_bucket, 1, None)
         check_range("min_trips_per_pair", self.min_trips_per_pair, 1, None)
+        check_range("min_trips_per_leg", self.min_trips_per_leg, 1, None)
         check_range("max_support_per_pair", self.max_support_per_pair, 1, 100_000)
         check_range("bandwidth_scale", self.bandwidth_scale, 0.0, 10.0, lo_open=True)
         check_range("bandwidth_prior_trips", self.bandwidth_prior_trips, 0.0, None)
@@ -67,6 +79,8 @@ class TrafficConfig:
         check_range("max_duration_s", self.max_duration_s, self.min_duration_s, None, lo_open=True)
         check_range("min_distance_km", self.min_distance_km, 0.0, None, lo_open=True)
         check_range("max_distance_km", self.max_distance_km, self.min_distance_km, None, lo_open=True)
+        check_range("calibration_min_trips", self.calibration_min_trips, 1, None)
+        check_range("calibration_pairs", self.calibration_pairs, 1, 100_000)
         check_range("fit_seed", self.fit_seed, 0, None)
 
     @property

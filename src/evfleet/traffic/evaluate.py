@@ -12,7 +12,7 @@ from evfleet.config.base import from_dict
 from evfleet.config.traffic import TrafficConfig
 from evfleet.errors import DataError
 from evfleet.traffic.fit import FitReport, _clean, bucket_of_timestamps
-from evfleet.traffic.model import OBSERVED, KdeTravelModel
+from evfleet.traffic.model import OBSERVED, PAIR_KIND_NAMES, KdeTravelModel
 
 
 @dataclass
@@ -54,6 +54,9 @@ class EvaluationReport:
         n_cells_by_bucket: qualifying cells per bucket label.
         min_cell_trips: trips needed for a (pair, bucket) cell to enter the error.
         samples_per_trip: model draws per held-out trip.
+        by_kind: per pair kind at fit time (observed, composed, ...): held-out `trips`, `pairs` with
+            >= min_cell_trips trips, and `mape` = median over those pairs of |mean of the expected
+            durations at the trips' buckets - mean observed duration| / mean observed duration.
         pairs: per-pair rows {origin, dest, n, kind, ks_duration, ks_distance}.
     """
 
@@ -76,6 +79,7 @@ class EvaluationReport:
     n_cells_by_bucket: dict[str, int] = field(default_factory=dict)
     min_cell_trips: int = 10
     samples_per_trip: int = 10
+    by_kind: dict[str, dict[str, float | int | None]] = field(default_factory=dict)
     pairs: list[dict[str, Any]] = field(default_factory=list)
 
     def to_dict(self) -> dict[str, Any]:
@@ -102,6 +106,15 @@ class EvaluationReport:
         ]
         for label, v in self.mape_by_bucket.items():
             lines.append(f"  {label:24s} {f(v)}  ({self.n_cells_by_bucket.get(label, 0)} cells)")
+        lines.append(
+            f"by pair kind at fit time (pair-level expected-duration APE, pairs >= {self.min_cell_trips} trips):"
+        )
+        for name, row in self.by_kind.items():
+            mape = row.get("mape")
+            lines.append(
+                f"  {name:24s} trips {row['trips']:>7}  pairs {row['pairs']:>5}  APE "
+                f"{'n/a' if mape is None else f'{mape:.3f}'}"
+            )
         return "\n".join(lines)
 
 
@@ -233,6 +246,22 @@ def evaluate_model(
     co, cd = np.divmod(cp, n)
     pred = model.expected_duration_s[cb, co, cd]
     ape = np.abs(pred - obs_mean) / obs_mean
+    # Pair-level error by pair kind (how good composed and fallback pairs are, not only observed ones).
+    pcount = np.bincount(pair, minlength=n * n)
+    pexp = np.bincount(pair, weights=model.expected_duration_s[bucket, oi, di], minlength=n * n)
+    pobs = np.bincount(pair, weights=dur, minlength=n * n)
+    kind_flat = model.pair_kind.ravel()
+    for code, name in enumerate(PAIR_KIND_NAMES):
+        sel_trips = int(pcount[kind_flat == code].sum())
+        if sel_trips == 0:
+            continue
+        ps_ok = np.flatnonzero((kind_flat == code) & (pcount >= min_cell_trips))
+        pape = np.abs(pexp[ps_ok] - pobs[ps_ok]) / pobs[ps_ok]
+        rep.by_kind[name] = {
+            "trips": sel_trips,
+            "pairs": int(ps_ok.size),
+            "mape": float(np.median(pape)) if ps_ok.size else None,
+        }
     labels = model.bucket_labels
     if ape.size:
         rep.mape_expected_duration = float(np.median(ape))

@@ -24,14 +24,22 @@ Method (all steps vectorised; see tests/traffic for the rules they satisfy):
    them; otherwise they use the city-wide distribution of all intra-zone trips, or, when the data
    has fewer than `min_trips_per_pair` of those, the city-wide distribution of all trips halved in
    both duration and distance.
-6. **Sparse connectivity** (Miller-Hooks and Mahmassani 2000 in the time-invariant case). Pairs
-   with too few trips are *composed*: per bucket, the least-expected-time path through the graph of
-   observed pairs (Dijkstra on the buckets' expected durations); a draw is the sum of one draw per leg,
-   and the expected values are the sums of the legs' expected values. Before that, an unobserved pair
-   whose reverse is observed draws from the reverse pair (green taxis rarely pick up in Manhattan, so
-   its zones would otherwise be sinks); such pairs are legs of the graph too, which makes it
-   symmetric. A pair with no path at all (a zone without any trip, e.g. NYC 264/265 "Unknown")
-   draws from the city-wide distribution of all trips; those zones are named in a
+6. **Reverse pairs.** An unobserved pair whose reverse is observed draws from the reverse pair (green
+   taxis rarely pick up in Manhattan, so its zones would otherwise be sinks).
+7. **Sparse connectivity** (Miller-Hooks and Mahmassani 2000 in the time-invariant case). Remaining
+   pairs are *composed*: per bucket, the least-expected-time path through the graph of legs
+   (observed and reverse pairs with at least `min_trips_per_leg` trips; Dijkstra on the bucket's
+   expected durations). A draw is the sum of one draw per leg times `path_scale`, and the expected
+   values are the sums of the legs' expected values times the same scale. A chain of taxi trips
+   A->X->B is longer than the direct trip A->B (each leg goes centre to centre and carries its own
+   pick-up overhead: on NYC green 2024-01, plain sums overstated 117 held-out busy pairs by a median
+   36 % in duration and 49 % in distance), so with `calibrate_paths` the scale is the median ratio
+   direct / path over busy observed pairs, each with its own legs removed (leave-one-out); without it
+   the scale is 1 and draws are plain leg sums.
+8. **Disconnected zones.** A pair with no path involves a zone outside the main connected component
+   (e.g. a zone without any trip). With zone centroids (`zone_lonlat`) such a zone stands in for its
+   nearest connected zone (the pair draws as the pair of stand-ins); without a centroid (NYC 264/265
+   "Unknown") the pair draws from the city-wide distribution of all trips. Those zones are named in a
    `DisconnectedZonesWarning` and counted in the report.
 
 No step leaves a pair without a distribution, so every ordered pair is sampleable, positive and finite.
@@ -40,6 +48,7 @@ No step leaves a pair without a distribution, so every ordered pair is sampleabl
 from __future__ import annotations
 
 import hashlib
+import json
 import warnings
 from dataclasses import asdict, dataclass, field
 from typing import Any
@@ -52,11 +61,12 @@ from scipy.sparse.csgraph import connected_components, dijkstra
 from evfleet.config.base import to_dict
 from evfleet.config.traffic import TrafficConfig
 from evfleet.errors import DataError
-from evfleet.traffic.kernel import PATH, path_sums
+from evfleet.traffic.kernel import ALIAS, PATH, path_sums
 from evfleet.traffic.model import (
     CITY_FALLBACK,
     COMPOSED,
     INTRA_FALLBACK,
+    NEIGHBOUR_PROXY,
     OBSERVED,
     REVERSE,
     SEASON_OF_MONTH,
@@ -92,15 +102,20 @@ class FitReport:
         n_pairs_composed: pairs composed along their least-expected-time path.
         n_pairs_reverse: unobserved pairs drawing from their observed reverse pair.
         n_pairs_intra_fallback: intra-zone pairs using the city-wide intra-zone distribution.
-        n_pairs_city_fallback: pairs using the city-wide distribution (no path either way).
+        n_pairs_neighbour_proxy: pairs without a path that draw as the pair of the nearest zones (by
+            centroid) inside the main connected component.
+        n_pairs_city_fallback: pairs using the city-wide distribution (no path, no usable centroid).
         n_pairs_thin: pairs with 1 .. min_trips_per_pair - 1 trips (treated as unobserved).
         n_cells_own_bucket: observed (pair, bucket) cells fitted from the bucket's own trips.
         n_cells_pooled_bucket: observed (pair, bucket) cells using the pair's pooled distribution.
         n_support_points: stored support points in all.
         zones_without_trips: zone ids with no clean trip in or out.
-        zones_disconnected: zone ids outside the largest strongly connected component of observed pairs.
+        zones_disconnected: zone ids outside the largest connected component of observed pairs.
+        zones_proxied: [zone id, id of the connected zone standing in for it] rows.
         bucket_log_duration_shift: city-wide log-duration effect of each bucket.
         max_path_legs: most legs on any composed path.
+        path_scale: [duration, distance] factor applied to the leg sums of composed pairs.
+        n_calibration_pairs: observed pairs used to estimate `path_scale`.
         warnings: the warning messages issued.
     """
 
@@ -120,6 +135,7 @@ class FitReport:
     n_pairs_composed: int = 0
     n_pairs_reverse: int = 0
     n_pairs_intra_fallback: int = 0
+    n_pairs_neighbour_proxy: int = 0
     n_pairs_city_fallback: int = 0
     n_pairs_thin: int = 0
     n_cells_own_bucket: int = 0
@@ -127,8 +143,11 @@ class FitReport:
     n_support_points: int = 0
     zones_without_trips: list[int] = field(default_factory=list)
     zones_disconnected: list[int] = field(default_factory=list)
+    zones_proxied: list[list[int]] = field(default_factory=list)
     bucket_log_duration_shift: list[float] = field(default_factory=list)
     max_path_legs: int = 0
+    path_scale: list[float] = field(default_factory=lambda: [1.0, 1.0])
+    n_calibration_pairs: int = 0
     warnings: list[str] = field(default_factory=list)
 
     def to_dict(self) -> dict[str, Any]:
@@ -147,9 +166,12 @@ class FitReport:
                 f"zones: {self.n_zones}, buckets: {self.n_buckets}, pairs: {self.n_pairs} "
                 f"(observed {self.n_pairs_observed}, composed {self.n_pairs_composed}, "
                 f"reverse {self.n_pairs_reverse}, intra fallback {self.n_pairs_intra_fallback}, "
-                f"city fallback {self.n_pairs_city_fallback}; thin {self.n_pairs_thin})",
+                f"neighbour proxy {self.n_pairs_neighbour_proxy}, city fallback {self.n_pairs_city_fallback}; "
+                f"thin {self.n_pairs_thin})",
                 f"cells: {self.n_cells_own_bucket} own bucket, {self.n_cells_pooled_bucket} pooled; "
-                f"support points {self.n_support_points}; longest composed path {self.max_path_legs} legs",
+                f"support points {self.n_support_points}; longest composed path {self.max_path_legs} legs; "
+                f"path scale duration {self.path_scale[0]:.3f}, distance {self.path_scale[1]:.3f} "
+                f"({self.n_calibration_pairs} calibration pairs)",
             ]
             + [f"warning: {w}" for w in self.warnings]
         )
@@ -283,6 +305,7 @@ def fit_travel_model(
     cfg: TrafficConfig | None = None,
     *,
     data_hash: str | None = None,
+    zone_lonlat: npt.ArrayLike | None = None,
 ) -> tuple[KdeTravelModel, FitReport]:
     """Fit a complete travel model over `zone_ids` from a canonical trip table.
 
@@ -293,6 +316,9 @@ def fit_travel_model(
             whether or not trips were seen.
         cfg: fit settings (defaults: `TrafficConfig()`).
         data_hash: identity of the data recorded in the model's metadata (default: `trip_table_hash`).
+        zone_lonlat: optional float (n, 2) zone centroids (lon, lat in degrees, NaN = unknown), aligned
+            with `zone_ids` as given; zones outside the main connected component then stand in for
+            their nearest connected zone instead of the city-wide distribution.
 
     Returns:
         (model, report). A `DisconnectedZonesWarning` names the zones whose pairs need a fallback.
@@ -311,6 +337,12 @@ def fit_travel_model(
     if uniq[0] < 0 or uniq[-1] > np.iinfo(np.int32).max:
         raise DataError("zone ids must be non-negative int32 values")
     zids = uniq.astype(np.int32)
+    lonlat = None
+    if zone_lonlat is not None:
+        ll = np.asarray(zone_lonlat, dtype=np.float64)
+        if ll.shape != (zones.size, 2):
+            raise DataError(f"zone_lonlat must have shape ({zones.size}, 2) like zone_ids, got {ll.shape}")
+        lonlat = ll[np.argsort(zones)]
     n = int(zids.size)
     report = FitReport(n_zones=n, n_pairs=n * n)
     t_s, oi, di, dur_s, dist_km = _clean(trips, zids, cfg, report)
@@ -491,13 +523,29 @@ def fit_travel_model(
     report.n_pairs_reverse = int(rev.sum())
 
     direct = kind >= 0
-    edges = np.flatnonzero(direct & (np.arange(n * n) // n != np.arange(n * n) % n))
+    # Legs of composed paths need min_trips_per_leg trips (their own, or the reverse pair's), so one
+    # odd trip cannot become a shortcut that many composed pairs route through.
+    leg_trips = np.where(kind == REVERSE, pair_count[rev_of], pair_count)
+    is_leg = direct & (leg_trips >= cfg.min_trips_per_leg) & (np.arange(n * n) // n != np.arange(n * n) % n)
+    edges = np.flatnonzero(is_leg)
     e_src, e_dst = edges // n, edges % n
     expected_dur = np.zeros((nb, n * n))
     expected_dist = np.zeros((nb, n * n))
     next_hop = np.full((nb, n, n), -1, dtype=np.int32)
     expected_dur[:, direct] = e_dur_d[entry[:, direct]]
     expected_dist[:, direct] = e_dist_d[entry[:, direct]]
+    path_scale = np.ones(2)
+    if cfg.calibrate_paths and edges.size:
+        cand = np.flatnonzero(
+            (kind == OBSERVED) & is_leg & (pair_count >= cfg.calibration_min_trips)
+        )
+        path_scale, n_cal = _path_calibration(
+            expected_dur[:, edges].mean(axis=0), expected_dist[:, edges].mean(axis=0),
+            expected_dur[:, cand].mean(axis=0), expected_dist[:, cand].mean(axis=0),
+            edges, cand, n, rng, cfg.calibration_pairs,
+        )
+        report.n_calibration_pairs = n_cal
+    report.path_scale = [float(v) for v in path_scale]
     reach = np.zeros((n, n), dtype=bool)
     for b in range(nb):
         w = expected_dur[b, edges]
@@ -516,24 +564,15 @@ def fit_travel_model(
         ev_dist[e_src, e_dst] = expected_dist[b, edges]
         pd = path_sums(ev_dur, nh).ravel()
         pdist = path_sums(ev_dist, nh).ravel()
-        expected_dur[b] = np.where(direct, expected_dur[b], pd)
-        expected_dist[b] = np.where(direct, expected_dist[b], pdist)
+        expected_dur[b] = np.where(direct, expected_dur[b], path_scale[0] * pd)
+        expected_dist[b] = np.where(direct, expected_dist[b], path_scale[1] * pdist)
     free = kind < 0
     comp = free & reach.ravel()
-    city = free & ~reach.ravel()
-    kind[comp], kind[city] = COMPOSED, CITY_FALLBACK
+    kind[comp] = COMPOSED
     entry[:, comp] = PATH
-    entry[:, city] = dist_of_pp[city_all] + bidx[:, None]
-    city_cells = entry[:, city]
-    expected_dur[:, city] = e_dur_d[city_cells]
-    expected_dist[:, city] = e_dist_d[city_cells]
     report.n_pairs_composed = int(comp.sum())
-    report.n_pairs_city_fallback = int(city.sum())
-    report.n_support_points = int(support.shape[0])
-    if comp.any():
-        report.max_path_legs = _path_legs(next_hop[0], np.flatnonzero(comp), n)
 
-    # ---- connectivity report ---------------------------------------------------------------------
+    # ---- zones outside the main component: nearest-neighbour proxy, else the city-wide distribution
     touched = np.zeros(n, dtype=bool)
     touched[oi] = True
     touched[di] = True
@@ -542,17 +581,44 @@ def fit_travel_model(
         _, labels = connected_components(
             csr_matrix((np.ones(edges.size), (e_src, e_dst)), shape=(n, n)), directed=True, connection="strong"
         )
-        main = np.bincount(labels).argmax()
-        report.zones_disconnected = [int(z) for z in zids[labels != main]]
+        in_main = labels == np.bincount(labels).argmax()
     else:
-        report.zones_disconnected = [int(z) for z in zids]
-    if report.zones_without_trips or report.n_pairs_city_fallback:
+        in_main = np.zeros(n, dtype=bool)
+    report.zones_disconnected = [int(z) for z in zids[~in_main]]
+    alias = np.where(in_main, np.arange(n), -1).astype(np.int32)
+    if lonlat is not None and in_main.any():
+        alias = _nearest_alias(lonlat, in_main)
+    report.zones_proxied = [[int(zids[i]), int(zids[alias[i]])] for i in np.flatnonzero(~in_main & (alias >= 0))]
+    free = kind < 0
+    ao = alias[np.arange(n * n) // n]
+    ad = alias[np.arange(n * n) % n]
+    proxy = free & (ao >= 0) & (ad >= 0)
+    city = free & ~proxy
+    kind[proxy], kind[city] = NEIGHBOUR_PROXY, CITY_FALLBACK
+    entry[:, proxy] = ALIAS
+    target = ao[proxy] * n + ad[proxy]
+    expected_dur[:, proxy] = expected_dur[:, target]
+    expected_dist[:, proxy] = expected_dist[:, target]
+    entry[:, city] = dist_of_pp[city_all] + bidx[:, None]
+    city_cells = entry[:, city]
+    expected_dur[:, city] = e_dur_d[city_cells]
+    expected_dist[:, city] = e_dist_d[city_cells]
+    report.n_pairs_neighbour_proxy = int(proxy.sum())
+    report.n_pairs_city_fallback = int(city.sum())
+    report.n_support_points = int(support.shape[0])
+    if comp.any():
+        report.max_path_legs = _path_legs(next_hop[0], np.flatnonzero(comp), n)
+
+    if report.zones_without_trips or report.zones_disconnected:
         msg = (
             f"traffic model: {len(report.zones_without_trips)} zone(s) without any clean trip "
             f"{_ids(report.zones_without_trips)}; {len(report.zones_disconnected)} zone(s) outside the main "
-            f"strongly connected component of observed pairs {_ids(report.zones_disconnected)}; "
-            f"{report.n_pairs_city_fallback} pair(s) have no path of observed pairs and draw from the "
-            f"city-wide distribution of all trips"
+            f"connected component of observed pairs {_ids(report.zones_disconnected)}; "
+            f"{report.n_pairs_neighbour_proxy} pair(s) without a path draw as the pair of the nearest "
+            f"connected zones ([zone, proxy]: {report.zones_proxied[:10]}"
+            f"{' ...' if len(report.zones_proxied) > 10 else ''}), "
+            f"{report.n_pairs_city_fallback} pair(s) (no path, no "
+            f"centroid) from the city-wide distribution of all trips"
         )
         report.warnings.append(msg)
         warnings.warn(msg, DisconnectedZonesWarning, stacklevel=2)
@@ -576,6 +642,7 @@ def fit_travel_model(
         "bucket_labels": labels_b,
         "report": report.to_dict(),
     }
+    meta = json.loads(json.dumps(meta))  # the types a model file gives back, so save/load is an identity
     model = KdeTravelModel(
         zone_ids=zids,
         tod_of_hour=tod_hour,
@@ -585,6 +652,8 @@ def fit_travel_model(
         expected_distance_km=np.ascontiguousarray(expected_dist.reshape(nb, n, n)),
         entry=np.ascontiguousarray(entry.reshape(nb, n, n).astype(np.int32)),
         next_hop=next_hop,
+        alias=alias,
+        path_scale=path_scale.astype(np.float64),
         dist_start=np.ascontiguousarray(dist_start, dtype=np.int64),
         dist_len=np.ascontiguousarray(dist_len, dtype=np.int64),
         dist_chol=np.ascontiguousarray(dist_chol, dtype=np.float64),
@@ -595,6 +664,77 @@ def fit_travel_model(
         meta=meta,
     )
     return model, report
+
+
+def _path_calibration(
+    edge_dur: npt.NDArray[np.float64],
+    edge_dist: npt.NDArray[np.float64],
+    pair_dur: npt.NDArray[np.float64],
+    pair_dist: npt.NDArray[np.float64],
+    edges: npt.NDArray[np.int64],
+    cand: npt.NDArray[np.int64],
+    n: int,
+    rng: np.random.Generator,
+    max_pairs: int,
+) -> tuple[npt.NDArray[np.float64], int]:
+    """Scale of composed paths: median over busy observed pairs of direct / leave-one-out path value.
+
+    For each sampled pair (o, d) the legs o->d and d->o are removed and the least-expected-time path
+    o->d through the remaining legs is found (pooled over buckets); the medians of the ratios of the
+    pair's expected duration and distance to that path's sums are the scales (clipped to [0.25, 2]).
+    Fewer than 10 usable pairs give scale 1 (plain sums).
+
+    Returns:
+        ([duration scale, distance scale], number of pairs used).
+    """
+    if cand.size > max_pairs:
+        pick = np.sort(rng.choice(cand.size, size=max_pairs, replace=False))
+    else:
+        pick = np.arange(cand.size)
+    src, dst = edges // n, edges % n
+    r_dur: list[float] = []
+    r_dist: list[float] = []
+    for j in pick:
+        p = int(cand[j])
+        o, d = divmod(p, n)
+        keep = (edges != p) & (edges != d * n + o)
+        g = csr_matrix((edge_dur[keep], (src[keep], dst[keep])), shape=(n, n))
+        dist, pred = dijkstra(g, directed=True, indices=o, return_predecessors=True)
+        if not np.isfinite(dist[d]) or dist[d] <= 0:
+            continue
+        km = 0.0
+        cur = d
+        while cur != o:
+            prev = int(pred[cur])
+            km += float(edge_dist[np.searchsorted(edges, prev * n + cur)])
+            cur = prev
+        r_dur.append(float(pair_dur[j]) / float(dist[d]))
+        r_dist.append(float(pair_dist[j]) / km)
+    if len(r_dur) < 10:
+        return np.ones(2), len(r_dur)
+    scale = np.clip([np.median(r_dur), np.median(r_dist)], 0.25, 2.0)
+    return np.asarray(scale, dtype=np.float64), len(r_dur)
+
+
+def _nearest_alias(lonlat: npt.NDArray[np.float64], in_main: npt.NDArray[np.bool_]) -> npt.NDArray[np.int32]:
+    """Zone index standing in for each zone (-1 without a usable centroid).
+
+    A zone inside the main component stands for itself; any other zone for the nearest main-component
+    zone by great-circle distance between centroids.
+    """
+    n = in_main.size
+    alias = np.where(in_main, np.arange(n), -1).astype(np.int32)
+    ok = np.all(np.isfinite(lonlat), axis=1)
+    cand = np.flatnonzero(in_main & ok)
+    need = np.flatnonzero(~in_main & ok)
+    if cand.size == 0 or need.size == 0:
+        return alias
+    lon, lat = np.radians(lonlat[:, 0]), np.radians(lonlat[:, 1])
+    dlat = lat[need][:, None] - lat[cand][None, :]
+    dlon = lon[need][:, None] - lon[cand][None, :]
+    hav = np.sin(dlat / 2) ** 2 + np.cos(lat[need])[:, None] * np.cos(lat[cand])[None, :] * np.sin(dlon / 2) ** 2
+    alias[need] = cand[np.argmin(hav, axis=1)]
+    return alias
 
 
 def _path_legs(nh: npt.NDArray[np.int32], cells: npt.NDArray[np.int64], n: int) -> int:

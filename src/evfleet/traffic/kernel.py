@@ -9,7 +9,9 @@ Each (bucket, origin, destination) cell of `entry` says how that pair is sampled
 
 - `entry >= 0`: the index of its distribution (observed pair, intra-zone or documented fallback);
 - `entry == PATH`: composed, the sum of leg draws along the least-expected-time path of observed
-  pairs (`next_hop[b, cur, dest]` is the next zone on it);
+  pairs (`next_hop[b, cur, dest]` is the next zone on it), times `path_scale`;
+- `entry == ALIAS`: no path exists; drawn as the pair `(alias[o], alias[d])` of nearest connected
+  zones, which is itself direct or composed.
 
 The numpy API (`KdeTravelModel.sample`) runs `sample_many` below, so both paths use one algorithm.
 """
@@ -26,6 +28,8 @@ from evfleet.rng import next_below, next_normal
 
 #: `entry` code of a pair composed along its forward least-expected-time path.
 PATH = -1
+#: `entry` code of a pair drawn as the pair of its zones' stand-ins `alias[o], alias[d]`.
+ALIAS = -2
 
 SECONDS_PER_DAY = 86_400
 SECONDS_PER_HOUR = 3_600
@@ -46,8 +50,10 @@ class TravelKernel(NamedTuple):
         season_of_day: int64[365], season of each day of a (non-leap) year.
         expected_duration_s: float64[n_buckets, n, n], mean of the draws.
         expected_distance_km: float64[n_buckets, n, n], mean of the draws.
-        entry: int32[n_buckets, n, n], distribution index, or PATH.
+        entry: int32[n_buckets, n, n], distribution index, PATH or ALIAS.
         next_hop: int32[n_buckets, n, n], next zone index on the least-expected-time path (-1: none).
+        alias: int32[n], zone index standing in for each zone in ALIAS pairs (itself when connected).
+        path_scale: float64[2], factors on the (duration, distance) leg sums of composed pairs.
         dist_start: int64[n_dists], first support row of each distribution.
         dist_len: int64[n_dists], number of support rows of each distribution (> 0).
         dist_chol: float64[n_dists, 3], bandwidth factor (l11, l21, l22) in log space.
@@ -67,6 +73,8 @@ class TravelKernel(NamedTuple):
     expected_distance_km: npt.NDArray[np.float64]
     entry: npt.NDArray[np.int32]
     next_hop: npt.NDArray[np.int32]
+    alias: npt.NDArray[np.int32]
+    path_scale: npt.NDArray[np.float64]
     dist_start: npt.NDArray[np.int64]
     dist_len: npt.NDArray[np.int64]
     dist_chol: npt.NDArray[np.float64]
@@ -111,9 +119,15 @@ def sample_travel(
 ) -> tuple[float, float]:
     """Draw (duration_s, distance_km) from zone index `oi` to `di` in bucket `b`; always positive, finite.
 
-    Composed pairs return the sum of one draw per leg of their least-expected-time path.
+    Composed pairs return the sum of one draw per leg of their least-expected-time path, times
+    `k.path_scale` (see `evfleet.traffic.fit`); ALIAS pairs
+    draw as the pair of their zones' stand-ins.
     """
     e = k.entry[b, oi, di]
+    if e == ALIAS:
+        oi = k.alias[oi]
+        di = k.alias[di]
+        e = k.entry[b, oi, di]
     if e >= 0:
         return draw_distribution(k, e, rng_state)
     cur, dst = oi, di
@@ -127,7 +141,7 @@ def sample_travel(
         dur += a
         dist += c
         cur = nxt
-    return dur, dist
+    return dur * k.path_scale[0], dist * k.path_scale[1]
 
 
 @nb.njit(cache=True)

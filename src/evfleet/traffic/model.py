@@ -22,8 +22,10 @@ FORMAT_VERSION = 1
 FORMAT_NAME = "evfleet.traffic.kde"
 
 #: Pair kinds stored in `KdeTravelModel.pair_kind` (same for every bucket).
-OBSERVED, COMPOSED, REVERSE, INTRA_FALLBACK, CITY_FALLBACK = 0, 1, 2, 3, 4
-PAIR_KIND_NAMES = ("observed", "composed", "reverse_observed", "intra_fallback", "city_fallback")
+OBSERVED, COMPOSED, REVERSE, INTRA_FALLBACK, CITY_FALLBACK, NEIGHBOUR_PROXY = 0, 1, 2, 3, 4, 5
+PAIR_KIND_NAMES = (
+    "observed", "composed", "reverse_observed", "intra_fallback", "city_fallback", "neighbour_proxy",
+)
 
 #: Season of each month (0-based month): DJF = 0, MAM = 1, JJA = 2, SON = 3.
 SEASON_OF_MONTH = np.array([0, 0, 1, 1, 1, 2, 2, 2, 3, 3, 3, 0], dtype=np.int64)
@@ -39,6 +41,8 @@ _ARRAY_FIELDS: dict[str, tuple[type, int]] = {
     "expected_distance_km": (np.float64, 3),
     "entry": (np.int32, 3),
     "next_hop": (np.int32, 3),
+    "alias": (np.int32, 1),
+    "path_scale": (np.float64, 1),
     "dist_start": (np.int64, 1),
     "dist_len": (np.int64, 1),
     "dist_chol": (np.float64, 2),
@@ -62,7 +66,7 @@ class KdeTravelModel:
         n_daytypes: 2 if weekday/weekend are split, else 1.
         n_seasons: 4 if seasons are split, else 1.
         expected_duration_s, expected_distance_km: float64[n_buckets, n, n], means of the draws.
-        entry, next_hop, dist_start, dist_len, dist_chol, dist_shift, support: see `TravelKernel`.
+        entry, next_hop, alias, path_scale, dist_start, dist_len, dist_chol, dist_shift, support: see `TravelKernel`.
         pair_kind: int8[n, n], how each pair is sampled (OBSERVED, COMPOSED, ... ; see PAIR_KIND_NAMES).
         pair_trips: int64[n, n], clean trips of each pair seen at fit time.
         meta: JSON-able metadata: data hash, fit settings, fit report.
@@ -76,6 +80,8 @@ class KdeTravelModel:
     expected_distance_km: npt.NDArray[np.float64]
     entry: npt.NDArray[np.int32]
     next_hop: npt.NDArray[np.int32]
+    alias: npt.NDArray[np.int32]
+    path_scale: npt.NDArray[np.float64]
     dist_start: npt.NDArray[np.int64]
     dist_len: npt.NDArray[np.int64]
     dist_chol: npt.NDArray[np.float64]
@@ -162,6 +168,8 @@ class KdeTravelModel:
                 expected_distance_km=self.expected_distance_km,
                 entry=self.entry,
                 next_hop=self.next_hop,
+                alias=self.alias,
+                path_scale=self.path_scale,
                 dist_start=self.dist_start,
                 dist_len=self.dist_len,
                 dist_chol=self.dist_chol,
@@ -325,8 +333,12 @@ def _check_arrays(m: KdeTravelModel, where: str) -> None:
         or np.any(m.dist_start + m.dist_len > m.support.shape[0])
     ):
         raise ModelFileError(f"{where}: distribution support ranges fall outside the support array")
-    if np.any(m.entry >= nd) or np.any(m.entry < -1):
-        raise ModelFileError(f"{where}: entry holds codes outside [-1, {nd - 1}]")
+    if np.any(m.entry >= nd) or np.any(m.entry < -2):
+        raise ModelFileError(f"{where}: entry holds codes outside [-2, {nd - 1}]")
+    if m.path_scale.shape != (2,) or not np.all((m.path_scale > 0) & np.isfinite(m.path_scale)):
+        raise ModelFileError(f"{where}: path_scale must hold 2 positive finite factors")
+    if m.alias.shape != (n,) or np.any(m.alias >= n) or np.any(m.alias < -1):
+        raise ModelFileError(f"{where}: alias must hold {n} zone indices in [-1, {n - 1}]")
     if np.any(m.next_hop >= n) or np.any(m.next_hop < -1):
         raise ModelFileError(f"{where}: next_hop holds zone indices outside [-1, {n - 1}]")
     for name in ("expected_duration_s", "expected_distance_km"):
