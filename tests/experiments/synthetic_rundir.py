@@ -139,7 +139,7 @@ def write_run(
     yearly = [
         {"year": y, "median": float(np.median(soh[day == d])), "q25": float(np.quantile(soh[day == d], 0.25)),
          "q75": float(np.quantile(soh[day == d], 0.75))}
-        for y, d in ((1, 364), (2, 729)) if d < days
+        for y, d in ((y, round(y * 365.25) - 1) for y in range(1, 11)) if d < days
     ]
     manifest = {
         "evfleet_version": "0.1.0", "git_rev": None, "seed": seed, "scenario_hash": scenario.hash(),

@@ -28,15 +28,15 @@ FLAGS = [
     "--disable-background-networking", "--disable-component-update", "--disable-sync",
 ]
 
-# Appended to a copy of the report only: after load, record every <img>'s decode state, any script error,
-# and every resource the page fetched, into a <pre id="check"> that --dump-dom prints.
+# Appended to a copy of the report only: at the load event (which waits for every image), record each
+# <img>'s decoded size, any error, and every resource the page fetched, into a <pre id="check"> that
+# --dump-dom prints. Synchronous on purpose: --dump-dom does not wait for pending promises.
 CHECK_SCRIPT = """
 <script>
 window.__errors = [];
 window.addEventListener('error', e => window.__errors.push(String(e.message || e.type)), true);
-window.addEventListener('load', async () => {
+window.addEventListener('load', () => {
   const imgs = Array.from(document.images);
-  await Promise.all(imgs.map(i => i.decode().catch(e => window.__errors.push('decode: ' + i.alt))));
   const res = performance.getEntriesByType('resource').map(r => r.name);
   const out = {
     images: imgs.map(i => ({alt: i.alt, complete: i.complete, w: i.naturalWidth, h: i.naturalHeight,

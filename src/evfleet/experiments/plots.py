@@ -502,19 +502,25 @@ def plot_week_power(series: Sequence[Series], png: Path, data: Path, *, title: s
     )
 
 
-def plot_chicago(series: Sequence[Series], png: Path, data: Path, *, title: str = "") -> FigureFiles:
-    """SoH (left) and cumulative revenue (right) of the same runs, side by side.
+def plot_chicago(series: Sequence[Series], png: Path, data: Path, *, title: str = "",
+                 revenue_series: Sequence[Series] | None = None) -> FigureFiles:
+    """SoH (left) and cumulative revenue (right), side by side.
 
     Args:
-        series: the runs to draw (usually the NYC-trained policy and 80-20, in Chicago).
+        series: the runs whose SoH is drawn (usually the NYC-trained policy and 80-20, in Chicago).
         png: image path to write.
         data: CSV path to write (series, day, year, soh_q25, soh_median, soh_q75, revenue_cum), one row per
             day that has either value.
         title: figure title.
+        revenue_series: the runs whose revenue is drawn, matched to `series` by position (e.g. the same
+            policies with retirement applied); default: `series`.
     """
     _require(series, "chicago")
+    rev_series = list(revenue_series) if revenue_series is not None else list(series)
+    if len(rev_series) != len(series):
+        raise DataError(f"figure 'chicago': {len(series)} SoH runs but {len(rev_series)} revenue runs")
     soh_items = [(s, soh_band(s.run)) for s in series]
-    rev_items = [(s, revenue_daily(s.run.timeseries())) for s in series]
+    rev_items = [(s, revenue_daily(r.run.timeseries())) for s, r in zip(series, rev_series, strict=True)]
     rows = []
     for (s, band), (_, curve) in zip(soh_items, rev_items, strict=True):
         by_day: dict[int, list[Any]] = {}
@@ -622,12 +628,21 @@ PLOTTERS: dict[str, PlotFn] = {
 
 
 def make_figure(name: str, series: Sequence[Series], out_dir: Path, *, png: Path | None = None,
-                title: str = "") -> FigureFiles:
-    """Draw figure `name` into `out_dir/<name>.png` (or `png`) with its data in `<name>.csv` beside it."""
+                title: str = "", **options: Any) -> FigureFiles:
+    """Draw figure `name` into `out_dir/<name>.png` (or `png`) with its data in `<name>.csv` beside it.
+
+    Args:
+        name: one of FIGURE_NAMES.
+        series: the runs to draw.
+        out_dir: folder of the image and its data.
+        png: explicit image path (its data goes beside it, same stem, `.csv`).
+        title: figure title ("" = the figure's default).
+        **options: figure-specific keywords (e.g. `revenue_series` for `chicago`).
+    """
     if name not in PLOTTERS:
         raise DataError(f"unknown figure {name!r}; choose one of {', '.join(FIGURE_NAMES)}")
     png = png or out_dir / f"{name}.png"
-    return PLOTTERS[name](series, png, png.with_suffix(".csv"), title=title)
+    return PLOTTERS[name](series, png, png.with_suffix(".csv"), title=title, **options)
 
 
 def default_series(runs: Sequence[RunDir]) -> list[Series]:

@@ -1,0 +1,97 @@
+"""`evfleet report`, `evfleet plot` and `evfleet reproduce paper`: figures and reports from saved runs."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+FIGURES = ("soh", "revenue", "week_power", "chicago", "power_dist", "sensitivity")
+
+
+def register(sub: Any) -> None:
+    """Add the `report`, `plot` and `reproduce` subcommands."""
+    rep = sub.add_parser(
+        "report",
+        help="write one self-contained HTML report comparing run directories",
+        description="Compare any set of finished runs (or re-render a `reproduce paper` folder) in one HTML "
+                    "file with the figures embedded; it opens offline.",
+    )
+    rep.add_argument("run_dirs", nargs="+", metavar="RUN_DIR", help="run directories (or one reproduce folder)")
+    rep.add_argument("--out", required=True, metavar="HTML", help="report file to write")
+    rep.add_argument("--title", default="evfleet report", help="page title")
+    rep.set_defaults(func=_report)
+
+    plot = sub.add_parser(
+        "plot",
+        help="regenerate one figure from saved results (no rerun)",
+        description="Draw one figure as PNG plus the CSV of its data from finished runs. Given a "
+                    "`reproduce paper` folder, draws the paper's version of the figure from its runs.",
+    )
+    plot.add_argument("run_dirs", nargs="+", metavar="RUN_DIR", help="run directories (or one reproduce folder)")
+    plot.add_argument("--figure", required=True, choices=FIGURES, help="which figure")
+    plot.add_argument("--out", metavar="PNG", help="image path (default: RUN_DIR/figures/NAME.png); the CSV of "
+                                                   "the data goes beside it")
+    plot.set_defaults(func=_plot)
+
+    rp = sub.add_parser("reproduce", help="reproduce a published evaluation end to end")
+    rsub = rp.add_subparsers(dest="experiment", metavar="EXPERIMENT", required=True)
+    paper = rsub.add_parser(
+        "paper",
+        help="the seed paper's evaluation: NYC 80-20 vs learned, Chicago transfer, battery-model sensitivity",
+        description="Runs every scenario of the paper's evaluation with recorded seeds and configs, then writes "
+                    "each figure (PNG + data), the headline table next to the paper's values and report.html.",
+    )
+    paper.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    paper.add_argument("--quick", action="store_true",
+                       help="10 vehicles for 14 days instead of 50 for 5 years (checks the pipeline in minutes)")
+    paper.add_argument("--data-dir", metavar="DIR", help="root of the trip files (shared-data layout)")
+    paper.add_argument("--policy", metavar="ZIP", help="learned PPO policy trained on paper-nyc (default: the "
+                                                       "bundled one, if any; without one only 80-20 runs)")
+    paper.add_argument("--workers", type=int, default=None, metavar="N",
+                       help="parallel runs (default: one per core; 0 = in this process)")
+    paper.set_defaults(func=_reproduce)
+
+
+def _report(args: argparse.Namespace) -> int:
+    from evfleet.experiments.report import write_report
+    from evfleet.experiments.reproduce import INDEX_FILE, load_paper_runs, write_paper_outputs
+
+    out = Path(args.out)
+    if len(args.run_dirs) == 1 and (Path(args.run_dirs[0]) / INDEX_FILE).is_file():
+        page = write_paper_outputs(load_paper_runs(args.run_dirs[0]))
+        if page.resolve() != out.resolve():
+            out.parent.mkdir(parents=True, exist_ok=True)
+            out.write_bytes(page.read_bytes())
+    else:
+        write_report(args.run_dirs, out, title=args.title)
+    print(f"report: {out}")
+    return 0
+
+
+def _plot(args: argparse.Namespace) -> int:
+    from evfleet.errors import DataError
+    from evfleet.experiments import plots
+    from evfleet.experiments.reproduce import INDEX_FILE, load_paper_runs, paper_figure
+    from evfleet.experiments.rundir import read_runs
+
+    first = Path(args.run_dirs[0])
+    png = Path(args.out) if args.out else None
+    if len(args.run_dirs) == 1 and (first / INDEX_FILE).is_file():
+        fig = paper_figure(load_paper_runs(first), args.figure, png)
+        if fig is None:
+            raise DataError(f"{first}: none of the runs figure {args.figure!r} needs has finished")
+    else:
+        runs = read_runs(args.run_dirs)
+        fig = plots.make_figure(args.figure, plots.default_series(runs), first / "figures", png=png)
+    print(f"figure: {fig.png}\ndata: {fig.data}")
+    return 0
+
+
+def _reproduce(args: argparse.Namespace) -> int:
+    from evfleet.experiments.reproduce import reproduce_paper
+
+    paper = reproduce_paper(args.out, quick=args.quick, data_dir=args.data_dir, policy_path=args.policy,
+                            workers=args.workers, log=print)
+    print(f"report: {paper.root / 'report.html'}")
+    return 0

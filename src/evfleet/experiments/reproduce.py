@@ -1,0 +1,645 @@
+"""`evfleet reproduce paper`: the seed paper's whole evaluation as one command, with figures and a report.
+
+The plan (`paper_plan`) is a list of runs, each a resolved scenario with a role:
+
+| role                          | city    | policy  | what it is for                                      |
+|-------------------------------|---------|---------|-----------------------------------------------------|
+| `nyc_baseline_soh`            | NYC     | 80-20   | SoH figure, typical-week power, power distribution  |
+| `nyc_learned_soh`             | NYC     | learned | same                                                |
+| `nyc_baseline_revenue`        | NYC     | 80-20   | cumulative revenue, vehicles retired below 80 % SoH |
+| `nyc_learned_revenue`         | NYC     | learned | same                                                |
+| `chicago_*_soh`, `*_revenue`  | Chicago | both    | cross-environment figure (NYC-trained policy)       |
+| `nyc_*_yuhas`                 | NYC     | both    | battery-model sensitivity: `yuhas2025_reference` at |
+|                               |         |         | 1-h ticks, against the `*_soh` runs (`wan_rainflow`) |
+
+SoH is drawn from runs without retirement (a retired pack stops aging, which would flatten the band at
+80 %), revenue from runs that retire vehicles crossing 80 % SoH, as in the paper. Every run of a city uses
+the scenario's seed, so both policies see the same demand. Without a learned policy (no `--policy` and no
+bundled model) the learned runs are left out and the report says so: no learned curve is ever drawn.
+
+Output folder:
+
+```
+DIR/reproduce.json     plan, seeds, scenario hashes, policy file hash, versions, outcome of each run
+DIR/runs/<role>/       one run directory per role (docs/run-directory.md)
+DIR/figures/*.png,csv  soh, revenue, week_power, chicago, power_dist, sensitivity (+ data)
+DIR/tables/*.csv,md    headline (ours vs the paper), sensitivity
+DIR/report.html        the self-contained report
+```
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import platform
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from datetime import UTC, datetime
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from evfleet import __version__
+from evfleet.config import Scenario, load_builtin, load_scenario_text
+from evfleet.errors import ConfigError, DataError
+from evfleet.experiments import plots
+from evfleet.experiments.plots import FigureFiles, Series
+from evfleet.experiments.report import HeadlineRow, Table, render_report
+from evfleet.experiments.rundir import RunDir, is_run_dir, read_run
+
+INDEX_FILE = "reproduce.json"
+
+#: The paper's 5-year horizon, days (Table "Experiment parameters": t_max = 5 years).
+FULL_HORIZON_DAYS = 1826.0
+#: `--quick`: a two-week horizon and a 10-vehicle fleet seeing the same demand per vehicle (share 10/50).
+QUICK_HORIZON_DAYS = 14.0
+QUICK_FLEET = 10
+#: Retirement threshold applied in the revenue runs (paper: vehicles below 80 % SoH leave service).
+RETIRE_SOH = 0.80
+#: The authors' battery calculation is only unit-correct at 1-h ticks (specs/battery-degradation.md §2.1).
+REFERENCE_MODEL = "yuhas2025_reference"
+REFERENCE_TICK_S = 3600
+#: Bundled learned policy looked for when `--policy` is not given (shipped by the RL package, if any).
+BUNDLED_POLICY = "paper-nyc.zip"
+
+Log = Callable[[str], None]
+
+
+@dataclass(frozen=True)
+class PlannedRun:
+    """One run of the reproduction.
+
+    Attributes:
+        role: unique name, also the run directory name under `runs/`.
+        city: "nyc" or "chicago".
+        policy_kind: "baseline" (80-20) or "learned".
+        purpose: "soh" (no retirement), "revenue" (retirement at 80 %) or "sensitivity".
+        scenario: the resolved scenario of the run.
+    """
+
+    role: str
+    city: str
+    policy_kind: str
+    purpose: str
+    scenario: Scenario
+
+
+@dataclass(frozen=True)
+class RunOutcome:
+    """What happened to one planned run.
+
+    Attributes:
+        role: the run's role.
+        ok: whether the run directory was written completely.
+        wall_time_s: time the run took, s.
+        error: why it failed ("" when ok).
+    """
+
+    role: str
+    ok: bool
+    wall_time_s: float
+    error: str = ""
+
+
+@dataclass(frozen=True)
+class PaperRuns:
+    """The finished runs of a reproduction, by role, with what the index recorded.
+
+    Attributes:
+        root: the output folder.
+        runs: role -> run directory (only the runs that finished).
+        quick: whether it was a `--quick` reproduction.
+        learned_policy: the learned policy string used ("ppo:PATH"), or None.
+        notes: sentences for the report (missing learned policy, failed runs).
+    """
+
+    root: Path
+    runs: Mapping[str, RunDir]
+    quick: bool
+    learned_policy: str | None
+    notes: tuple[str, ...] = field(default=())
+
+    def get(self, role: str) -> RunDir | None:
+        """The run of `role`, or None when it was not run or did not finish."""
+        return self.runs.get(role)
+
+
+def bundled_policy() -> Path | None:
+    """The learned NYC policy shipped inside the package (`evfleet/rl/models/paper-nyc.zip`), if any."""
+    try:
+        f = resources.files("evfleet.rl") / "models" / BUNDLED_POLICY
+    except ModuleNotFoundError:
+        return None
+    return Path(str(f)) if f.is_file() else None
+
+
+def paper_plan(*, quick: bool = False, learned_policy: str | None = None) -> list[PlannedRun]:
+    """The runs of the paper's evaluation (see the module docstring for the roles).
+
+    Args:
+        quick: shrink horizon and fleet (`QUICK_HORIZON_DAYS`, `QUICK_FLEET`) for a run of minutes.
+        learned_policy: policy string of the learned policy (e.g. "ppo:/path/model.zip"); None leaves the
+            learned runs out.
+    """
+    cities = {"nyc": load_builtin("paper-nyc"), "chicago": load_builtin("paper-chicago")}
+    policies = {"baseline": "eighty-twenty"}
+    if learned_policy:
+        policies["learned"] = learned_policy
+    if quick:
+        cities = {
+            city: base.with_overrides({
+                "fleet.size": QUICK_FLEET,
+                "clock.horizon_days": QUICK_HORIZON_DAYS,
+                "demand.share": min(1.0, base.demand.share * QUICK_FLEET / base.fleet.size),
+            })
+            for city, base in cities.items()
+        }
+    plan: list[PlannedRun] = []
+    for city, base in cities.items():
+        for kind, pol in policies.items():
+            common = {"policy.name": pol}
+            plan.append(PlannedRun(f"{city}_{kind}_soh", city, kind, "soh",
+                                   _named(base.with_overrides(common), city, kind, "soh")))
+            plan.append(PlannedRun(
+                f"{city}_{kind}_revenue", city, kind, "revenue",
+                _named(base.with_overrides({**common, "battery.retire_below_soh": RETIRE_SOH}), city, kind,
+                       "revenue"),
+            ))
+    nyc = cities["nyc"]
+    for kind, pol in policies.items():
+        # Order matters: the decision and output intervals must stay multiples of the tick at every step.
+        over = {
+            "policy.name": pol, "battery.model": REFERENCE_MODEL,
+            "clock.decision_interval_s": _round_up(nyc.clock.decision_interval_s, REFERENCE_TICK_S),
+            "output.timeseries_interval_s": _round_up(nyc.output.timeseries_interval_s, REFERENCE_TICK_S),
+            "clock.tick_s": REFERENCE_TICK_S,
+        }
+        plan.append(PlannedRun(f"nyc_{kind}_yuhas", "nyc", kind, "sensitivity",
+                               _named(nyc.with_overrides(over), "nyc", kind, "yuhas")))
+    return plan
+
+
+def _round_up(value_s: int, step_s: int) -> int:
+    return -(-value_s // step_s) * step_s
+
+
+def _named(s: Scenario, city: str, kind: str, purpose: str) -> Scenario:
+    return s.with_overrides({
+        "name": f"{s.name}-{kind}-{purpose}",
+        "description": f"{s.description} [reproduce paper: {city}, {kind} policy, {purpose} run]",
+    })
+
+
+def reproduce_paper(
+    out_dir: str | Path,
+    *,
+    quick: bool = False,
+    data_dir: str | Path | None = None,
+    policy_path: str | Path | None = None,
+    workers: int | None = 0,
+    log: Log | None = None,
+) -> PaperRuns:
+    """Run the paper's evaluation into `out_dir`, then draw every figure and table and write the report.
+
+    Args:
+        out_dir: output folder (created; existing finished runs of the same scenario are reused).
+        quick: shrink horizon and fleet so the whole reproduction takes minutes.
+        data_dir: root of the NYC and Chicago trip files (else $EVFLEET_DATA or the download cache).
+        policy_path: the learned policy file (.zip); None = the bundled one, if the package ships it.
+        workers: parallel local runs (0 = in this process, None = one per core).
+        log: receives one line per step (the CLI passes `print`).
+
+    Returns:
+        The finished runs by role.
+    """
+    say = log or (lambda _msg: None)
+    root = Path(out_dir)
+    root.mkdir(parents=True, exist_ok=True)
+    learned, policy_note = _resolve_policy(policy_path)
+    if policy_note:
+        say(policy_note)
+    plan = paper_plan(quick=quick, learned_policy=learned)
+    index = _index(plan, quick=quick, learned=learned, data_dir=data_dir, note=policy_note)
+    _write_json(root / INDEX_FILE, index)
+    outcomes = _execute(plan, root, data_dir=data_dir, workers=workers, say=say)
+    index["outcomes"] = {o.role: {"ok": o.ok, "wall_time_s": round(o.wall_time_s, 3), "error": o.error}
+                         for o in outcomes}
+    index["finished_at"] = _now()
+    _write_json(root / INDEX_FILE, index)
+    paper = load_paper_runs(root)
+    write_paper_outputs(paper, log=say)
+    return paper
+
+
+def _resolve_policy(policy_path: str | Path | None) -> tuple[str | None, str]:
+    if policy_path is not None:
+        p = Path(policy_path).expanduser().resolve()
+        if not p.is_file():
+            raise ConfigError(f"--policy {str(policy_path)!r}: no such file")
+        return f"ppo:{p}", ""
+    bundled = bundled_policy()
+    if bundled is not None:
+        return f"ppo:{bundled}", ""
+    return None, (
+        "No learned policy available: pass --policy PATH.zip (a PPO policy trained on paper-nyc) or install a "
+        f"package that bundles evfleet/rl/models/{BUNDLED_POLICY}. Running the 80-20 baseline only; every "
+        "figure shows the baseline alone and no learned curve is drawn."
+    )
+
+
+def _index(plan: Sequence[PlannedRun], *, quick: bool, learned: str | None, data_dir: str | Path | None,
+           note: str) -> dict[str, Any]:
+    policy_file = None
+    if learned:
+        p = Path(learned[4:])
+        policy_file = {"path": str(p), "sha256": _sha256(p)}
+    return {
+        "experiment": "paper",
+        "quick": quick,
+        "evfleet_version": __version__,
+        "git_rev": _git_rev(),
+        "python": platform.python_version(),
+        "command": " ".join(sys.argv),
+        "started_at": _now(),
+        "data_dir": str(data_dir) if data_dir is not None else None,
+        "learned_policy": learned,
+        "learned_policy_file": policy_file,
+        "notes": [note] if note else [],
+        "runs": {
+            r.role: {"dir": f"runs/{r.role}", "city": r.city, "policy_kind": r.policy_kind, "purpose": r.purpose,
+                     "policy": r.scenario.policy.name, "seed": r.scenario.seed, "scenario": r.scenario.name,
+                     "scenario_hash": r.scenario.hash(), "battery_model": r.scenario.battery.model,
+                     "tick_s": r.scenario.clock.tick_s, "horizon_days": r.scenario.clock.horizon_days,
+                     "fleet_size": r.scenario.fleet.size, "retire_below_soh": r.scenario.battery.retire_below_soh}
+            for r in plan
+        },
+    }
+
+
+@dataclass(frozen=True)
+class _Task:
+    role: str
+    scenario_toml: str
+    out_dir: str
+    data_dir: str | None
+
+
+def _run_task(task: _Task) -> RunOutcome:
+    """Run one planned scenario (top level, so process pools can pickle it); errors become values."""
+    from evfleet.experiments.runner import run_scenario
+
+    t0 = time.perf_counter()
+    try:
+        scenario = load_scenario_text(task.scenario_toml, f"reproduce role {task.role}")
+        run_scenario(scenario, Path(task.out_dir), data_dir=task.data_dir)
+    except Exception as exc:  # a failed run is reported in the index and the report, not raised
+        return RunOutcome(task.role, False, time.perf_counter() - t0, f"{type(exc).__name__}: {exc}")
+    return RunOutcome(task.role, True, time.perf_counter() - t0)
+
+
+def _execute(plan: Sequence[PlannedRun], root: Path, *, data_dir: str | Path | None, workers: int | None,
+             say: Log) -> list[RunOutcome]:
+    from evfleet.experiments.executor import make_executor
+
+    outcomes: list[RunOutcome] = []
+    todo: list[_Task] = []
+    for r in plan:
+        d = root / "runs" / r.role
+        if is_run_dir(d) and _same_scenario(d, r.scenario):
+            say(f"[reuse] {r.role}: finished run found in {d}")
+            outcomes.append(RunOutcome(r.role, True, 0.0))
+            continue
+        todo.append(_Task(r.role, r.scenario.to_toml(), str(d), str(data_dir) if data_dir is not None else None))
+    if not todo:
+        return outcomes
+    executor = make_executor(workers)
+    say(f"running {len(todo)} run(s) on {executor.describe()}")
+    try:
+        for done in executor.map_unordered(_run_task, todo):
+            task = todo[done.position]
+            out = done.value or RunOutcome(task.role, False, 0.0, done.error or "unknown failure")
+            outcomes.append(out)
+            status = f"done in {out.wall_time_s:,.1f} s" if out.ok else f"FAILED: {out.error.splitlines()[-1]}"
+            say(f"[{len(outcomes)}/{len(plan)}] {task.role}: {status}")
+    finally:
+        executor.close()
+    return outcomes
+
+
+def _same_scenario(run_dir: Path, scenario: Scenario) -> bool:
+    try:
+        return read_run(run_dir).scenario.hash() == scenario.hash()
+    except DataError:
+        return False
+
+
+def load_paper_runs(root: str | Path) -> PaperRuns:
+    """Read a reproduction folder (its `reproduce.json` and the finished runs it lists)."""
+    root = Path(root)
+    index_path = root / INDEX_FILE
+    if not index_path.is_file():
+        raise DataError(f"{root}: no {INDEX_FILE}; not an `evfleet reproduce paper` output folder")
+    try:
+        index = json.loads(index_path.read_text(encoding="utf-8"))
+        roles = index["runs"]
+    except (json.JSONDecodeError, KeyError, TypeError) as exc:
+        raise DataError(f"{index_path}: malformed reproduction index ({exc})") from None
+    runs: dict[str, RunDir] = {}
+    notes = list(index.get("notes", []))
+    outcomes = index.get("outcomes", {})
+    for role, meta in roles.items():
+        d = root / meta["dir"]
+        if is_run_dir(d):
+            runs[role] = read_run(d)
+        else:
+            err = outcomes.get(role, {}).get("error") or "not finished"
+            notes.append(f"Run {role} is missing from this report: {err.splitlines()[-1] if err else ''}")
+    return PaperRuns(root, runs, bool(index.get("quick", False)), index.get("learned_policy"), tuple(notes))
+
+
+# ---------------------------------------------------------------------------------------------------
+# Figures, tables and the report of a reproduction.
+
+_POLICY_LABEL = {"baseline": "80-20", "learned": "PPO-RL (NYC-trained)"}
+
+
+def _pair(paper: PaperRuns, city: str, purpose: str, group: str = "") -> list[Series]:
+    out = []
+    for kind in ("baseline", "learned"):
+        r = paper.get(f"{city}_{kind}_{purpose}")
+        if r is not None:
+            out.append(Series(_POLICY_LABEL[kind], r, group))
+    return out
+
+
+def paper_series(paper: PaperRuns, figure: str) -> tuple[list[Series], dict[str, Any]]:
+    """The series (and figure options) each paper figure draws from a reproduction."""
+    nyc, chi = "New York City", "Chicago"
+    if figure == "soh":
+        return _pair(paper, "nyc", "soh", nyc), {"title": "SoH across five years (NYC)"}
+    if figure == "revenue":
+        return _pair(paper, "nyc", "revenue"), {
+            "title": f"Cumulative revenue (NYC), vehicles retired below {RETIRE_SOH:.0%} SoH"}
+    if figure == "week_power":
+        return _pair(paper, "nyc", "soh"), {"title": "Total fleet charging power over a typical week (NYC)"}
+    if figure == "chicago":
+        soh = _pair(paper, "chicago", "soh")
+        rev = _pair(paper, "chicago", "revenue")
+        labels = {s.label for s in soh} & {s.label for s in rev}
+        return [s for s in soh if s.label in labels], {
+            "revenue_series": [s for s in rev if s.label in labels],
+            "title": "NYC-trained policy evaluated in Chicago (stations O'Hare 76, Hegewisch 55)"}
+    if figure == "power_dist":
+        return _pair(paper, "nyc", "soh", nyc) + _pair(paper, "chicago", "soh", chi), {
+            "title": "Distribution of instantaneous fleet charging power"}
+    if figure == "sensitivity":
+        wan = _pair(paper, "nyc", "soh", "wan_rainflow (default, 60 s ticks)")
+        ref = _pair(paper, "nyc", "yuhas", f"{REFERENCE_MODEL} (authors' calculation, 1-h ticks)")
+        return wan + ref, {"title": "Battery-model sensitivity (NYC)"}
+    raise DataError(f"unknown figure {figure!r}; choose one of {', '.join(plots.FIGURE_NAMES)}")
+
+
+def paper_figure(paper: PaperRuns, figure: str, png: Path | None = None) -> FigureFiles | None:
+    """Draw one paper figure into `root/figures/` (or `png`); None when none of its runs finished."""
+    series, options = paper_series(paper, figure)
+    if not series:
+        return None
+    return plots.make_figure(figure, series, paper.root / "figures", png=png, **options)
+
+
+def write_paper_outputs(paper: PaperRuns, *, log: Log | None = None) -> Path:
+    """Draw every figure, write the tables and the report of a reproduction; return the report path."""
+    say = log or (lambda _msg: None)
+    notes = list(paper.notes)
+    figures: list[FigureFiles] = []
+    for name in plots.FIGURE_NAMES:
+        try:
+            fig = paper_figure(paper, name)
+        except DataError as exc:
+            notes.append(f"Figure '{name}' was not drawn: {exc}")
+            continue
+        if fig is None:
+            notes.append(f"Figure '{name}' was not drawn: none of its runs finished.")
+        else:
+            figures.append(fig)
+            say(f"figure {name}: {fig.png}")
+    rows = headline_rows(paper)
+    sens = sensitivity_table(paper)
+    tables = paper.root / "tables"
+    _write_headline(rows, tables)
+    _write_table_csv(sens, tables / "sensitivity.csv")
+    say(f"tables: {tables / 'headline.csv'}, {tables / 'sensitivity.csv'}")
+    runs = [(f"{role}", r) for role, r in paper.runs.items()]
+    title = "Reproduction of Yuhas et al. (ISGT-Asia 2025)" + (" — quick run" if paper.quick else "")
+    if paper.quick:
+        notes.insert(0, f"Quick run: {QUICK_FLEET} vehicles, {QUICK_HORIZON_DAYS:g} days instead of 50 vehicles "
+                        "over 5 years; the figures check the pipeline, the numbers are not the paper's.")
+    page = render_report(runs, figures, title=title, notes=notes, headline=rows, tables=[sens])
+    out = paper.root / "report.html"
+    tmp = out.with_name(out.name + ".tmp")
+    tmp.write_text(page, encoding="utf-8")
+    tmp.replace(out)
+    say(f"report: {out}")
+    return out
+
+
+def _soh_year5(run: RunDir) -> tuple[float, bool]:
+    """(median SoH at the end of year 5 or of the run, whether the run reached 5 years)."""
+    for y in run.summary.soh_yearly:
+        if y.year == 5:
+            return y.median, True
+    return run.summary.soh_median_end, run.summary.horizon_days >= FULL_HORIZON_DAYS
+
+
+def _model_reason(run: RunDir) -> str:
+    b = run.scenario.battery
+    if b.model == REFERENCE_MODEL:
+        return ("the authors' per-call loss scales with battery calls (trip legs) per day, which follow our demand "
+                "replay and dispatch, not theirs (specs/battery-degradation.md §4.6)")
+    return (f"{b.model} (κ = {b.cycle_aging_scale:g}) ages by energy throughput; the paper's value comes from the "
+            "authors' per-call loss (specs/battery-degradation.md §4.6): see the yuhas2025_reference rows")
+
+
+def _short_reason(run: RunDir) -> str:
+    return f"horizon is {run.summary.horizon_days:g} days, not 5 years: value at the end of the run"
+
+
+def _soh_row(paper: PaperRuns, role: str, quantity: str, paper_value: float, *, mean: bool = False,
+             extra_reason: str = "") -> HeadlineRow:
+    r = paper.get(role)
+    shown = f"≈ {paper_value:.2f}"
+    if r is None:
+        return HeadlineRow(quantity, None, shown, "fraction", "n/a", _missing_reason(paper, role))
+    value, full = _soh_year5(r)
+    if mean:
+        value = plots.soh_mean_end(r) if not math.isnan(plots.soh_mean_end(r)) else value
+    if not full:
+        return HeadlineRow(quantity, value, shown, "fraction", "n/a", _short_reason(r))
+    if abs(value - paper_value) <= 0.03:
+        return HeadlineRow(quantity, value, shown, "fraction", "agrees")
+    reason = _model_reason(r) + (f"; {extra_reason}" if extra_reason else "")
+    return HeadlineRow(quantity, value, shown, "fraction", "differs", reason)
+
+
+def _missing_reason(paper: PaperRuns, role: str) -> str:
+    if "learned" in role and paper.learned_policy is None:
+        return "no learned policy available (pass --policy PATH.zip)"
+    return f"run {role} did not finish (see reproduce.json)"
+
+
+def headline_rows(paper: PaperRuns) -> list[HeadlineRow]:
+    """Our headline numbers next to the paper's, with a one-line reason for each gap."""
+    chi_demand = paper.get("chicago_baseline_soh")
+    chi_note = (f"Chicago demand replays {Path(chi_demand.scenario.demand.path or '').name} every day"
+                if chi_demand is not None else "")
+    rows = [
+        _soh_row(paper, "nyc_baseline_soh", "NYC median SoH at year 5, 80-20", 0.75),
+        _soh_row(paper, "nyc_learned_soh", "NYC median SoH at year 5, PPO-RL", 0.80),
+        _soh_row(paper, "chicago_baseline_soh", "Chicago mean SoH at year 5, 80-20", 0.85, mean=True,
+                 extra_reason=chi_note),
+        _soh_row(paper, "chicago_learned_soh", "Chicago mean SoH at year 5, PPO-RL (NYC-trained)", 0.85, mean=True,
+                 extra_reason=chi_note),
+        _soh_row(paper, "nyc_baseline_yuhas", f"NYC median SoH at year 5, 80-20, {REFERENCE_MODEL} 1-h", 0.75),
+        _soh_row(paper, "nyc_learned_yuhas", f"NYC median SoH at year 5, PPO-RL, {REFERENCE_MODEL} 1-h", 0.80),
+        _peak_row(paper),
+        _crossover_row(paper),
+        _chicago_revenue_row(paper),
+    ]
+    return rows
+
+
+def _peak_row(paper: PaperRuns) -> HeadlineRow:
+    q = "NYC 80-20 peak hourly fleet power in the typical week"
+    r = paper.get("nyc_baseline_soh")
+    if r is None:
+        return HeadlineRow(q, None, "> 200", "kW", "n/a", _missing_reason(paper, "nyc_baseline_soh"))
+    ts = r.timeseries()
+    w = plots.week_power(ts, plots.typical_week_start(ts))
+    peak = float(w.grid_kw.max()) if w.grid_kw.size else math.nan
+    if peak > 200.0:
+        return HeadlineRow(q, peak, "> 200", "kW", "agrees")
+    return HeadlineRow(
+        q, peak, "> 200", "kW", "differs",
+        f"fewer 50-kW sessions overlap in our typical week; the tick peak over the whole run is "
+        f"{r.summary.grid_peak_kw:,.0f} kW",
+    )
+
+
+def _crossover_row(paper: PaperRuns) -> HeadlineRow:
+    q = "NYC revenue crossover (PPO-RL overtakes 80-20), with retirement"
+    a, b = paper.get("nyc_baseline_revenue"), paper.get("nyc_learned_revenue")
+    if a is None or b is None:
+        missing = "nyc_learned_revenue" if b is None else "nyc_baseline_revenue"
+        return HeadlineRow(q, None, "≈ 4.5", "years", "n/a", _missing_reason(paper, missing))
+    ca, cb = plots.revenue_daily(a.timeseries()), plots.revenue_daily(b.timeseries())
+    x = plots.crossover_year(ca.year, ca.revenue_cum, cb.year, cb.revenue_cum)
+    text = "never" if x is None else ""
+    if a.summary.horizon_days < FULL_HORIZON_DAYS:
+        return HeadlineRow(q, x, "≈ 4.5", "years", "n/a", _short_reason(a), ours_text=text)
+    if x is not None and abs(x - 4.5) <= 0.5:
+        return HeadlineRow(q, x, "≈ 4.5", "years", "agrees", ours_text=text)
+    return HeadlineRow(
+        q, x, "≈ 4.5", "years", "differs",
+        f"revenue follows retirement, i.e. when vehicles cross {RETIRE_SOH:.0%} SoH ({a.summary.vehicles_retired} "
+        f"vs {b.summary.vehicles_retired} retired): see the SoH rows", ours_text=text,
+    )
+
+
+def _chicago_revenue_row(paper: PaperRuns) -> HeadlineRow:
+    q = "Chicago: PPO-RL earns more over the fleet's life than 80-20"
+    a, b = paper.get("chicago_baseline_revenue"), paper.get("chicago_learned_revenue")
+    if a is None or b is None:
+        missing = "chicago_learned_revenue" if b is None else "chicago_baseline_revenue"
+        return HeadlineRow(q, None, "yes", "", "n/a", _missing_reason(paper, missing))
+    ratio = b.summary.revenue_total / a.summary.revenue_total if a.summary.revenue_total else math.nan
+    text = f"{'yes' if ratio > 1 else 'no'} (×{ratio:.3f})"
+    if a.summary.horizon_days < FULL_HORIZON_DAYS:
+        return HeadlineRow(q, ratio, "yes", "", "n/a", _short_reason(a), ours_text=text)
+    if ratio > 1:
+        return HeadlineRow(q, ratio, "yes", "", "agrees", ours_text=text)
+    return HeadlineRow(
+        q, ratio, "yes", "", "differs",
+        f"80-20 completes {a.summary.service_rate:.1%} of released jobs vs {b.summary.service_rate:.1%} for PPO-RL; "
+        "the paper credits its gain to partly charged vehicles being free when rides are scarce", ours_text=text)
+
+
+def sensitivity_table(paper: PaperRuns) -> Table:
+    """NYC end-of-run indicators of both policies under both battery models."""
+    rows = []
+    for model_role, model in (("soh", "wan_rainflow"), ("yuhas", f"{REFERENCE_MODEL} (1-h ticks)")):
+        for kind in ("baseline", "learned"):
+            r = paper.get(f"nyc_{kind}_{model_role}")
+            if r is None:
+                continue
+            s = r.summary
+            rows.append([model, _POLICY_LABEL[kind], f"{s.horizon_days:g}", f"{s.soh_median_end:.3f}",
+                         f"{s.soh_q25_end:.3f} – {s.soh_q75_end:.3f}", f"{s.revenue_total:,.0f}",
+                         f"{s.grid_peak_kw:,.0f}", f"{s.grid_p95_kw:,.0f}", f"{s.energy_charged_grid_kwh:,.0f}"])
+    return Table(
+        "Battery-model sensitivity (NYC, no retirement)",
+        ["battery model", "policy", "days", "median SoH end", "IQR end", "revenue", "peak kW", "p95 kW",
+         "grid kWh"],
+        rows,
+        note="Conclusions that hold under both models do not depend on the aging model; the yuhas2025_reference "
+             "runs also use 1-h ticks, so their power figures are coarser.",
+    )
+
+
+def _write_headline(rows: Sequence[HeadlineRow], folder: Path) -> None:
+    header = ["quantity", "ours", "paper", "unit", "status", "reason"]
+    body = [[h.quantity, h.display, h.paper, h.unit, h.status, h.reason] for h in rows]
+    _write_table_csv(Table("headline", header, body), folder / "headline.csv")
+    md = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    md += ["| " + " | ".join(c.replace("|", "/") for c in row) + " |" for row in body]
+    (folder / "headline.md").write_text("\n".join(md) + "\n", encoding="utf-8")
+
+
+def _write_table_csv(t: Table, path: Path) -> None:
+    import csv
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with path.open("w", newline="", encoding="utf-8") as f:
+        w = csv.writer(f)
+        w.writerow(t.header)
+        w.writerows(t.rows)
+
+
+def _write_json(path: Path, data: Mapping[str, Any]) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(data, indent=2) + "\n", encoding="utf-8")
+    tmp.replace(path)
+
+
+def _sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with path.open("rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def _git_rev() -> str | None:
+    try:
+        res = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5,
+                             cwd=Path(__file__).parent, check=False)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    if res.returncode != 0:
+        return None
+    return res.stdout.strip() or None
+
+
+def _now() -> str:
+    return datetime.now(tz=UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
+
+
+__all__ = [
+    "FULL_HORIZON_DAYS", "INDEX_FILE", "QUICK_FLEET", "QUICK_HORIZON_DAYS", "RETIRE_SOH", "PaperRuns", "PlannedRun",
+    "RunOutcome", "bundled_policy", "headline_rows", "load_paper_runs", "paper_figure", "paper_plan",
+    "paper_series", "reproduce_paper", "sensitivity_table", "write_paper_outputs",
+]
