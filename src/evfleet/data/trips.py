@@ -205,7 +205,7 @@ def write_trips(table: pa.Table, path: StrPath, report: DataQualityReport) -> Pa
         The path of the report JSON.
 
     Raises:
-        DataError: `table` is not a canonical trip table.
+        DataError: `table` is not a canonical trip table, or the files cannot be written.
     """
     import pyarrow.parquet as pq
 
@@ -217,12 +217,14 @@ def write_trips(table: pa.Table, path: StrPath, report: DataQualityReport) -> Pa
     out = with_metadata(table, **extra)
     target = Path(path)
     side = quality_report_path(target)
-    with atomic_path(target) as tmp_table, atomic_path(side) as tmp_report:
-        try:
+    try:
+        # The table is renamed into place first (inner context), then its report: a failed table write
+        # leaves neither file, and the table alone still carries its report in its metadata.
+        with atomic_path(side) as tmp_report, atomic_path(target) as tmp_table:
             pq.write_table(out, tmp_table, compression="zstd")
-        except (pa.ArrowException, OSError) as exc:
-            raise DataError(f"{target}: cannot write Parquet: {exc}") from None
-        tmp_report.write_text(report.to_json() + "\n", encoding="utf-8")
+            tmp_report.write_text(report.to_json() + "\n", encoding="utf-8")
+    except (pa.ArrowException, OSError) as exc:
+        raise DataError(f"{target}: cannot write the trip table: {exc}") from None
     return side
 
 
