@@ -239,7 +239,7 @@ def _per_vehicle(
     if bad.any():
         i = int(np.flatnonzero(bad)[0])
         left = "(" if lo_open else "["
-        raise ConfigError(f"new_state: {name}[{i}] = {arr[i]!r} is out of range: allowed {left}{lo}, {hi}]")
+        raise ConfigError(f"new_state: {name}[{i}] = {float(arr[i])!r} is out of range: allowed {left}{lo}, {hi}]")
     return arr
 
 
