@@ -17,7 +17,13 @@ from evfleet.data import DropReason, load_trips
 from evfleet.data.cleaning import adjacent_duplicates, drop_reasons
 from evfleet.errors import ConfigError, DataError
 
-T0 = dt.datetime(2024, 1, 10, 12, 0, 0)
+
+def at(y: int, m: int, d: int, h: int = 0, mi: int = 0) -> dt.datetime:
+    """Naive local wall-clock time, as TLC and Chicago files record it."""
+    return dt.datetime.combine(dt.date(y, m, d), dt.time(h, mi))
+
+
+T0 = at(2024, 1, 10, 12)
 
 GREEN_TYPES = {
     "VendorID": pa.int32(), "lpep_pickup_datetime": pa.timestamp("us"), "lpep_dropoff_datetime": pa.timestamp("us"),
@@ -51,9 +57,9 @@ def write_green(tmp_path: Path, rows: list[dict[str, Any]], name: str = "green_t
 CASES: list[tuple[str, dict[str, Any]]] = [
     ("missing_value", trip(trip_distance=None)),
     ("missing_value", trip(lpep_dropoff_datetime=None)),
-    ("outside_period", trip(start=dt.datetime(2023, 12, 31, 23, 50))),
-    ("outside_period", trip(start=dt.datetime(2024, 2, 1, 0, 0))),
-    ("outside_period", trip(start=dt.datetime(2008, 12, 31, 23, 0))),
+    ("outside_period", trip(start=at(2023, 12, 31, 23, 50))),
+    ("outside_period", trip(start=at(2024, 2, 1, 0, 0))),
+    ("outside_period", trip(start=at(2008, 12, 31, 23, 0))),
     ("dropoff_before_pickup", trip(lpep_dropoff_datetime=T0 - dt.timedelta(minutes=1))),
     ("unknown_pickup_zone", trip(PULocationID=264)),
     ("unknown_pickup_zone", trip(PULocationID=265)),
@@ -123,7 +129,7 @@ def test_switches_keep_duplicates_and_negative_fares(tmp_path: Path) -> None:
 
 def test_first_rule_wins(tmp_path: Path) -> None:
     """A row that breaks several rules is counted once, under the first rule in DropReason order."""
-    bad = trip(start=dt.datetime(2023, 12, 31, 23, 0), PULocationID=264, miles=0.0, fare_amount=-1.0)
+    bad = trip(start=at(2023, 12, 31, 23, 0), PULocationID=264, miles=0.0, fare_amount=-1.0)
     _, report = load_trips(write_green(tmp_path, [*base_rows(), bad]), "nyc")
     assert {k: v for k, v in report.dropped.items() if v} == {"outside_period": 1}
 
@@ -167,7 +173,7 @@ def test_output_order_does_not_depend_on_input_order(tmp_path: Path) -> None:
 
 def test_period_override_from_config(tmp_path: Path) -> None:
     """cleaning.period_start/period_end replace the file's own period (e.g. one day of a month)."""
-    rows = [trip(start=dt.datetime(2024, 1, d, 9)) for d in (1, 2, 3)]
+    rows = [trip(start=at(2024, 1, d, 9)) for d in (1, 2, 3)]
     path = write_green(tmp_path, rows)
     cfg = CleaningConfig(period_start="2024-01-02", period_end="2024-01-03")
     table, report = load_trips(path, "nyc", cleaning=cfg)
@@ -178,7 +184,7 @@ def test_period_override_from_config(tmp_path: Path) -> None:
 
 def test_modal_month_when_name_has_none(tmp_path: Path) -> None:
     """A TLC file without a month in its name takes the month holding most pickups as its period."""
-    rows = [*base_rows(), trip(start=dt.datetime(2023, 12, 31, 22))]
+    rows = [*base_rows(), trip(start=at(2023, 12, 31, 22))]
     _, report = load_trips(write_green(tmp_path, rows, "my_trips.parquet"), "nyc")
     assert report.sources[0].period_basis == "modal month"
     assert report.sources[0].period_start == "2024-01-01" and report.dropped["outside_period"] == 1
