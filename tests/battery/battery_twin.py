@@ -184,9 +184,8 @@ class TwinBattery:
         i_ref = 0.5 * self.q_nom
         if abs(current) <= 1e-5:
             return
-        theta = abs(
-            x ** self.inv_alpha(k) * complex(current / i_ref) ** (1.0 / BETA[k]) * math.exp(-PSI[k] * (1 / t_a - 1 / 25))
-        )
+        f_t = math.exp(-PSI[k] * (1 / t_a - 1 / 25))
+        theta = abs(x ** self.inv_alpha(k) * complex(current / i_ref) ** (1.0 / BETA[k]) * f_t)
         self.fec += abs(x * q - self.energy) / (2 * self.q_nom)
         self.q_cyc += self.cfg.cycle_aging_scale * theta / self.cfg.n_cref / self.q_nom
         self.update_capacity()

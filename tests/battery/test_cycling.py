@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from evfleet.battery import make_params, new_state
 from evfleet.battery import kernel as K
+from evfleet.battery import make_params, new_state
 from evfleet.config import BatteryConfig, VehicleConfig
 
 Q_NOM = 71.7
@@ -13,7 +13,9 @@ CHECKPOINTS = (500, 1000, 2000, 3000, 5000)
 BOUNDARIES = (0.933, 0.866, 0.80)
 
 
-def cycle(lo: float, hi: float, c_charge: float, c_discharge: float, n_cycles: int) -> tuple[dict[int, float], list[int]]:
+def cycle(
+    lo: float, hi: float, c_charge: float, c_discharge: float, n_cycles: int
+) -> tuple[dict[int, float], list[int]]:
     """Cycle a fresh pack between SoC lo and hi (of the current capacity), discharge first.
 
     C-rates are against the current capacity, as the spec's table computes them. Returns the SoH at the
@@ -42,7 +44,8 @@ def cycle(lo: float, hi: float, c_charge: float, c_discharge: float, n_cycles: i
         (0.0, 1.0, 0.5, 0.5, {500: 0.8051, 1000: 0.6101}, (172, 344, 513)),
         (0.2, 0.8, 0.5, 0.5, {500: 0.9815, 1000: 0.9629, 2000: 0.9221, 3000: 0.8653, 5000: 0.7550}, (1807, 2987, 4184)),
         (0.2, 0.8, 1.0, 1.0, {500: 0.9809, 1000: 0.9619, 2000: 0.9184, 3000: 0.8591, 5000: 0.7523}, (1756, 2857, 4110)),
-        (0.2, 0.8, 0.7, 0.05, {500: 0.9813, 1000: 0.9627, 2000: 0.9213, 3000: 0.8639, 5000: 0.7541}, (1795, 2954, 4165)),
+        (0.2, 0.8, 0.7, 0.05, {500: 0.9813, 1000: 0.9627, 2000: 0.9213, 3000: 0.8639, 5000: 0.7541},
+         (1795, 2954, 4165)),
         (0.1, 0.9, 1.0, 1.0, {500: 0.9272, 1000: 0.8409, 2000: 0.6794, 3000: 0.5154, 5000: 0.1827}, (467, 839, 1255)),
     ],
     ids=["0-100@0.5C", "20-80@0.5C", "20-80@1C", "20-80@0.7C/0.05C", "10-90@1C"],

@@ -13,7 +13,9 @@ from evfleet.config import BatteryConfig, VehicleConfig
 
 MODELS = ("wan_rainflow", "wan_kernel", "yuhas2025_reference")
 PARAMS = {
-    (m, cal): make_params(BatteryConfig(model=m, calendar=cal), VehicleConfig()) for m in MODELS for cal in (False, True)
+    (m, cal): make_params(BatteryConfig(model=m, calendar=cal), VehicleConfig())  # type: ignore[arg-type]
+    for m in MODELS
+    for cal in (False, True)
 }
 
 segment = hs.tuples(
@@ -70,7 +72,7 @@ def test_idle_never_ages_without_calendar(
 def test_wan_energy_moves_exactly_by_clipped_de(
     model_i: int, calendar: bool, soc0: float, segs: list[tuple[float, float, float, bool]]
 ) -> None:
-    """wan models: E changes by exactly clip(dE, -E, Q - E), less only what a shrinking Q_bar cuts off at full."""
+    """Under the Wan models E moves by exactly clip(dE, -E, Q - E), less what a fading Q_bar cuts off at full."""
     p = pick(model_i, calendar)
     st = new_state(1, p, soc0=soc0)
     for de, dur, temp, _ in segs:

@@ -19,6 +19,7 @@ import pytest
 from evfleet.battery import BatteryParams, BatteryState, make_params, new_state
 from evfleet.battery import kernel as K
 from evfleet.config import BatteryConfig, VehicleConfig
+from evfleet.config.battery import DegradationName
 
 DAYS = 1826
 FloatArray = npt.NDArray[np.float64]
@@ -84,7 +85,7 @@ def replay(p: BatteryParams, st: BatteryState, start: FloatArray, end: FloatArra
     return calls
 
 
-def run(model: str, tick_s: float | None, **battery: Any) -> float:
+def run(model: DegradationName, tick_s: float | None, **battery: Any) -> float:
     """5-year SoH of the duty: event-driven (tick_s None) or replayed at tick_s.
 
     The timeline is generated event by event under the same model, so its charging decisions follow that

@@ -192,7 +192,7 @@ def test_reference_ignores_tiny_current() -> None:
 
 
 def test_paper_printed_is_refused() -> None:
-    """model = 'paper_printed' raises a ConfigError that explains the divergence (spec 2.3)."""
+    """Asking for model = 'paper_printed' raises a ConfigError that explains the divergence (spec 2.3)."""
     with pytest.raises(ConfigError, match=r"paper_printed.*diverges.*section 2\.3"):
         BatteryConfig(model="paper_printed")
 
