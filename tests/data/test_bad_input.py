@@ -1,0 +1,169 @@
+"""Bad input files: one clear DataError naming the file and the problem, and no partial output left behind."""
+
+from __future__ import annotations
+
+import datetime as dt
+from collections.abc import Callable
+from pathlib import Path
+
+import pyarrow as pa
+import pyarrow.parquet as pq
+import pytest
+
+from evfleet.cli import main
+from evfleet.data import load_trips
+from evfleet.errors import DataError
+
+GREEN = "nyc/green/green_tripdata_2024-01.parquet"
+
+
+def _err(path: Path, **kw: object) -> str:
+    with pytest.raises(DataError) as info:
+        load_trips(path, **kw)  # type: ignore[arg-type]  # kw: city only
+    msg = str(info.value)
+    assert str(path) in msg, msg  # every message names the file
+    return msg
+
+
+def test_truncated_parquet(shared_file: Callable[[str], Path], tmp_path: Path) -> None:
+    """A Parquet file cut in half is reported as truncated or corrupt."""
+    data = shared_file(GREEN).read_bytes()
+    bad = tmp_path / "green_tripdata_2024-01.parquet"
+    bad.write_bytes(data[: len(data) // 2])
+    assert "truncated or corrupt" in _err(bad)
+
+
+def test_empty_file(tmp_path: Path) -> None:
+    """A 0-byte file is reported as empty."""
+    bad = tmp_path / "trips.csv"
+    bad.write_bytes(b"")
+    assert "empty" in _err(bad)
+
+
+def test_header_only_csv(tmp_path: Path) -> None:
+    """A CSV with a header and no rows is reported as having no data rows."""
+    bad = tmp_path / "green.csv"
+    bad.write_text("lpep_pickup_datetime,lpep_dropoff_datetime,PULocationID,DOLocationID,trip_distance\n")
+    assert "no data rows" in _err(bad)
+
+
+def test_parquet_without_rows(shared_file: Callable[[str], Path], tmp_path: Path) -> None:
+    """A Parquet file with the TLC schema and zero rows is reported as having no data rows."""
+    bad = tmp_path / "green_tripdata_2024-01.parquet"
+    pq.write_table(pq.read_table(shared_file(GREEN)).slice(0, 0), bad)
+    assert "no data rows" in _err(bad)
+
+
+def test_csv_missing_required_columns(tmp_path: Path) -> None:
+    """A TLC-looking CSV without the zone columns names the missing columns."""
+    bad = tmp_path / "yellow.csv"
+    bad.write_text(
+        "tpep_pickup_datetime,tpep_dropoff_datetime,trip_distance\n2019-03-01 10:00:00,2019-03-01 10:10:00,1.0\n"
+    )
+    msg = _err(bad)
+    assert "lacks required column(s)" in msg and "pulocationid" in msg and "dolocationid" in msg
+
+
+def test_csv_wrong_type_names_the_column(tmp_path: Path) -> None:
+    """A non-numeric distance in a CSV is a wrong-type error naming the column."""
+    bad = tmp_path / "yellow_tripdata_2019-03.csv"
+    bad.write_text(
+        "tpep_pickup_datetime,tpep_dropoff_datetime,PULocationID,DOLocationID,trip_distance\n"
+        "2019-03-01 10:00:00,2019-03-01 10:10:00,4,5,1.2\n"
+        "2019-03-01 11:00:00,2019-03-01 11:10:00,4,5,far\n"
+    )
+    msg = _err(bad)
+    assert "wrong type" in msg and "'trip_distance'" in msg and "far" in msg
+
+
+def test_csv_unparseable_time(tmp_path: Path) -> None:
+    """A pickup time that is not a time is a wrong-type error naming the column."""
+    bad = tmp_path / "yellow_tripdata_2019-03.csv"
+    bad.write_text(
+        "tpep_pickup_datetime,tpep_dropoff_datetime,PULocationID,DOLocationID,trip_distance\n"
+        "yesterday,2019-03-01 10:10:00,4,5,1.2\n"
+    )
+    assert "'tpep_pickup_datetime'" in _err(bad)
+
+
+def test_parquet_wrong_types(shared_file: Callable[[str], Path], tmp_path: Path) -> None:
+    """Parquet columns of the wrong type (text distance, integer times) name the column."""
+    raw = pq.read_table(shared_file(GREEN)).slice(0, 100)
+    text = raw.set_column(raw.column_names.index("trip_distance"), "trip_distance",
+                          pa.array(["x"] * 100, pa.string()))
+    bad = tmp_path / "green_tripdata_2024-01.parquet"
+    pq.write_table(text, bad)
+    assert "'trip_distance'" in _err(bad)
+    ints = raw.set_column(1, "lpep_pickup_datetime", raw["lpep_pickup_datetime"].cast(pa.int64()))
+    pq.write_table(ints, bad)
+    msg = _err(bad)
+    assert "'lpep_pickup_datetime'" in msg and "expected a timestamp" in msg
+
+
+def test_text_community_area_not_a_number(tmp_path: Path) -> None:
+    """A Chicago community area that is neither blank nor a number is a wrong-type error."""
+    bad = tmp_path / "Taxi_Trips_2022-03-01_full_day.parquet"
+    t = pa.table({
+        "trip_start_timestamp": pa.array([dt.datetime.fromisoformat("2022-03-01T08:00")], pa.timestamp("us")),
+        "trip_end_timestamp": pa.array([dt.datetime.fromisoformat("2022-03-01T08:15")], pa.timestamp("us")),
+        "trip_seconds": [600.0], "trip_miles": [2.0], "pickup_community_area": ["Loop"],
+        "dropoff_community_area": ["8"],
+    })
+    pq.write_table(t, bad)
+    assert "'pickup_community_area'" in _err(bad)
+
+
+def test_city_mismatch(shared_file: Callable[[str], Path]) -> None:
+    """A NYC file read as Chicago (and vice versa) is a city mismatch naming both cities."""
+    msg = _err(shared_file(GREEN), city="chicago")
+    assert "'nyc'" in msg and "'chicago'" in msg
+    chi = shared_file("chicago/trips/Taxi_Trips_2022-03-01_full_day.parquet")
+    assert "city 'nyc' was requested" in _err(chi, city="nyc")
+
+
+def test_mixed_cities_in_one_import(shared_file: Callable[[str], Path]) -> None:
+    """Files of two cities cannot be imported together."""
+    with pytest.raises(DataError, match="one city"):
+        load_trips([shared_file(GREEN), shared_file("chicago/trips/Taxi_Trips_2022-03-01_full_day.parquet")])
+
+
+def test_unknown_format(tmp_path: Path, shared_file: Callable[[str], Path]) -> None:
+    """A CSV whose columns match no reader lists the known formats; a non-data file is an unknown format."""
+    bad = tmp_path / "other.csv"
+    bad.write_text("a,b\n1,2\n")
+    msg = _err(bad)
+    assert "unrecognised trip format" in msg and "tpep_pickup_datetime" in msg
+    prov = tmp_path / "notes.md"
+    prov.write_text("# not data\n")
+    assert "unknown file format" in _err(prov)
+    # The cleaned seaborn file has zone names instead of ids: no reader claims it.
+    assert "unrecognised" in _err(shared_file("nyc/samples/seaborn/taxis.csv"))
+
+
+def test_missing_file(tmp_path: Path) -> None:
+    """A path that does not exist is reported as not found."""
+    assert "not found" in _err(tmp_path / "nope.parquet")
+
+
+def test_cli_failure_leaves_no_output(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """`evfleet data import` on a bad file exits 1 with the error and writes nothing into the output folder."""
+    bad = tmp_path / "in" / "yellow.csv"
+    bad.parent.mkdir()
+    bad.write_text("tpep_pickup_datetime,trip_distance\n2019-03-01 10:00:00,1.0\n")
+    out = tmp_path / "out"
+    out.mkdir()
+    rc = main(["data", "import", str(bad), "--city", "nyc", "--out", str(out / "trips.parquet")])
+    assert rc == 1
+    assert "lacks required column" in capsys.readouterr().err
+    assert list(out.iterdir()) == []
+
+
+def test_write_failure_leaves_no_partial_file(shared_file: Callable[[str], Path], tmp_path: Path) -> None:
+    """When the table cannot be renamed into place (a folder is in the way) no file or temp file is left."""
+    out = tmp_path / "out"
+    (out / "trips.parquet").mkdir(parents=True)
+    (out / "trips.parquet" / "keep").write_text("x")
+    rc = main(["data", "import", str(shared_file(GREEN)), "--city", "nyc", "--out", str(out / "trips.parquet")])
+    assert rc == 1
+    assert sorted(p.name for p in out.iterdir()) == ["trips.parquet"]
+    assert (out / "trips.parquet").is_dir()
