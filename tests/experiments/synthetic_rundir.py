@@ -36,6 +36,7 @@ def write_run(
     with_vehicles_daily: bool = True,
     with_power_hist: bool = True,
     data_quality: dict[str, Any] | None = None,
+    overrides: dict[str, Any] | None = None,
 ) -> Path:
     """Write a finished synthetic run directory at `out` and return it.
 
@@ -54,10 +55,11 @@ def write_run(
         with_vehicles_daily: write vehicles_daily.parquet.
         with_power_hist: write power_hist.parquet.
         data_quality: content of data_quality.json (None = no file).
+        overrides: further scenario fields by dotted path (e.g. {"battery.model": "yuhas2025_reference"}).
     """
     rng = np.random.default_rng(seed)
     out.mkdir(parents=True, exist_ok=True)
-    overrides: dict[str, Any] = {
+    scen: dict[str, Any] = {
         "name": name or f"{city}-synthetic",
         "seed": seed,
         "policy.name": policy,
@@ -68,8 +70,8 @@ def write_run(
         "grid.limit_kw": grid_limit_kw,
     }
     if city != "synthetic":
-        overrides.update({"demand.path": f"{city}/trips.parquet", "demand.city": city, "demand.source": "file"})
-    scenario = load_builtin("demo").with_overrides(overrides)
+        scen.update({"demand.path": f"{city}/trips.parquet", "demand.city": city, "demand.source": "file"})
+    scenario = load_builtin("demo").with_overrides({**scen, **(overrides or {})})
     (out / "scenario.toml").write_text(scenario.to_toml(), encoding="utf-8")
 
     # Per-vehicle SoH falls linearly at a vehicle-specific rate; retired vehicles stop earning and aging.

@@ -179,15 +179,18 @@ def soh_band(run: RunDir) -> SohBand:
     order = np.argsort(vd.day, kind="stable")
     day_sorted = vd.day[order]
     soh_sorted = vd.soh[order]
-    days, starts = np.unique(day_sorted, return_index=True)
-    groups = np.split(soh_sorted, starts[1:])
-    q = np.array([np.quantile(g, [0.25, 0.5, 0.75]) for g in groups])
+    days, starts, counts = np.unique(day_sorted, return_index=True, return_counts=True)
+    if np.all(counts == counts[0]):
+        # The contract writes one row per vehicle per day, so the table is a (day, vehicle) grid.
+        q = np.quantile(soh_sorted.reshape(days.size, int(counts[0])), [0.25, 0.5, 0.75], axis=1).T
+    else:
+        q = np.array([np.quantile(g, [0.25, 0.5, 0.75]) for g in np.split(soh_sorted, starts[1:])])
     return SohBand(
         day=days.astype(np.float64),
         q25=q[:, 0],
         median=q[:, 1],
         q75=q[:, 2],
-        n_vehicles=np.array([g.size for g in groups], dtype=np.int64),
+        n_vehicles=counts.astype(np.int64),
     )
 
 

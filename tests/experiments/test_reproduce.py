@@ -1,0 +1,172 @@
+"""`evfleet reproduce paper`: the run plan, the paper figures and tables, and the quick run on real data."""
+
+from __future__ import annotations
+
+import csv
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).parent))
+from synthetic_rundir import write_run  # noqa: E402
+
+from evfleet.experiments import plots  # noqa: E402
+from evfleet.experiments.reproduce import (  # noqa: E402
+    INDEX_FILE,
+    QUICK_FLEET,
+    QUICK_HORIZON_DAYS,
+    headline_rows,
+    load_paper_runs,
+    paper_plan,
+    write_paper_outputs,
+)
+
+ALL_FIGURES = {"soh", "revenue", "week_power", "chicago", "power_dist", "sensitivity"}
+
+
+def _rows(path: Path) -> list[dict[str, str]]:
+    with path.open(encoding="utf-8") as f:
+        return list(csv.DictReader(f))
+
+
+def test_plan_roles_and_settings_with_learned_policy() -> None:
+    """The plan has SoH and revenue runs per city and policy plus the 1-h reference-model runs."""
+    plan = {r.role: r for r in paper_plan(learned_policy="ppo:/x/m.zip")}
+    assert set(plan) == {
+        f"{c}_{k}_{p}" for c in ("nyc", "chicago") for k in ("baseline", "learned") for p in ("soh", "revenue")
+    } | {"nyc_baseline_yuhas", "nyc_learned_yuhas"}
+    for role, r in plan.items():
+        s = r.scenario
+        assert s.policy.name == ("ppo:/x/m.zip" if "learned" in role else "eighty-twenty")
+        assert s.battery.retire_below_soh == (0.8 if role.endswith("revenue") else None)
+        assert s.clock.horizon_days == 1826.0 and s.fleet.size == 50
+        assert s.demand.city == r.city and s.seed == 0
+        if role.endswith("yuhas"):
+            assert s.battery.model == "yuhas2025_reference" and s.clock.tick_s == 3600
+        else:
+            assert s.battery.model == "wan_rainflow" and s.clock.tick_s == 60
+    assert plan["chicago_learned_soh"].scenario.policy.name == plan["nyc_learned_soh"].scenario.policy.name
+    assert [st.zone for st in plan["chicago_baseline_soh"].scenario.stations] == [76, 55]
+    assert len({r.scenario.hash() for r in plan.values()}) == len(plan)
+
+
+def test_plan_without_learned_policy_is_baseline_only() -> None:
+    """Without a learned policy only 80-20 runs are planned (no stand-in for the learned curve)."""
+    plan = paper_plan()
+    assert {r.policy_kind for r in plan} == {"baseline"} and len(plan) == 5
+
+
+def test_quick_plan_shrinks_fleet_horizon_and_demand() -> None:
+    """--quick keeps demand per vehicle: fleet and demand share shrink by the same factor."""
+    for r in paper_plan(quick=True):
+        s = r.scenario
+        assert s.fleet.size == QUICK_FLEET and s.clock.horizon_days == QUICK_HORIZON_DAYS
+        assert s.demand.share == pytest.approx(QUICK_FLEET / 50)
+
+
+def _synthetic_reproduction(root: Path, *, learned: bool, days: int = 1826) -> Path:
+    """Lay out synthetic runs under root/runs/<role> with the reproduce.json index the command writes."""
+    roles: dict[str, Any] = {}
+    fades = {"baseline": 0.25 / 1826, "learned": 0.15 / 1826}
+    for i, r in enumerate(paper_plan(learned_policy="ppo:/x/m.zip" if learned else None)):
+        write_run(
+            root / "runs" / r.role, policy=r.scenario.policy.name, city=r.city, name=r.scenario.name, days=days,
+            seed=i, fade_per_day=fades[r.policy_kind] * (0.5 if r.city == "chicago" else 1.0),
+            retire_below_soh=r.scenario.battery.retire_below_soh, interval_s=86_400, grid_limit_kw=None,
+            overrides={"battery.model": r.scenario.battery.model},
+        )
+        roles[r.role] = {"dir": f"runs/{r.role}", "city": r.city}
+    note = [] if learned else ["No learned policy available: running the 80-20 baseline only."]
+    index = {"experiment": "paper", "quick": False, "learned_policy": "ppo:/x/m.zip" if learned else None,
+             "notes": note, "runs": roles}
+    (root / INDEX_FILE).write_text(json.dumps(index), encoding="utf-8")
+    return root
+
+
+@pytest.fixture(scope="module")
+def full(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    root = _synthetic_reproduction(tmp_path_factory.mktemp("paper"), learned=True)
+    write_paper_outputs(load_paper_runs(root))
+    return root
+
+
+def test_paper_outputs_every_figure_table_and_report(full: Path) -> None:
+    """Every paper figure (PNG + CSV), the headline and sensitivity tables and the report are written."""
+    for name in ALL_FIGURES:
+        assert (full / "figures" / f"{name}.png").stat().st_size > 5000
+        assert _rows(full / "figures" / f"{name}.csv")
+    assert {r["status"] for r in _rows(full / "tables" / "headline.csv")} <= {"agrees", "differs", "n/a"}
+    assert len(_rows(full / "tables" / "sensitivity.csv")) == 4
+    page = (full / "report.html").read_text(encoding="utf-8")
+    assert page.count("data:image/png;base64,") == len(ALL_FIGURES)
+    assert "Headline numbers" in page and "Battery-model sensitivity" in page
+
+
+def test_paper_figures_use_the_right_runs(full: Path) -> None:
+    """SoH comes from the no-retirement runs, revenue from the retirement runs, sensitivity has both models."""
+    paper = load_paper_runs(full)
+    soh = _rows(full / "figures" / "soh.csv")
+    last = {r["series"]: float(r["soh_median"]) for r in soh}
+    band = plots.soh_band(paper.runs["nyc_baseline_soh"])
+    assert last["80-20"] == pytest.approx(band.median[-1])
+    rev = _rows(full / "figures" / "revenue.csv")
+    assert max(int(r["n_retired"]) for r in rev) > 0
+    assert rev[-1]["revenue_cum"] and all(
+        np.diff([float(r["revenue_cum"]) for r in rev if r["series"] == s]).min() >= 0 for s in last)
+    assert {r["group"] for r in _rows(full / "figures" / "sensitivity.csv")} == {
+        "wan_rainflow (default, 60 s ticks)", "yuhas2025_reference (authors' calculation, 1-h ticks)"}
+    assert {r["group"] for r in _rows(full / "figures" / "power_dist.csv")} == {"New York City", "Chicago"}
+    chi = _rows(full / "figures" / "chicago.csv")
+    assert {r["series"] for r in chi} == {"80-20", "PPO-RL (NYC-trained)"}
+
+
+def test_headline_values_and_status_are_consistent(full: Path) -> None:
+    """Each SoH row shows the run's year-5 value and agrees exactly when within 0.03 of the paper's."""
+    paper = load_paper_runs(full)
+    rows = {h.quantity: h for h in headline_rows(paper)}
+    nyc = rows["NYC median SoH at year 5, 80-20"]
+    y5 = paper.runs["nyc_baseline_soh"].summary.soh_yearly[4]
+    assert y5.year == 5 and nyc.ours == pytest.approx(y5.median)
+    assert (nyc.status == "agrees") == (abs(y5.median - 0.75) <= 0.03)
+    assert nyc.status == "agrees" or "wan_rainflow" in nyc.reason
+    ref = rows["NYC median SoH at year 5, 80-20, yuhas2025_reference 1-h"]
+    assert ref.status == "agrees" or "per-call" in ref.reason
+    chi = rows["Chicago mean SoH at year 5, 80-20"]
+    assert chi.ours == pytest.approx(plots.soh_mean_end(paper.runs["chicago_baseline_soh"]))
+    xo = rows["NYC revenue crossover (PPO-RL overtakes 80-20), with retirement"]
+    a, b = paper.runs["nyc_baseline_revenue"], paper.runs["nyc_learned_revenue"]
+    ca, cb = plots.revenue_daily(a.timeseries()), plots.revenue_daily(b.timeseries())
+    assert xo.ours == plots.crossover_year(ca.year, ca.revenue_cum, cb.year, cb.revenue_cum)
+    for h in rows.values():
+        assert h.status in {"agrees", "differs", "n/a"} and (h.status == "agrees") == (h.reason == "")
+
+
+def test_baseline_only_reproduction_says_so_and_draws_no_learned_curve(tmp_path: Path) -> None:
+    """Without a learned policy the figures hold 80-20 only, learned rows are n/a, and the report says why."""
+    root = _synthetic_reproduction(tmp_path, learned=False, days=30)
+    write_paper_outputs(load_paper_runs(root))
+    for name in ("soh", "revenue", "week_power", "chicago", "power_dist", "sensitivity"):
+        assert {r["series"] for r in _rows(root / "figures" / f"{name}.csv")} == {"80-20"}
+    rows = {h.quantity: h for h in headline_rows(load_paper_runs(root))}
+    learned = rows["NYC median SoH at year 5, PPO-RL"]
+    assert learned.status == "n/a" and learned.ours is None and "no learned policy" in learned.reason
+    assert rows["NYC median SoH at year 5, 80-20"].status == "n/a"  # 30 days, not 5 years
+    assert "not 5 years" in rows["NYC median SoH at year 5, 80-20"].reason
+    assert "No learned policy available" in (root / "report.html").read_text(encoding="utf-8")
+
+
+def test_cli_plot_and_report_on_a_reproduction(full: Path, tmp_path: Path) -> None:
+    """`evfleet plot DIR --figure chicago` and `evfleet report DIR` work from a reproduction folder."""
+    from evfleet.cli import main
+
+    png = tmp_path / "chi.png"
+    assert main(["plot", str(full), "--figure", "chicago", "--out", str(png)]) == 0
+    assert png.is_file() and {r["series"] for r in _rows(png.with_suffix(".csv"))} == {"80-20",
+                                                                                         "PPO-RL (NYC-trained)"}
+    out = tmp_path / "again.html"
+    assert main(["report", str(full), "--out", str(out)]) == 0
+    assert out.read_text(encoding="utf-8").count("data:image/png;base64,") == len(ALL_FIGURES)
