@@ -550,12 +550,12 @@ class SearchConfig:
             ConfigError: naming the parameter and the field.
         """
         fixed = self.load_base() if base is None else base
-        probe: Overrides = {p.path: p.midpoint() for p in self.params}
+        for p in self.params:
+            apply_overrides(fixed, {p.path: p.midpoint()}, f"{self.source}: [[param]] {p.path}")
         if self.window is not None:
-            probe["policy.window_start_h"] = self.window.start_h[0]
-            probe["policy.window_end_h"] = self.window.end_h[1]
-        for path, value in probe.items():
-            apply_overrides(fixed, {path: value}, f"{self.source}: [[param]] {path}")
+            # The two window fields must be set together (PolicyConfig), so they are probed as a pair.
+            pair = {"policy.window_start_h": self.window.start_h[0], "policy.window_end_h": self.window.end_h[1]}
+            apply_overrides(fixed, pair, f"{self.source}: [window]")
         return fixed
 
 
