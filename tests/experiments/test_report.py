@@ -7,6 +7,7 @@ import json
 import re
 import sys
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -150,3 +151,26 @@ def test_cli_report_on_missing_dir_fails_cleanly(tmp_path: Path, capsys: pytest.
 def test_cli_figure_choices_match_plots() -> None:
     """The CLI's --figure choices are exactly the figures the plotting module draws."""
     assert FIGURES == plots.FIGURE_NAMES
+
+
+def _toy_engine(scenario: Any, run_dir: Path, data_dir: str | None) -> dict[str, Any]:
+    """A stand-in engine for the sweep: indicators from the scenario (no simulation)."""
+    run_dir.mkdir(parents=True, exist_ok=True)
+    summary = {"revenue_total": 10.0 * scenario.fleet.size, "soh_median_end": 0.9, "grid_peak_kw": 100.0,
+               "soh_yearly": []}
+    (run_dir / "summary.json").write_text(json.dumps(summary))
+    return summary
+
+
+def test_report_includes_a_sweep_section(two_runs: list[Path], tmp_path: Path) -> None:
+    """A sweep folder among the arguments adds its table and Pareto plot beside the runs' sections."""
+    from evfleet.config.sweep import load_sweep
+    from evfleet.experiments.executor import SerialExecutor
+    from evfleet.experiments.sweep import run_sweep
+
+    spec = tmp_path / "sweep.toml"
+    spec.write_text('base = "demo"\n[grid]\n"fleet.size" = [12, 14]\n', encoding="utf-8")
+    run_sweep(load_sweep(spec), tmp_path / "sw", executor=SerialExecutor(), simulate=_toy_engine, progress=False)
+    page = write_report([two_runs[0], tmp_path / "sw"], tmp_path / "r.html").read_text(encoding="utf-8")
+    assert 'id="sweep"' in page and 'id="indicators"' in page
+    assert len(_imgs(page)) == 5  # four run figures + the Pareto plot

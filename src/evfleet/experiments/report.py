@@ -80,7 +80,8 @@ color:#222;padding:0 16px;background:#fff}
 h1{font-size:1.6em;margin-bottom:.2em}h2{border-bottom:2px solid #ddd;padding-bottom:4px;margin-top:1.6em}
 .meta{color:#666;font-size:.9em}.note{background:#fff4d6;border-left:4px solid #e0a800;padding:8px 12px;
 margin:8px 0}.cards{display:grid;gap:12px;grid-template-columns:repeat(auto-fit,minmax(330px,1fr))}
-.card{border:1px solid #ddd;border-radius:6px;padding:8px 10px;background:#fafafa;overflow-x:auto}.card h3{margin:.3em 0 .5em}
+.card{border:1px solid #ddd;border-radius:6px;padding:8px 10px;background:#fafafa;overflow-x:auto}
+.card h3{margin:.3em 0 .5em}
 table{border-collapse:collapse;font-size:.88em;margin:6px 0}th,td{border:1px solid #ddd;padding:3px 7px;
 text-align:right;vertical-align:top}th{background:#f0f0f0}td:first-child,th:first-child{text-align:left}
 td.text{text-align:left}figure{margin:16px 0;border:1px solid #eee;padding:8px}
@@ -103,25 +104,43 @@ def write_report(
     embedded; a figure that cannot be drawn from the saved files is replaced by a note saying why.
 
     Args:
-        run_dirs: finished run directories (paths or already read `RunDir`s), in display order.
+        run_dirs: finished run directories (paths or already read `RunDir`s), in display order; a sweep
+            or search folder (`evfleet sweep` / `evfleet search`) adds its table and Pareto section.
         out_path: the HTML file to write (parent folders are created).
         title: page title.
         notes: sentences shown at the top of the report.
     """
-    runs = [r if isinstance(r, RunDir) else read_run(r) for r in run_dirs]
-    if not runs:
+    if not run_dirs:
         raise DataError("a report needs at least one run directory")
+    runs: list[RunDir] = []
+    sections: list[str] = []
+    for r in run_dirs:
+        if isinstance(r, RunDir):
+            runs.append(r)
+        elif _is_sweep_dir(r):
+            from evfleet.experiments.sweep import sweep_report_section
+
+            sections.append(sweep_report_section(r))
+        else:
+            runs.append(read_run(r))
     series = default_series(runs)
     all_notes = list(notes)
     with tempfile.TemporaryDirectory(prefix="evfleet-report-") as tmp:
         figures = []
-        for name in applicable_figures(runs):
+        for name in applicable_figures(runs) if runs else []:
             try:
                 figures.append(make_figure(name, series, Path(tmp)))
             except DataError as exc:
                 all_notes.append(f"Figure '{name}' was not drawn: {exc}")
-        page = render_report([(s.label, s.run) for s in series], figures, title=title, notes=all_notes)
+        page = render_report([(s.label, s.run) for s in series], figures, title=title, notes=all_notes,
+                             sections=sections)
     return _write_text(Path(out_path), page)
+
+
+def _is_sweep_dir(path: str | Path) -> bool:
+    # A sweep or search folder (issue 8) holds sweep.json / search.json; its section comes from sweep.py.
+    p = Path(path)
+    return (p / "sweep.json").is_file() or (p / "search.json").is_file()
 
 
 def render_report(
@@ -132,6 +151,7 @@ def render_report(
     notes: Sequence[str] = (),
     headline: Sequence[HeadlineRow] = (),
     tables: Sequence[Table] = (),
+    sections: Sequence[str] = (),
 ) -> str:
     """The report page as HTML text (figures read from their PNG files and embedded).
 
@@ -142,6 +162,8 @@ def render_report(
         notes: sentences shown at the top (e.g. what is missing and why).
         headline: the "ours vs the paper" rows, if any.
         tables: further tables (e.g. battery-model sensitivity).
+        sections: ready HTML `<section>` fragments placed after the figures (e.g. a sweep's table and
+            Pareto plot from `sweep.sweep_report_section`); they must be self-contained too.
     """
     now = datetime.now(tz=UTC).strftime("%Y-%m-%d %H:%M UTC")
     parts = [
@@ -153,7 +175,8 @@ def render_report(
         f'<p class="meta">Generated {now} by evfleet {_e(__version__)} from {len(runs)} run(s).</p>',
     ]
     parts += [f'<p class="note">{_e(n)}</p>' for n in notes]
-    parts.append(_indicators(runs))
+    if runs:
+        parts.append(_indicators(runs))
     if headline:
         parts.append(_headline(headline))
     for t in tables:
@@ -162,8 +185,10 @@ def render_report(
         parts.append('<section id="figures"><h2>Figures</h2>')
         parts += [_figure(f) for f in figures]
         parts.append("</section>")
-    parts.append(_scenarios(runs))
-    parts.append(_data_quality(runs))
+    parts += list(sections)
+    if runs:
+        parts.append(_scenarios(runs))
+        parts.append(_data_quality(runs))
     parts.append("</body></html>")
     return "\n".join(parts) + "\n"
 

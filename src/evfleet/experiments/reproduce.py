@@ -36,7 +36,6 @@ import math
 import platform
 import subprocess
 import sys
-import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
@@ -45,7 +44,7 @@ from pathlib import Path
 from typing import Any
 
 from evfleet import __version__
-from evfleet.config import Scenario, load_builtin, load_scenario_text
+from evfleet.config import Scenario, load_builtin
 from evfleet.errors import ConfigError, DataError
 from evfleet.experiments import plots
 from evfleet.experiments.plots import FigureFiles, Series
@@ -281,51 +280,36 @@ def _index(plan: Sequence[PlannedRun], *, quick: bool, learned: str | None, data
     }
 
 
-@dataclass(frozen=True)
-class _Task:
-    role: str
-    scenario_toml: str
-    out_dir: str
-    data_dir: str | None
-
-
-def _run_task(task: _Task) -> RunOutcome:
-    """Run one planned scenario (top level, so process pools can pickle it); errors become values."""
-    from evfleet.experiments.runner import run_scenario
-
-    t0 = time.perf_counter()
-    try:
-        scenario = load_scenario_text(task.scenario_toml, f"reproduce role {task.role}")
-        run_scenario(scenario, Path(task.out_dir), data_dir=task.data_dir)
-    except Exception as exc:  # a failed run is reported in the index and the report, not raised
-        return RunOutcome(task.role, False, time.perf_counter() - t0, f"{type(exc).__name__}: {exc}")
-    return RunOutcome(task.role, True, time.perf_counter() - t0)
-
-
 def _execute(plan: Sequence[PlannedRun], root: Path, *, data_dir: str | Path | None, workers: int | None,
              say: Log) -> list[RunOutcome]:
+    """Run the planned scenarios not already finished, through the sweep machinery (issue 8).
+
+    `sweep.run_tasks` orders runs so that runs sharing demand and traffic reuse one prepared context per
+    worker process, and reports a failed run as a value instead of raising.
+    """
     from evfleet.experiments.executor import make_executor
+    from evfleet.experiments.sweep import RunTask, run_tasks
 
     outcomes: list[RunOutcome] = []
-    todo: list[_Task] = []
-    for r in plan:
+    todo: list[RunTask] = []
+    for i, r in enumerate(plan):
         d = root / "runs" / r.role
         if is_run_dir(d) and _same_scenario(d, r.scenario):
             say(f"[reuse] {r.role}: finished run found in {d}")
             outcomes.append(RunOutcome(r.role, True, 0.0))
             continue
-        todo.append(_Task(r.role, r.scenario.to_toml(), str(d), str(data_dir) if data_dir is not None else None))
+        todo.append(RunTask(i, r.role, r.scenario, r.scenario.hash(), str(d.resolve()),
+                            str(data_dir) if data_dir is not None else None))
     if not todo:
         return outcomes
     executor = make_executor(workers)
     say(f"running {len(todo)} run(s) on {executor.describe()}")
     try:
-        for done in executor.map_unordered(_run_task, todo):
-            task = todo[done.position]
-            out = done.value or RunOutcome(task.role, False, 0.0, done.error or "unknown failure")
-            outcomes.append(out)
-            status = f"done in {out.wall_time_s:,.1f} s" if out.ok else f"FAILED: {out.error.splitlines()[-1]}"
-            say(f"[{len(outcomes)}/{len(plan)}] {task.role}: {status}")
+        for done in run_tasks(todo, executor):
+            ok = done.status == "complete"
+            outcomes.append(RunOutcome(done.run_id, ok, done.task_s, "" if ok else (done.error or "failed")))
+            status = f"done in {done.task_s:,.1f} s" if ok else f"FAILED: {done.error}"
+            say(f"[{len(outcomes)}/{len(plan)}] {done.run_id}: {status}")
     finally:
         executor.close()
     return outcomes
