@@ -6,6 +6,7 @@ Files land in the same relative layout as the shared data folder, so built-in sc
   -> `nyc/{service}/{service}_tripdata_{YYYY-MM}.parquet`
 - TLC zone lookup: `{tlc}/misc/taxi_zone_lookup.csv` -> `nyc/zones/taxi_zone_lookup.csv`
 - Chicago trips: `{chicago}/resource/wrvz-psew.csv` (paged) -> `chicago/trips/Taxi_Trips_{start}_{end}.parquet`
+  (end exclusive; one day is named `Taxi_Trips_{start}_full_day.parquet`, as in the shared data)
 
 Single files stream into `<file>.part` and resume with an HTTP Range request after a dropped connection
 (automatically `retries` times, and again on the next run). The received size must equal the server's
@@ -374,6 +375,21 @@ def _chicago_where(start: dt.date, end: dt.date) -> str:
     )
 
 
+def chicago_trips_rel(start: dt.date, end: dt.date) -> str:
+    """Cache path of Chicago trips starting in [start, end), end exclusive.
+
+    One day is `..._<start>_full_day.parquet` (the name the shared data and `paper-chicago` use), a longer
+    range `..._<start>_<end>.parquet`.
+
+    >>> chicago_trips_rel(dt.date(2022, 3, 1), dt.date(2022, 3, 2))
+    'chicago/trips/Taxi_Trips_2022-03-01_full_day.parquet'
+    >>> chicago_trips_rel(dt.date(2022, 3, 1), dt.date(2022, 4, 1))
+    'chicago/trips/Taxi_Trips_2022-03-01_2022-04-01.parquet'
+    """
+    tail = "full_day" if end - start == dt.timedelta(days=1) else end.isoformat()
+    return f"chicago/trips/Taxi_Trips_{start.isoformat()}_{tail}.parquet"
+
+
 def _get_text(url: str, timeout_s: float, retries: int) -> bytes:
     """GET a small response body in full, retrying dropped connections."""
     _check_scheme(url)
@@ -410,7 +426,7 @@ def download_chicago(
     Pages of `page_rows` rows (`$limit`/`$offset`, ordered by trip_id) are stored under a hidden
     `.<file>.pages/` folder until all have arrived, so a rerun resumes; the row total must match the
     API's `count(*)`. The result keeps the portal's columns (community areas as text, naive local
-    timestamps) and is written to `chicago/trips/Taxi_Trips_<start>_<end>.parquet` (end exclusive).
+    timestamps) and is written to `chicago_trips_rel(start, end)`.
 
     Raises:
         DownloadError: empty or inverted range, HTTP error, or a row count that does not match.
@@ -422,7 +438,7 @@ def download_chicago(
     root = Path(cache_dir) if cache_dir is not None else default_cache()
     base = chicago_base_url(base_url)
     where = _chicago_where(start, end)
-    rel = f"chicago/trips/Taxi_Trips_{start.isoformat()}_{end.isoformat()}.parquet"
+    rel = chicago_trips_rel(start, end)
     source_url = chicago_query_url(base, {"$where": where})
     hit = _cached(root, rel, source_url)
     if hit is not None:
