@@ -174,3 +174,25 @@ def test_report_includes_a_sweep_section(two_runs: list[Path], tmp_path: Path) -
     page = write_report([two_runs[0], tmp_path / "sw"], tmp_path / "r.html").read_text(encoding="utf-8")
     assert 'id="sweep"' in page and 'id="indicators"' in page
     assert len(_imgs(page)) == 5  # four run figures + the Pareto plot
+
+
+def test_report_without_matplotlib_still_written(two_runs: list[Path], tmp_path: Path) -> None:
+    """Without matplotlib the report keeps indicators and scenarios and says how to install the plot extra."""
+    import subprocess
+
+    out = tmp_path / "noplot.html"
+    code = (
+        "import sys; sys.modules['matplotlib'] = None\n"
+        "from evfleet.experiments.report import write_report\n"
+        f"write_report([{str(two_runs[0])!r}], {str(out)!r})\n"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True)
+    page = out.read_text(encoding="utf-8")
+    assert 'pip install "evfleet[plot]"' in html_unescape(page) and 'id="ind-profit"' in page
+    assert "data:image/png" not in page
+
+
+def html_unescape(text: str) -> str:
+    import html
+
+    return html.unescape(text)

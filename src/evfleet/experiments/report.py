@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from evfleet import __version__
-from evfleet.errors import DataError
+from evfleet.errors import DataError, DependencyNotInstalled
 from evfleet.experiments.plots import FigureFiles, applicable_figures, default_series, make_figure
 from evfleet.experiments.rundir import RunDir, read_run
 
@@ -132,6 +132,10 @@ def write_report(
                 figures.append(make_figure(name, series, Path(tmp)))
             except DataError as exc:
                 all_notes.append(f"Figure '{name}' was not drawn: {exc}")
+            except DependencyNotInstalled as exc:
+                # Without the `plot` extra the report still gives the indicators, scenarios and data quality.
+                all_notes.append(f"No figures drawn: {exc}")
+                break
         page = render_report([(s.label, s.run) for s in series], figures, title=title, notes=all_notes,
                              sections=sections)
     return _write_text(Path(out_path), page)
