@@ -167,3 +167,8 @@ def test_write_failure_leaves_no_partial_file(shared_file: Callable[[str], Path]
     assert rc == 1
     assert sorted(p.name for p in out.iterdir()) == ["trips.parquet"]
     assert (out / "trips.parquet").is_dir()
+
+
+def test_directory_instead_of_file(tmp_path: Path) -> None:
+    """A directory given as a trip file is reported as such."""
+    assert "is a directory" in _err(tmp_path)

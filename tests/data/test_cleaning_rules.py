@@ -8,6 +8,7 @@ from typing import Any
 
 import numpy as np
 import pyarrow as pa
+import pyarrow.compute as pc
 import pyarrow.csv as pacsv
 import pyarrow.parquet as pq
 import pytest
@@ -292,3 +293,40 @@ def test_cleaning_config_in_scenario_toml() -> None:
     assert load_scenario_text(text).demand.cleaning.max_speed_kmh == 90.0
     with pytest.raises(ConfigError, match="demand.cleaning.max_sped"):
         load_scenario_text(dumped.replace("[demand.cleaning]\n", "[demand.cleaning]\nmax_sped = 1\n"))
+
+
+def test_fhvhv_reader_on_a_built_file(tmp_path: Path) -> None:
+    """High-volume FHV rows: trip_time is the duration, base_passenger_fare the fare, no total, source nyc_fhvhv."""
+    t = pa.table({
+        "hvfhs_license_num": ["HV0003", "HV0005"],
+        "pickup_datetime": pa.array([T0, T0 + dt.timedelta(hours=1)], pa.timestamp("us")),
+        "dropoff_datetime": pa.array([T0 + dt.timedelta(minutes=12), T0 + dt.timedelta(minutes=75)],
+                                     pa.timestamp("us")),
+        "PULocationID": pa.array([74, 75], pa.int64()), "DOLocationID": pa.array([75, 264], pa.int64()),
+        "trip_miles": [2.5, 3.0], "trip_time": pa.array([700, 900], pa.int64()), "base_passenger_fare": [14.2, 17.0],
+    })
+    path = tmp_path / "fhvhv_tripdata_2024-01.parquet"
+    pq.write_table(t, path)
+    table, report = load_trips(path, "nyc")
+    assert report.sources[0].format == "nyc_tlc_fhvhv"
+    assert report.dropped["unknown_dropoff_zone"] == 1
+    assert table.to_pylist() == [{
+        "pickup_time": T0, "dropoff_time": T0 + dt.timedelta(minutes=12), "pickup_zone": 74, "dropoff_zone": 75,
+        "distance_km": pytest.approx(2.5 * 1.609344), "duration_s": 700.0, "fare": 14.2, "total_amount": None,
+        "source": "nyc_fhvhv",
+    }]
+
+
+def test_time_zone_aware_times_become_local(tmp_path: Path) -> None:
+    """UTC-stamped times are converted to New York wall-clock time (the canonical times are naive local)."""
+    rows = base_rows()
+    path = write_green(tmp_path, rows)
+    raw = pq.read_table(path)
+    for c in ("lpep_pickup_datetime", "lpep_dropoff_datetime"):
+        # The naive values are local; as UTC they are 5 h later in January (EST = UTC-5).
+        utc = pc.add(raw[c], pa.scalar(5 * 3600 * 10**6, pa.duration("us"))).cast(pa.timestamp("us", "UTC"))
+        raw = raw.set_column(raw.column_names.index(c), c, utc)
+    aware = tmp_path / "aware" / "green_tripdata_2024-01.parquet"
+    aware.parent.mkdir()
+    pq.write_table(raw, aware)
+    assert load_trips(aware, "nyc")[0].equals(load_trips(path, "nyc")[0])

@@ -76,6 +76,8 @@ def sniff_format(path: Path) -> str:
         raise DataError(f"{path}: file not found") from None
     except OSError as exc:
         raise DataError(f"{path}: cannot open file: {exc.strerror or exc}") from None
+    if path.is_dir():
+        raise DataError(f"{path}: is a directory, not a trip file")
     if size == 0:
         raise DataError(f"{path}: file is empty (0 bytes)")
     with open(path, "rb") as f:
