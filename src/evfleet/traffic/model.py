@@ -15,7 +15,7 @@ import numpy.typing as npt
 
 from evfleet.errors import DataError, ModelFileError
 from evfleet.rng import kernel_state
-from evfleet.traffic.kernel import TravelKernel, buckets_many, sample_many
+from evfleet.traffic.kernel import ALIAS, TravelKernel, buckets_many, sample_many
 
 #: Version of the model file layout; bump on any change of arrays or their meaning.
 FORMAT_VERSION = 1
@@ -170,13 +170,38 @@ class KdeTravelModel:
                 next_hop=self.next_hop,
                 alias=self.alias,
                 path_scale=self.path_scale,
-                dist_start=self.dist_start,
-                dist_len=self.dist_len,
-                dist_chol=self.dist_chol,
-                dist_shift=self.dist_shift,
+                route=self._route(),
+                dist_params=self._dist_params(),
                 support=self.support,
             )
         return kernels[key]
+
+    def _dist_params(self) -> npt.NDArray[np.float64]:
+        """Packed per-distribution parameters plus the path-scale row (see `TravelKernel.dist_params`)."""
+        nd = self.dist_start.shape[0]
+        p = np.zeros((nd + 1, 8), dtype=np.float64)
+        p[:nd, 0] = self.dist_start
+        p[:nd, 1] = self.dist_len
+        p[:nd, 2:5] = self.dist_chol
+        p[:nd, 5:7] = self.dist_shift
+        p[nd, 0:2] = self.path_scale
+        return p
+
+    def _route(self) -> npt.NDArray[np.int32]:
+        """Packed entry / next hop / leg distribution / stand-ins (see `TravelKernel.route`)."""
+        nb, n = self.n_buckets, self.n_zones
+        route = np.full((nb, n, n, 4), -1, dtype=np.int32)
+        route[..., 0] = self.entry
+        route[..., 1] = self.next_hop
+        has = self.next_hop >= 0
+        b, cur, _ = np.nonzero(has)
+        route[..., 2][has] = self.entry[b, cur, self.next_hop[has]]
+        alias_cells = self.entry == ALIAS
+        b, o, d = np.nonzero(alias_cells)
+        route[..., 1][alias_cells] = self.alias[o]
+        route[..., 2][alias_cells] = self.alias[d]
+        route[..., 3] = 0
+        return route
 
     def bucket_of(
         self, times_s: npt.ArrayLike, start_weekday: int = 0, start_day_of_year: int = 0
