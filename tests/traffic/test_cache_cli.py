@@ -19,6 +19,7 @@ from evfleet.rng import kernel_state
 from evfleet.traffic import (
     DisconnectedZonesWarning,
     TravelKernel,
+    cache_key,
     cache_path,
     fit_travel_model,
     load_or_fit,
@@ -157,3 +158,17 @@ def test_cli_fit_rejects_bad_config_file(tmp_path: Path, shared_file, capsys) ->
     assert main(["traffic", "fit", str(trips), "--city", "chicago", "--out", str(tmp_path / "m.npz"),
                  "--config", str(cfg)]) == 1
     assert "traffic.min_trips_per_bukket" in capsys.readouterr().err
+
+
+def test_cache_key_depends_on_every_fit_input_but_not_on_cache_dir() -> None:
+    """The cache key changes with data hash, a fit setting, the zone set or the centroids, not with cache_dir."""
+    cfg = TrafficConfig()
+    k0 = cache_key("h", [1, 2, 3], cfg)
+    assert k0 == cache_key("h", [3, 2, 1], TrafficConfig(cache_dir="/elsewhere"))
+    others = {
+        cache_key("h2", [1, 2, 3], cfg),
+        cache_key("h", [1, 2, 3, 4], cfg),
+        cache_key("h", [1, 2, 3], TrafficConfig(min_trips_per_bucket=11)),
+        cache_key("h", [1, 2, 3], cfg, zone_lonlat=[[0, 0], [1, 1], [2, 2]]),
+    }
+    assert k0 not in others and len(others) == 4

@@ -23,7 +23,7 @@ from evfleet.traffic import (
     sample_travel,
     time_bucket,
 )
-from evfleet.traffic.model import COMPOSED, OBSERVED
+from evfleet.traffic.model import COMPOSED, NEIGHBOUR_PROXY, OBSERVED
 
 MONDAY_2024_01_01 = 1704067200  # 2024-01-01 00:00 (a Monday), naive seconds since 1970-01-01
 
@@ -342,3 +342,25 @@ def test_path_calibration_brings_composed_pairs_closer_to_direct_trips() -> None
         b = sample_travel(k_plain, i1, i7, 0, s_b)
         assert a[0] == pytest.approx(b[0] * model.path_scale[0], rel=1e-12)
         assert a[1] == pytest.approx(b[1] * model.path_scale[1], rel=1e-12)
+
+
+def test_zone_without_trips_stands_in_for_nearest_connected_zone_given_centroids() -> None:
+    """With centroids, a zone without trips draws as its nearest connected zone (99 next to 3 -> 99->1 as 3->1)."""
+    rng = np.random.default_rng(16)
+    table, _ = _chain_table(rng)
+    lonlat = [[0.0, 0.0], [0.01, 0.0], [0.02, 0.0], [0.0, 0.01], [0.021, 0.001], [np.nan, np.nan]]
+    with pytest.warns(DisconnectedZonesWarning, match=r"\[99, 3\]"):
+        model, report = fit_travel_model(
+            table, [1, 2, 3, 4, 99, 100], TrafficConfig(split_weekend=False), zone_lonlat=lonlat
+        )
+    assert report.zones_proxied == [[99, 3]]
+    assert report.n_pairs_city_fallback == 2 * 5  # zone 100 has no centroid: city-wide fallback
+    i99, i3, i1 = (int(v) for v in model.zone_index([99, 3, 1]))
+    assert model.pair_kind[i99, i1] == NEIGHBOUR_PROXY
+    assert model.expected(99, 1, 0) == model.expected(3, 1, 0)
+    k = model.kernel()
+    s_a = kernel_state(np.random.default_rng(2))
+    s_b = s_a.copy()
+    assert sample_travel(k, i99, i1, 0, s_a) == sample_travel(k, i3, i1, 0, s_b)
+    dur, dist = model.sample(np.full(100, 100), np.full(100, 99), np.zeros(100), rng)
+    assert np.all(np.isfinite(dur) & (dur > 0) & np.isfinite(dist) & (dist > 0))

@@ -1,8 +1,9 @@
 """The TravelModel protocol: what the simulator, policies and planners may ask of a traffic model.
 
 Time convention: simulation time `t_s` is int64 seconds from the scenario start, which is midnight
-of a day whose weekday is `start_weekday` (0 = Monday). Time buckets combine time of day and
-weekday/weekend (and season when fitted with it); `bucket_of` maps sim times to bucket indices.
+of a day whose weekday is `start_weekday` (0 = Monday) and whose day of year is `start_day_of_year`
+(0 = Jan 1; only seasonal models use it). Time buckets combine time of day and weekday/weekend (and
+season when fitted with it); `bucket_of` maps sim times to bucket indices.
 
 For compiled engines a model also exposes `kernel()`, a NamedTuple of plain arrays/ints (numba
 friendly), with these fields guaranteed:
@@ -44,7 +45,9 @@ class TravelModel(Protocol):
         """Map zone ids to indices; unknown ids raise DataError naming them."""
         ...
 
-    def bucket_of(self, times_s: npt.ArrayLike, start_weekday: int = 0) -> npt.NDArray[np.int64]:
+    def bucket_of(
+        self, times_s: npt.ArrayLike, start_weekday: int = 0, start_day_of_year: int = 0
+    ) -> npt.NDArray[np.int64]:
         """Time bucket index of each sim time."""
         ...
 
@@ -55,6 +58,7 @@ class TravelModel(Protocol):
         times_s: npt.ArrayLike,
         rng: np.random.Generator,
         start_weekday: int = 0,
+        start_day_of_year: int = 0,
     ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
         """Draw (duration_s, distance_km), each positive and finite, for arrays of zone ids and times."""
         ...
@@ -63,6 +67,6 @@ class TravelModel(Protocol):
         """Expected (duration_s, distance_km) from zone id `origin` to `dest` in a bucket."""
         ...
 
-    def kernel(self) -> Any:
-        """Numba-friendly NamedTuple of arrays (see module docstring)."""
+    def kernel(self, start_day_of_year: int = 0) -> Any:
+        """Numba-friendly NamedTuple of arrays (see module docstring) for a run starting on that day."""
         ...
