@@ -50,7 +50,6 @@ LEGAL_VEHICLE_TRANSITIONS: frozenset[tuple[VehicleStatus, VehicleStatus]] = froz
         (S.TO_CHARGER, S.CHARGING),
         (S.TO_CHARGER, S.WAITING),
         (S.TO_CHARGER, S.TO_CHARGER),  # re-routed to another station on arrival
-        (S.TO_CHARGER, S.TO_PICKUP),  # an explicit serve order, executed on arrival
         (S.TO_CHARGER, S.IDLE),  # the charge order was withdrawn while driving
         (S.TO_CHARGER, S.RECOVERY),
         (S.WAITING, S.CHARGING),

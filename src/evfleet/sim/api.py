@@ -344,6 +344,7 @@ class SimView:
     decision_interval_s: int
     horizon_s: int
     start_weekday: int
+    _src: _ViewSource
     n_vehicles: int
     n_stations: int
     n_zones: int
@@ -353,7 +354,7 @@ class SimView:
     delta_kw: float
 
     def __init__(self, src: _ViewSource) -> None:
-        self._src = src
+        object.__setattr__(self, "_src", src)
         arrays = src.view_arrays()
         for name in _VIEW_ARRAYS:
             a = arrays[name].view()

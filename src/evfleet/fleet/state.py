@@ -1,0 +1,146 @@
+"""Fleet state as a struct of arrays: three 2-D blocks (int64, bool, float64 rows x vehicles).
+
+The compiled engine takes the blocks (a few plain arrays, cheap to pass between numba functions);
+Python code reads the named row views of `FleetArrays`. Row indices are the `VI_*`, `VB_*`, `VF_*`
+constants; zones are traffic-model zone indices.
+
+int64 rows (`VI_*`): status (VehicleStatus), zone (where the vehicle is; origin of the current leg while
+driving), dest (where the current leg ends), depot, job (-1), station (heading to / queued at / plugged
+into, -1), route_station (destination of the current TO_CHARGER leg, -1), port (-1), pending_station
+(station of a deferred charge order, -1 = nearest at drop-off), plug_seq (plug-in order, the FIFO key),
+trips (completed jobs).
+
+bool rows (`VB_*`): strand (the current leg ends in a stranding), charge_active (executing a charge
+order), charge_pending (a charge order deferred until drop-off), held (held by a HOLD order).
+
+float64 rows (`VF_*`): leg_t0_s, leg_t1_s, leg_kwh, leg_km (the current leg), event_s (next event),
+cursor_s (time up to which the battery has been advanced), busy_until_s, rate_kw (requested grid-side
+power, inf = maximum), target_soc (NaN = until told), power_kw (grid-side power allocated now), ch_e_kwh
+and ch_h (charging energy/time still to apply this tick), soc, soh (mirrors of the battery state),
+odometer_km, deadhead_km, charged_kwh, charged_grid_kwh, revenue, and the open charging session:
+sess_arrive_s, sess_start_s, sess_kwh0, sess_grid0, sess_soc0.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+import numpy.typing as npt
+
+from evfleet.fleet.status import VehicleStatus
+
+VI_STATUS, VI_ZONE, VI_DEST, VI_DEPOT, VI_JOB, VI_STATION, VI_ROUTE, VI_PORT, VI_PSTATION = 0, 1, 2, 3, 4, 5, 6, 7, 8
+VI_PLUGSEQ, VI_TRIPS = 9, 10
+N_VI = 11
+VB_STRAND, VB_ACTIVE, VB_PENDING, VB_HELD = 0, 1, 2, 3
+N_VB = 4
+VF_T0, VF_T1, VF_KWH, VF_KM, VF_EVENT, VF_CURSOR, VF_BUSY, VF_RATE, VF_TARGET = 0, 1, 2, 3, 4, 5, 6, 7, 8
+VF_POWER, VF_CHE, VF_CHH, VF_SOC, VF_SOH, VF_ODO, VF_DEADHEAD, VF_CHARGED = 9, 10, 11, 12, 13, 14, 15, 16
+VF_CHARGED_GRID, VF_REVENUE, VF_S_ARRIVE, VF_S_START, VF_S_KWH0, VF_S_GRID0, VF_S_SOC0 = 17, 18, 19, 20, 21, 22, 23
+N_VF = 24
+
+_VI_NAMES = ("status", "zone", "dest", "depot", "job", "station", "route_station", "port", "pending_station",
+             "plug_seq", "trips")
+_VB_NAMES = ("strand", "charge_active", "charge_pending", "held")
+_VF_NAMES = ("leg_t0_s", "leg_t1_s", "leg_kwh", "leg_km", "event_s", "cursor_s", "busy_until_s", "rate_kw",
+             "target_soc", "power_kw", "ch_e_kwh", "ch_h", "soc", "soh", "odometer_km", "deadhead_km",
+             "charged_kwh", "charged_grid_kwh", "revenue", "sess_arrive_s", "sess_start_s", "sess_kwh0",
+             "sess_grid0", "sess_soc0")
+
+
+class FleetBlocks(NamedTuple):
+    """The three state blocks: vi int64 (N_VI, n), vb bool (N_VB, n), vf float64 (N_VF, n)."""
+
+    vi: npt.NDArray[np.int64]
+    vb: npt.NDArray[np.bool_]
+    vf: npt.NDArray[np.float64]
+
+
+class FleetArrays(NamedTuple):
+    """Named row views of the fleet blocks, shape (n_vehicles,) each (see the module docstring)."""
+
+    status: npt.NDArray[np.int64]
+    zone: npt.NDArray[np.int64]
+    dest: npt.NDArray[np.int64]
+    depot: npt.NDArray[np.int64]
+    job: npt.NDArray[np.int64]
+    station: npt.NDArray[np.int64]
+    route_station: npt.NDArray[np.int64]
+    port: npt.NDArray[np.int64]
+    pending_station: npt.NDArray[np.int64]
+    plug_seq: npt.NDArray[np.int64]
+    trips: npt.NDArray[np.int64]
+    strand: npt.NDArray[np.bool_]
+    charge_active: npt.NDArray[np.bool_]
+    charge_pending: npt.NDArray[np.bool_]
+    held: npt.NDArray[np.bool_]
+    leg_t0_s: npt.NDArray[np.float64]
+    leg_t1_s: npt.NDArray[np.float64]
+    leg_kwh: npt.NDArray[np.float64]
+    leg_km: npt.NDArray[np.float64]
+    event_s: npt.NDArray[np.float64]
+    cursor_s: npt.NDArray[np.float64]
+    busy_until_s: npt.NDArray[np.float64]
+    rate_kw: npt.NDArray[np.float64]
+    target_soc: npt.NDArray[np.float64]
+    power_kw: npt.NDArray[np.float64]
+    ch_e_kwh: npt.NDArray[np.float64]
+    ch_h: npt.NDArray[np.float64]
+    soc: npt.NDArray[np.float64]
+    soh: npt.NDArray[np.float64]
+    odometer_km: npt.NDArray[np.float64]
+    deadhead_km: npt.NDArray[np.float64]
+    charged_kwh: npt.NDArray[np.float64]
+    charged_grid_kwh: npt.NDArray[np.float64]
+    revenue: npt.NDArray[np.float64]
+    sess_arrive_s: npt.NDArray[np.float64]
+    sess_start_s: npt.NDArray[np.float64]
+    sess_kwh0: npt.NDArray[np.float64]
+    sess_grid0: npt.NDArray[np.float64]
+    sess_soc0: npt.NDArray[np.float64]
+
+
+def new_fleet(
+    depot_zone: npt.NDArray[np.int64], soc: npt.NDArray[np.float64], soh: npt.NDArray[np.float64],
+    t_s: float = 0.0,
+) -> FleetBlocks:
+    """A fleet of IDLE vehicles parked at their depots at time t_s.
+
+    Args:
+        depot_zone: depot zone index of each vehicle, shape (n,).
+        soc: initial state of charge (mirror of the battery state), shape (n,).
+        soh: initial state of health (mirror of the battery state), shape (n,).
+        t_s: start time, s.
+
+    >>> f = fleet_views(new_fleet(np.array([3, 4]), np.full(2, 0.8), np.ones(2)))
+    >>> f.status.tolist(), f.zone.tolist(), f.job.tolist(), f.held.tolist()
+    ([0, 0], [3, 4], [-1, -1], [False, False])
+    """
+    n = int(np.asarray(depot_zone).shape[0])
+    vi = np.full((N_VI, n), -1, dtype=np.int64)
+    vi[VI_STATUS] = VehicleStatus.IDLE
+    for r in (VI_ZONE, VI_DEST, VI_DEPOT):
+        vi[r] = depot_zone
+    vi[VI_PLUGSEQ] = 0
+    vi[VI_TRIPS] = 0
+    vb = np.zeros((N_VB, n), dtype=np.bool_)
+    vf = np.zeros((N_VF, n), dtype=np.float64)
+    vf[VF_EVENT] = np.inf
+    vf[VF_CURSOR] = t_s
+    vf[VF_BUSY] = t_s
+    vf[VF_RATE] = np.inf
+    vf[VF_TARGET] = np.nan
+    vf[VF_SOC] = soc
+    vf[VF_SOH] = soh
+    return FleetBlocks(vi, vb, vf)
+
+
+def fleet_views(blocks: FleetBlocks) -> FleetArrays:
+    """Named row views of the blocks (they share memory with the blocks)."""
+    rows = [blocks.vi[i] for i in range(N_VI)] + [blocks.vb[i] for i in range(N_VB)]
+    rows += [blocks.vf[i] for i in range(N_VF)]
+    return FleetArrays(*rows)
+
+
+assert FleetArrays._fields == _VI_NAMES + _VB_NAMES + _VF_NAMES
