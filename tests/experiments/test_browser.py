@@ -43,7 +43,7 @@ window.addEventListener('load', () => {
                             data: i.src.startsWith('data:image/png;base64,')})),
     errors: window.__errors, resources: res, title: document.title,
     figures: document.querySelectorAll('figure').length,
-    cards: document.querySelectorAll('#indicators .card').length,
+    groups: Array.from(document.querySelectorAll('#indicators th.group')).map(t => t.textContent),
   };
   const pre = document.createElement('pre'); pre.id = 'check'; pre.textContent = JSON.stringify(out);
   document.body.appendChild(pre);
@@ -84,7 +84,7 @@ def test_report_loads_and_every_figure_decodes(report: Path, tmp_path: Path) -> 
     assert check["title"] == "browser check"
     assert check["errors"] == []
     assert check["resources"] == [], "the report must not fetch anything"
-    assert check["cards"] == 3
+    assert check["groups"] == ["Profitability", "Battery health", "Grid stress"]
     assert check["figures"] == 4 and len(check["images"]) == 4
     for img in check["images"]:
         assert img["complete"] and img["data"], img

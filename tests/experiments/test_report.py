@@ -88,8 +88,8 @@ def test_timeseries_missing_column_is_named(tmp_path: Path) -> None:
         read_run(d).timeseries()
 
 
-def test_report_is_self_contained_with_three_indicator_cards(two_runs: list[Path], tmp_path: Path) -> None:
-    """The report embeds every figure as PNG data, references nothing external, and has three cards."""
+def test_report_is_self_contained_with_three_indicator_groups(two_runs: list[Path], tmp_path: Path) -> None:
+    """The report embeds every figure as PNG data, references nothing external, and has three indicator groups."""
     page = write_report(two_runs, tmp_path / "r.html").read_text(encoding="utf-8")
     imgs = _imgs(page)
     assert len(imgs) == 4 and all(b[:8] == b"\x89PNG\r\n\x1a\n" for b in imgs)

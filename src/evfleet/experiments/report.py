@@ -75,13 +75,13 @@ class Table:
 
 
 _CSS = """
-body{font-family:system-ui,-apple-system,'Segoe UI',Roboto,sans-serif;margin:24px auto;max-width:1280px;
+body{font-family:system-ui,-apple-system,'Segoe UI',Roboto,sans-serif;margin:24px auto;max-width:1560px;
 color:#222;padding:0 16px;background:#fff}
 h1{font-size:1.6em;margin-bottom:.2em}h2{border-bottom:2px solid #ddd;padding-bottom:4px;margin-top:1.6em}
 .meta{color:#666;font-size:.9em}.note{background:#fff4d6;border-left:4px solid #e0a800;padding:8px 12px;
-margin:8px 0}.cards{display:grid;gap:12px;grid-template-columns:repeat(auto-fit,minmax(330px,1fr))}
-.card{border:1px solid #ddd;border-radius:6px;padding:8px 10px;background:#fafafa;overflow-x:auto}
-.card h3{margin:.3em 0 .5em}
+margin:8px 0}.wide{overflow-x:auto}table.indicators{font-size:.8em}table.indicators td{white-space:nowrap}
+table.headline td{white-space:nowrap}table.headline td.text{white-space:normal}th.text{text-align:left}
+th.group{text-align:center;background:#e4ecf7;font-size:1.05em}
 table{border-collapse:collapse;font-size:.88em;margin:6px 0}th,td{border:1px solid #ddd;padding:3px 7px;
 text-align:right;vertical-align:top}th{background:#f0f0f0}td:first-child,th:first-child{text-align:left}
 td.text{text-align:left}figure{margin:16px 0;border:1px solid #eee;padding:8px}
@@ -198,30 +198,34 @@ def render_report(
 
 
 def _indicators(runs: Sequence[tuple[str, RunDir]]) -> str:
-    profit = _html_table(
-        ["run", "revenue", "jobs completed / released", "service rate", "rejected", "strandings", "retired"],
-        [[lab, _money(r.summary.revenue_total), f"{r.summary.jobs_completed:,} / {r.summary.jobs_released:,}",
-          _pct(r.summary.service_rate), f"{r.summary.jobs_rejected:,}", f"{r.summary.strandings:,}",
-          f"{r.summary.vehicles_retired} / {r.summary.n_vehicles}"] for lab, r in runs],
-    )
-    health = _html_table(
-        ["run", "days", "median SoH at end", "IQR at end", "median SoH by year"],
-        [[lab, f"{r.summary.horizon_days:g}", _pct(r.summary.soh_median_end),
-          f"{_pct(r.summary.soh_q25_end)} – {_pct(r.summary.soh_q75_end)}",
-          ", ".join(f"y{y.year}: {_pct(y.median)}" for y in r.summary.soh_yearly) or "—"] for lab, r in runs],
-    )
-    grid = _html_table(
-        ["run", "peak kW", "p95 kW", "limit kW", "hours above limit", "grid energy MWh"],
-        [[lab, f"{r.summary.grid_peak_kw:,.1f}", f"{r.summary.grid_p95_kw:,.1f}", _limit(r),
-          f"{r.summary.hours_above_limit:,.1f}", f"{r.summary.energy_charged_grid_kwh / 1000:,.1f}"]
-         for lab, r in runs],
-    )
+    """One table, the paper's three indicators side by side as column groups, one row per run."""
+    groups = [
+        ("ind-profit", "Profitability", ["revenue", "jobs completed / released", "service rate", "rejected",
+                                         "strandings", "retired"]),
+        ("ind-health", "Battery health", ["median SoH at end", "IQR at end", "median SoH by year"]),
+        ("ind-grid", "Grid stress", ["peak kW", "p95 kW", "limit kW", "hours above limit", "grid MWh"]),
+    ]
+    top = '<tr><th rowspan="2">run</th>' + "".join(
+        f'<th class="group" id="{gid}" colspan="{len(cols)}">{_e(name)}</th>' for gid, name, cols in groups
+    ) + "</tr>"
+    sub = "<tr>" + "".join(f"<th>{_e(c)}</th>" for _, _, cols in groups for c in cols) + "</tr>"
+    body = []
+    for lab, r in runs:
+        s = r.summary
+        cells = [
+            _money(s.revenue_total), f"{s.jobs_completed:,} / {s.jobs_released:,}", _pct(s.service_rate),
+            f"{s.jobs_rejected:,}", f"{s.strandings:,}", f"{s.vehicles_retired} / {s.n_vehicles}",
+            _pct(s.soh_median_end), f"{_num_pct(s.soh_q25_end)}–{_pct(s.soh_q75_end)}",
+            " · ".join(f"{_num_pct(y.median)}" for y in s.soh_yearly) or "—",
+            f"{s.grid_peak_kw:,.1f}", f"{s.grid_p95_kw:,.1f}", _limit(r), f"{s.hours_above_limit:,.1f}",
+            f"{s.energy_charged_grid_kwh / 1000:,.1f}",
+        ]
+        body.append(f'<tr><td class="text">{_e(lab)}</td>' + "".join(f"<td>{_e(c)}</td>" for c in cells) + "</tr>")
     return (
-        '<section id="indicators"><h2>Indicators</h2><div class="cards">'
-        f'<div class="card" id="ind-profit"><h3>Profitability</h3>{profit}</div>'
-        f'<div class="card" id="ind-health"><h3>Battery health</h3>{health}</div>'
-        f'<div class="card" id="ind-grid"><h3>Grid stress</h3>{grid}</div>'
-        "</div></section>"
+        '<section id="indicators"><h2>Indicators</h2><div class="wide"><table class="indicators">'
+        f"{top}{sub}{''.join(body)}</table></div>"
+        '<p class="meta">SoH by year: median at the end of years 1, 2, …; hours above limit are counted against '
+        "the grid limit, or against the RL reward's δ when the run has no hard limit.</p></section>"
     )
 
 
@@ -230,12 +234,14 @@ def _headline(rows: Sequence[HeadlineRow]) -> str:
     for h in rows:
         cls = {"agrees": "agrees", "differs": "differs"}.get(h.status, "na")
         body.append(
-            f"<tr><td>{_e(h.quantity)}</td><td>{_e(h.display)}</td><td>{_e(h.paper)}</td><td>{_e(h.unit)}</td>"
+            f'<tr><td class="text">{_e(h.quantity)}</td><td>{_e(h.display)}</td><td>{_e(h.paper)}</td>'
+            f"<td>{_e(h.unit)}</td>"
             f'<td class="{cls}">{_e(h.status)}</td><td class="text">{_e(h.reason)}</td></tr>'
         )
-    head = "".join(f"<th>{c}</th>" for c in ("quantity", "ours", "paper", "unit", "status", "reason for a gap"))
-    return (f'<section id="headline"><h2>Headline numbers: ours vs the paper</h2><table><tr>{head}</tr>'
-            + "".join(body) + "</table></section>")
+    head = "".join(f"<th>{c}</th>" for c in ("quantity", "ours", "paper", "unit", "status"))
+    head += '<th class="text">reason for a gap</th>'
+    return ('<section id="headline"><h2>Headline numbers: ours vs the paper</h2>'
+            f'<table class="headline"><tr>{head}</tr>' + "".join(body) + "</table></section>")
 
 
 def _table_section(t: Table) -> str:
@@ -315,8 +321,15 @@ def _flatten(obj: Any, prefix: str = "") -> Iterable[list[str]]:
 
 def _html_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
     head = "".join(f"<th>{_e(h)}</th>" for h in header)
-    body = "".join("<tr>" + "".join(f"<td>{_e(c)}</td>" for c in row) + "</tr>" for row in rows)
+    body = "".join("<tr>" + "".join(_td(c) for c in row) + "</tr>" for row in rows)
     return f"<table><tr>{head}</tr>{body}</table>"
+
+
+def _td(cell: str) -> str:
+    # Numbers align right (the default), words left.
+    text = str(cell)
+    numeric = bool(text) and (text[0].isdigit() or text[0] in "-+.") or text in ("n/a", "—")
+    return f"<td>{_e(text)}</td>" if numeric else f'<td class="text">{_e(text)}</td>'
 
 
 def _kv_table(rows: Sequence[Sequence[str]]) -> str:
@@ -327,7 +340,11 @@ def _kv_table(rows: Sequence[Sequence[str]]) -> str:
 def _limit(r: RunDir) -> str:
     if r.summary.grid_limit_kw is not None:
         return f"{r.summary.grid_limit_kw:,.0f}"
-    return f"none (RL δ {r.scenario.rl.reward_delta_kw:g})"
+    return f"none (δ {r.scenario.rl.reward_delta_kw:g})"
+
+
+def _num_pct(v: float) -> str:
+    return "n/a" if math.isnan(v) else f"{v * 100:.1f}"
 
 
 def _money(v: float) -> str:
