@@ -11,25 +11,37 @@ from evfleet.config.base import check_range
 class RLConfig:
     """Reward weights, episode shape and optional observation features of the Gymnasium env.
 
+    The reward of one decision step is (paper eq. 1 with a Lagrangian term, `evfleet.rl.reward`)::
+
+        r = jobs completed in the step
+            - reward_lambda * fleet capacity lost in the step (kWh)
+            - mu * energy drawn above reward_delta_kw in the step (kWh, tick resolution)
+
     Attributes:
         reward_lambda: weight of fleet capacity loss, per kWh (paper: 100).
-        reward_delta_kw: grid limit delta of the Lagrangian term, kW (paper: 500).
-        reward_mu: weight of grid-limit violation, per kW-hour above delta.
-        dual_ascent_lr: if > 0, mu is adapted by dual ascent with this step size.
+        reward_delta_kw: grid limit delta of the Lagrangian term, kW (paper: 500). When the scenario sets
+            a hard `grid.limit_kw`, the simulator measures excess against that limit instead (see
+            `SimView.delta_kw`).
+        reward_mu: weight of grid-limit violation, per kWh above delta (the initial mu under dual ascent).
+        dual_ascent_lr: if > 0, mu is adapted at the end of every episode by projected dual ascent,
+            mu <- max(0, mu + dual_ascent_lr * (mean excess kWh per step - dual_budget_kwh)).
+        dual_budget_kwh: mean excess energy per step that dual ascent tolerates, kWh (0: the paper's hard
+            constraint P < delta, under which mu never decreases).
         episode_steps: decision steps per episode (paper: 168 = one week of 1-h steps).
-        initial_soh_lo, initial_soh_hi: range of initial SoH drawn at reset.
-        initial_soc_lo, initial_soc_hi: range of initial SoC drawn at reset.
-        obs_time: add time-of-day/week features to the observation.
-        obs_waiting_jobs: add the number of waiting jobs.
-        obs_free_ports: add free ports per station.
-        obs_grid_headroom: add grid headroom.
-        obs_status: add one-hot vehicle status.
+        initial_soh_lo, initial_soh_hi: range of the initial SoH drawn per vehicle at reset (uniform).
+        initial_soc_lo, initial_soc_hi: range of the initial SoC drawn per vehicle at reset (uniform).
+        obs_time: add time of day and day of week, as sin/cos pairs (4 features in [-1, 1]).
+        obs_waiting_jobs: add the number of waiting jobs divided by the fleet size (1 feature, >= 0).
+        obs_free_ports: add the fraction of free ports of each station (n_stations features in [0, 1]).
+        obs_grid_headroom: add (delta - fleet grid power) / delta (1 feature, <= 1; negative above delta).
+        obs_status: add each vehicle's status one-hot (8 x n_vehicles features in {0, 1}).
     """
 
     reward_lambda: float = 100.0
     reward_delta_kw: float = 500.0
     reward_mu: float = 1.0
     dual_ascent_lr: float = 0.0
+    dual_budget_kwh: float = 0.0
     episode_steps: int = 168
     initial_soh_lo: float = 0.8
     initial_soh_hi: float = 1.0
@@ -46,6 +58,7 @@ class RLConfig:
         check_range("reward_delta_kw", self.reward_delta_kw, 0.0, None, lo_open=True)
         check_range("reward_mu", self.reward_mu, 0.0, None)
         check_range("dual_ascent_lr", self.dual_ascent_lr, 0.0, None)
+        check_range("dual_budget_kwh", self.dual_budget_kwh, 0.0, None)
         check_range("episode_steps", self.episode_steps, 1, None)
         check_range("initial_soh_lo", self.initial_soh_lo, 0.0, 1.0, lo_open=True)
         check_range("initial_soh_hi", self.initial_soh_hi, self.initial_soh_lo, 1.0)

@@ -1,0 +1,123 @@
+"""The model file: an SB3 archive plus `evfleet.json` (what evaluation needs besides the weights).
+
+This module needs neither torch nor Stable-Baselines3, so `evfleet rl info` and metadata checks stay light.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import platform
+import zipfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from evfleet import __version__
+from evfleet.config.rl import RLConfig
+from evfleet.errors import ConfigError, ModelFileError
+
+METADATA_MEMBER = "evfleet.json"
+METADATA_FORMAT = "evfleet.rl.model/1"
+#: Policy kinds: the paper's flat MLP, and the shared-weights per-vehicle network.
+POLICIES = ("flat", "per-vehicle")
+
+
+@dataclass(frozen=True, kw_only=True)
+class ModelMetadata:
+    """What a trained model needs besides its weights, stored as `evfleet.json` inside MODEL.zip.
+
+    Attributes:
+        format: METADATA_FORMAT.
+        policy: "flat" (the paper's MLP over SoH/SoC) or "per-vehicle" (shared weights).
+        rl: the RL settings the model was trained with (observation flags, reward weights).
+        scenario: name of the training scenario.
+        scenario_hash: stable hash of the resolved training scenario.
+        n_vehicles: fleet size of the training scenario.
+        seed, timesteps, n_envs: training settings.
+        command: the command line that produced the model.
+        wall_s: training wall time, s.
+        versions: library versions (evfleet, stable-baselines3, torch, gymnasium, numpy, python).
+    """
+
+    format: str = METADATA_FORMAT
+    policy: str
+    rl: dict[str, Any]
+    scenario: str
+    scenario_hash: str
+    n_vehicles: int
+    seed: int
+    timesteps: int
+    n_envs: int
+    command: str
+    wall_s: float = 0.0
+    versions: dict[str, str] = field(default_factory=dict)
+
+    @property
+    def rl_config(self) -> RLConfig:
+        """The stored RL settings as an RLConfig."""
+        return RLConfig(**self.rl)
+
+
+def library_versions() -> dict[str, str]:
+    """Versions that matter for bit-for-bit retraining."""
+    import gymnasium
+    import numpy
+    import stable_baselines3
+    import torch
+
+    return {
+        "evfleet": __version__,
+        "stable_baselines3": stable_baselines3.__version__,
+        "torch": torch.__version__,
+        "gymnasium": gymnasium.__version__,
+        "numpy": numpy.__version__,
+        "python": platform.python_version(),
+    }
+
+
+def write_metadata(model_path: str | os.PathLike[str], meta: ModelMetadata) -> None:
+    """Add (or replace) `evfleet.json` in a saved SB3 archive."""
+    p = Path(model_path)
+    text = json.dumps(dataclasses.asdict(meta), indent=2, sort_keys=True)
+    with zipfile.ZipFile(p, "r") as zin:
+        members = [(i, zin.read(i.filename)) for i in zin.infolist() if i.filename != METADATA_MEMBER]
+    tmp = p.with_suffix(p.suffix + ".tmp")
+    with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED) as zout:
+        for info, data in members:
+            zout.writestr(info, data)
+        zout.writestr(METADATA_MEMBER, text)
+    os.replace(tmp, p)
+
+
+def read_metadata(model_path: str | os.PathLike[str]) -> ModelMetadata:
+    """The `evfleet.json` of a model archive.
+
+    Raises:
+        ModelFileError: the file is missing, not a zip archive, or has no (or unreadable) evfleet metadata.
+    """
+    p = Path(model_path)
+    if not p.is_file():
+        raise ModelFileError(f"{p}: model file not found")
+    try:
+        with zipfile.ZipFile(p) as z:
+            if METADATA_MEMBER not in z.namelist():
+                raise ModelFileError(
+                    f"{p}: no {METADATA_MEMBER} inside; it was not written by `evfleet rl train` (retrain it there)"
+                )
+            raw = json.loads(z.read(METADATA_MEMBER).decode("utf-8"))
+    except zipfile.BadZipFile:
+        raise ModelFileError(f"{p}: not a zip archive (an SB3 model file is a .zip)") from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise ModelFileError(f"{p}: {METADATA_MEMBER} is not valid JSON: {exc}") from None
+    if raw.get("format") != METADATA_FORMAT:
+        raise ModelFileError(f"{p}: metadata format {raw.get('format')!r}; this evfleet reads {METADATA_FORMAT!r}")
+    try:
+        meta = ModelMetadata(**raw)
+        meta.rl_config  # noqa: B018  (validates the stored RL settings)
+    except (TypeError, ConfigError) as exc:
+        raise ModelFileError(f"{p}: {METADATA_MEMBER}: {exc}") from None
+    if meta.policy not in POLICIES:
+        raise ModelFileError(f"{p}: {METADATA_MEMBER}: policy {meta.policy!r} is not one of {POLICIES}")
+    return meta
