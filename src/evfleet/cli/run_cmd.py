@@ -1,0 +1,102 @@
+"""`evfleet run`: simulate a scenario and write its run directory (docs/run-directory.md)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Any
+
+
+def register(sub: Any) -> None:
+    """Add the `run` subcommand."""
+    p = sub.add_parser(
+        "run",
+        help="simulate a scenario and write a run directory",
+        description="Simulate a scenario (built-in name or TOML file) and write its run directory. "
+        "Example: evfleet run --scenario demo --out runs/demo",
+    )
+    p.add_argument("scenario_pos", nargs="?", metavar="SCENARIO", help="built-in scenario name or TOML file")
+    p.add_argument("--scenario", dest="scenario_opt", metavar="NAME", help="built-in scenario name or TOML file")
+    p.add_argument("--out", metavar="DIR", help="run directory to write")
+    p.add_argument("--years", type=float, help="override the horizon, years of 365 days")
+    p.add_argument("--days", type=float, help="override the horizon, days")
+    p.add_argument("--policy", metavar="NAME",
+                   help="eighty-twenty, threshold, uncontrolled, module:Class or ppo:PATH.zip")
+    p.add_argument("--dispatch", choices=["nearest-vehicle", "batch"], help="override policy.dispatch")
+    p.add_argument("--seed", type=int, help="override the scenario seed")
+    p.add_argument("--data-dir", metavar="DIR", help="root of the trip data (default: $EVFLEET_DATA or the cache)")
+    p.add_argument("--tick", type=int, metavar="S", help="override clock.tick_s")
+    p.add_argument("--set", action="append", default=[], metavar="PATH=VALUE",
+                   help="override any scenario field, e.g. --set grid.limit_kw=300 (TOML value syntax)")
+    p.add_argument("--checkpoint-every", type=float, metavar="DAYS", help="write a resumable checkpoint this often")
+    p.add_argument("--resume", metavar="DIR", help="continue an interrupted run from its last checkpoint")
+    p.add_argument("--event-log", action="store_true", help="keep the event log (events.parquet and its hash)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=_run)
+
+
+def _parse_value(text: str) -> Any:
+    import tomllib
+
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text
+
+
+def _run(args: argparse.Namespace) -> int:
+    from evfleet.config import load_scenario
+    from evfleet.errors import ConfigError
+    from evfleet.experiments.runner import format_summary, resume_run, run_scenario
+
+    progress = not args.no_progress
+    if args.resume:
+        if args.scenario_pos or args.scenario_opt:
+            raise ConfigError("--resume DIR takes the scenario from DIR/scenario.toml; do not give a scenario")
+        summary = resume_run(Path(args.resume), data_dir=args.data_dir, progress=progress)
+        print(format_summary(summary))
+        print(f"run directory: {args.resume}")
+        return 0
+    ref = args.scenario_opt or args.scenario_pos
+    if not ref:
+        raise ConfigError(
+            "give a scenario: evfleet run SCENARIO --out DIR (or --scenario NAME); see evfleet scenario list"
+        )
+    if args.scenario_opt and args.scenario_pos:
+        raise ConfigError("give the scenario once (positional or --scenario)")
+    sc = load_scenario(ref)
+    over: dict[str, Any] = {}
+    if args.years is not None and args.days is not None:
+        raise ConfigError("give --years or --days, not both")
+    if args.years is not None:
+        over["clock.horizon_days"] = 365.0 * args.years
+    if args.days is not None:
+        over["clock.horizon_days"] = float(args.days)
+    if args.policy:
+        over["policy.name"] = args.policy
+    if args.dispatch:
+        over["policy.dispatch"] = args.dispatch
+    if args.seed is not None:
+        over["seed"] = args.seed
+    if args.tick is not None:
+        over["clock.tick_s"] = args.tick
+    if args.checkpoint_every is not None:
+        over["output.checkpoint_every_days"] = args.checkpoint_every
+    if args.event_log:
+        over["output.event_log"] = True
+    for item in args.set:
+        if "=" not in item:
+            raise ConfigError(f"--set {item!r}: expected PATH=VALUE")
+        k, v = item.split("=", 1)
+        over[k.strip()] = _parse_value(v.strip())
+    if over:
+        sc = sc.with_overrides(over)
+    out = Path(args.out) if args.out else None
+    if out is None:
+        print("evfleet: no --out DIR given; results are not written", file=sys.stderr)
+    summary = run_scenario(sc, out, data_dir=args.data_dir, progress=progress)
+    print(format_summary(summary))
+    if out is not None:
+        print(f"run directory: {out}")
+    return 0

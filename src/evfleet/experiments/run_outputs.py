@@ -1,0 +1,206 @@
+"""Writers of the run directory (docs/run-directory.md): atomic files, the summary, checkpoints."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from evfleet.config import Scenario
+from evfleet.demand import DemandData
+from evfleet.errors import DataError
+from evfleet.sim.engine import Simulator
+
+CHECKPOINT_DIR = "checkpoint"
+_STATE_FILE = "state.npz"
+_META_FILE = "meta.json"
+
+
+def _tmp_path(path: Path) -> Path:
+    fd, name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    return Path(name)
+
+
+def write_atomic_bytes(path: Path, data: bytes) -> None:
+    """Write `data` to `path` via a temporary file and an atomic rename."""
+    tmp = _tmp_path(path)
+    try:
+        tmp.write_bytes(data)
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def write_atomic_text(path: Path, text: str) -> None:
+    """Write text (UTF-8) atomically."""
+    write_atomic_bytes(path, text.encode("utf-8"))
+
+
+def write_atomic_json(path: Path, obj: Any) -> None:
+    """Write JSON atomically (sorted keys, indented)."""
+    write_atomic_text(path, json.dumps(obj, indent=2, sort_keys=True, allow_nan=False) + "\n")
+
+
+def write_table(path: Path, columns: dict[str, npt.NDArray[Any]], metadata: dict[str, str] | None = None) -> None:
+    """Write numpy columns as a Parquet table atomically."""
+    table = pa.table({k: pa.array(v) for k, v in columns.items()})
+    if metadata:
+        table = table.replace_schema_metadata({k.encode(): v.encode() for k, v in metadata.items()})
+    tmp = _tmp_path(path)
+    try:
+        pq.write_table(table, tmp, compression="zstd")
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def remove_finished_marker(out_dir: Path) -> None:
+    """Remove `summary.json` (and the manifest) of a previous run, so a run that dies does not look finished."""
+    for name in ("summary.json", "manifest.json"):
+        (out_dir / name).unlink(missing_ok=True)
+
+
+def git_revision() -> str | None:
+    """The git revision of the installed source tree, if it is a checkout (else None)."""
+    root = Path(__file__).resolve().parents[3]
+    if not (root / ".git").exists():
+        return None
+    try:
+        out = subprocess.run(
+            ["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, timeout=5, check=False
+        )
+    except (OSError, subprocess.SubprocessError):
+        return None
+    rev = out.stdout.strip()
+    return rev or None
+
+
+def _quantiles(x: npt.NDArray[np.float64]) -> tuple[float, float, float]:
+    if x.size == 0:
+        return (float("nan"),) * 3
+    q25, q50, q75 = np.quantile(x, [0.25, 0.5, 0.75])
+    return float(q50), float(q25), float(q75)
+
+
+def summarize(scenario: Scenario, sim: Simulator, wall_time_s: float) -> dict[str, Any]:
+    """The summary.json dict of a finished (or stopped) simulation."""
+    tot = sim.totals()
+    med, q25, q75 = _quantiles(sim.F.soh.copy())
+    daily = sim.recorder.daily()
+    yearly = []
+    n = sim.n_vehicles
+    if daily["day"].size:
+        days = daily["day"].reshape(-1, n)[:, 0]
+        soh = daily["soh"].reshape(-1, n)
+        for y in range(1, int(days.max() + 1) // 365 + 1):
+            rows = np.flatnonzero(days == 365 * y - 1)
+            if rows.size:
+                m, a, b = _quantiles(soh[rows[0]])
+                yearly.append({"year": y, "median": m, "q25": a, "q75": b})
+    limit = scenario.grid.limit_kw
+    return {
+        "revenue_total": tot["revenue_total"],
+        "jobs_released": tot["jobs_released"],
+        "jobs_completed": tot["jobs_completed"],
+        "jobs_rejected": tot["jobs_rejected"],
+        "jobs_failed": tot["jobs_failed"],
+        "jobs_pending": tot["jobs_pending"],
+        "strandings": tot["strandings"],
+        "n_vehicles": n,
+        "vehicles_retired": tot["vehicles_retired"],
+        "horizon_days": (sim.t_s - sim.start_s) / 86_400,
+        "soh_median_end": med,
+        "soh_q25_end": q25,
+        "soh_q75_end": q75,
+        "soh_yearly": yearly,
+        "grid_peak_kw": tot["grid_peak_kw"],
+        "grid_p95_kw": sim.recorder.grid_quantile_kw(0.95),
+        "grid_limit_kw": None if limit is None else float(limit),
+        "delta_kw": float(sim.delta_kw),
+        "hours_above_limit": tot["seconds_above_delta"] / 3600.0,
+        "energy_above_limit_kwh": tot["grid_excess_kwh"],
+        "energy_charged_grid_kwh": tot["energy_charged_grid_kwh"],
+        "energy_charged_battery_kwh": tot["energy_charged_battery_kwh"],
+        "energy_recovery_kwh": tot["energy_recovery_kwh"],
+        "distance_km": tot["distance_km"],
+        "deadhead_km": tot["deadhead_km"],
+        "capacity_loss_kwh": tot["capacity_loss_kwh"],
+        "event_log_sha256": sim.recorder.event_log_sha256,
+        "wall_time_s": float(wall_time_s),
+    }
+
+
+def write_outputs(
+    out_dir: Path,
+    scenario: Scenario,
+    sim: Simulator,
+    demand: DemandData,
+    summary: dict[str, Any],
+    manifest: dict[str, Any],
+) -> None:
+    """Write every file of the run directory; `manifest.json` then `summary.json` last."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    rec = sim.recorder
+    write_atomic_text(out_dir / "scenario.toml", scenario.to_toml())
+    write_table(out_dir / "timeseries.parquet", rec.timeseries(), {"station_names": json.dumps(scenario.station_names)})
+    if scenario.output.vehicle_daily:
+        write_table(out_dir / "vehicles_daily.parquet", rec.daily())
+    if scenario.output.job_outcomes:
+        write_table(out_dir / "jobs.parquet", rec.jobs())
+    write_table(out_dir / "sessions.parquet", rec.sessions())
+    write_table(out_dir / "strandings.parquet", rec.strandings())
+    write_table(out_dir / "power_hist.parquet", rec.power_hist())
+    if rec.keep_events:
+        write_table(out_dir / "events.parquet", rec.events())
+    if demand.quality is not None:
+        write_atomic_json(out_dir / "data_quality.json", demand.quality)
+    write_atomic_json(out_dir / "manifest.json", manifest)
+    write_atomic_json(out_dir / "summary.json", summary)
+
+
+def write_checkpoint(out_dir: Path, sim: Simulator, meta: dict[str, Any]) -> None:
+    """Write a resumable checkpoint (state + recorded rows) atomically under out_dir/checkpoint/."""
+    import time
+
+    d = out_dir / CHECKPOINT_DIR
+    d.mkdir(parents=True, exist_ok=True)
+    arrays = {f"sim.{k}": v for k, v in sim.state_arrays().items()}
+    arrays.update(sim.recorder.state_arrays())
+    tmp = _tmp_path(d / _STATE_FILE)
+    try:
+        with open(tmp, "wb") as fh:
+            np.savez(fh, **arrays)  # type: ignore[arg-type]
+        os.replace(tmp, d / _STATE_FILE)
+    finally:
+        tmp.unlink(missing_ok=True)
+    m = {k: v for k, v in meta.items() if k not in ("t_wall0",)}
+    m["t_s"] = sim.t_s
+    m["scenario_hash"] = sim.scenario.hash()
+    m["wall_before_s"] = float(meta["wall_before_s"]) + time.perf_counter() - float(meta["t_wall0"])
+    write_atomic_json(d / _META_FILE, m)
+
+
+def load_checkpoint(run_dir: Path) -> tuple[dict[str, npt.NDArray[Any]], dict[str, Any]]:
+    """Read the checkpoint arrays and metadata of a run directory.
+
+    Raises:
+        DataError: the checkpoint files are missing or unreadable (naming the file).
+    """
+    d = run_dir / CHECKPOINT_DIR
+    meta_p, state_p = d / _META_FILE, d / _STATE_FILE
+    try:
+        meta = json.loads(meta_p.read_text(encoding="utf-8"))
+        with np.load(state_p, allow_pickle=False) as z:
+            arrays = {k: z[k] for k in z.files}
+    except (OSError, ValueError) as exc:
+        raise DataError(f"{d}: unreadable checkpoint ({exc})") from None
+    return arrays, meta

@@ -1,0 +1,319 @@
+"""Run one scenario end to end: load demand and the travel model, simulate, write the run directory.
+
+    ctx = prepare(scenario)                       # demand + travel model, reusable across runs
+    summary = run_scenario(scenario, Path("runs/x"), context=ctx, progress=True)
+    summary = resume_run(Path("runs/x"))          # continue a run from its last checkpoint
+
+The Simulator does no I/O; this module writes the files of docs/run-directory.md, each atomically
+(temporary file + rename), `summary.json` last, so a directory without it is not a finished run.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import json
+import os
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from evfleet import __version__
+from evfleet.config import Scenario, load_scenario_text, stable_hash
+from evfleet.demand import DemandData, TripReplay, load_demand
+from evfleet.errors import ConfigError, DataError
+from evfleet.experiments.run_outputs import (
+    CHECKPOINT_DIR,
+    git_revision,
+    load_checkpoint,
+    remove_finished_marker,
+    summarize,
+    write_atomic_text,
+    write_checkpoint,
+    write_outputs,
+)
+from evfleet.policies import make_policy
+from evfleet.sim.api import Policy
+from evfleet.sim.engine import Simulator
+from evfleet.traffic import TravelModel, load_or_fit
+from evfleet.units import SECONDS_PER_DAY
+
+
+@dataclass
+class RunContext:
+    """Inputs shared by runs of scenarios with the same demand source and traffic settings.
+
+    Attributes:
+        demand: the loaded demand (trip table, zone set, data hash, quality report).
+        travel: the travel model (fitted once, cached on disk by `evfleet.traffic.load_or_fit`).
+        data_dir: the data directory the inputs were resolved against.
+        input_hashes: {input: sha256} for manifests.
+    """
+
+    demand: DemandData
+    travel: TravelModel
+    data_dir: str | None = None
+    input_hashes: dict[str, str] = field(default_factory=dict)
+    _replays: dict[str, TripReplay] = field(default_factory=dict, repr=False)
+
+    def replay(self, scenario: Scenario) -> TripReplay:
+        """The demand replay of a scenario (depends on its seed and demand settings; cached)."""
+        key = f"{scenario.seed}:{stable_hash(scenario.demand)}"
+        if key not in self._replays:
+            if len(self._replays) > 8:
+                self._replays.pop(next(iter(self._replays)))
+            self._replays[key] = TripReplay(self.demand.trips, scenario.demand, scenario.seed)
+        return self._replays[key]
+
+
+def _zone_lonlat(
+    scenario: Scenario, zone_ids: np.ndarray[Any, Any], data_dir: str | None
+) -> np.ndarray[Any, Any] | None:
+    """Zone centroids for the traffic fit when the zone files are available (else None)."""
+    if scenario.demand.source != "file":
+        return None
+    try:
+        from evfleet.data.zones import load_zones
+
+        zt = load_zones(scenario.demand.city, data_dir or scenario.data_dir)
+    except (DataError, OSError):
+        return None
+    z = np.asarray(zt.column("zone").to_numpy(), dtype=np.int64)
+    lon = np.asarray(zt.column("lon").to_numpy(zero_copy_only=False), dtype=np.float64)
+    lat = np.asarray(zt.column("lat").to_numpy(zero_copy_only=False), dtype=np.float64)
+    out = np.full((len(zone_ids), 2), np.nan)
+    pos = {int(v): i for i, v in enumerate(z)}
+    for i, zid in enumerate(np.asarray(zone_ids).tolist()):
+        if zid in pos:
+            out[i] = (lon[pos[zid]], lat[pos[zid]])
+    return out if np.isfinite(out).any() else None
+
+
+def prepare(scenario: Scenario, data_dir: str | os.PathLike[str] | None = None) -> RunContext:
+    """Load the scenario's demand and travel model once (reusable by runs sharing demand and traffic).
+
+    Raises:
+        DataError: the demand file is missing or malformed (the message says where it looked).
+    """
+    dd = None if data_dir is None else str(data_dir)
+    demand = load_demand(scenario, dd)
+    lonlat = _zone_lonlat(scenario, demand.zone_ids, dd)
+    travel = load_or_fit(demand.trips, demand.zone_ids, scenario.traffic, demand.data_hash, zone_lonlat=lonlat)
+    hashes = {demand.source: demand.data_hash}
+    if scenario.traffic.model_path:
+        hashes[scenario.traffic.model_path] = str(travel.meta.get("data_hash", "")) if hasattr(travel, "meta") else ""
+    return RunContext(demand=demand, travel=travel, data_dir=dd, input_hashes=hashes)
+
+
+def _resolve_policy(scenario: Scenario, policy: Policy | None) -> Policy:
+    if policy is not None:
+        return policy
+    name = scenario.policy.name
+    if name.startswith("ppo:"):
+        # the RL layer registers its prefix when imported; policies may not import rl (layer rule)
+        import evfleet.rl  # noqa: F401
+    return make_policy(scenario.policy, scenario)
+
+
+class _Progress:
+    """tqdm progress on stderr: simulated date, percent, jobs/s, ETA (a no-op when disabled)."""
+
+    def __init__(self, enabled: bool, sim: Simulator, start_date: dt.date) -> None:
+        self.bar: Any = None
+        self.sim = sim
+        self.start_date = start_date
+        self.t_wall = time.perf_counter()
+        self.jobs0 = sim.totals()["jobs_released"]
+        if enabled:
+            from tqdm import tqdm
+
+            days = sim.horizon_s / SECONDS_PER_DAY
+            self.bar = tqdm(total=round(days, 3), unit="day", file=sys.stderr, dynamic_ncols=True,
+                            bar_format="{l_bar}{bar}| {n:.0f}/{total:.0f} days [{elapsed}<{remaining}{postfix}]")
+            self.bar.update(round((sim.t_s - sim.start_s) / SECONDS_PER_DAY, 3))
+
+    def update(self) -> None:
+        if self.bar is None:
+            return
+        sim = self.sim
+        days = (sim.t_s - sim.start_s) / SECONDS_PER_DAY
+        date = self.start_date + dt.timedelta(seconds=sim.t_s)
+        rate = (sim.totals()["jobs_released"] - self.jobs0) / max(1e-9, time.perf_counter() - self.t_wall)
+        self.bar.set_postfix_str(f"{date.isoformat()}, {rate:,.0f} jobs/s", refresh=False)
+        self.bar.update(round(days - self.bar.n, 3))
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
+def _simulate(
+    scenario: Scenario,
+    sim: Simulator,
+    policy: Policy,
+    out_dir: Path | None,
+    progress: bool,
+    meta: dict[str, Any],
+    start_date: dt.date,
+) -> None:
+    """Drive the decision loop to the horizon, updating progress daily and checkpointing when asked."""
+    every = scenario.output.checkpoint_every_days
+    ck_s = int(round(every * SECONDS_PER_DAY)) if every and out_dir is not None else 0
+    next_ck = ((sim.t_s - sim.start_s) // ck_s + 1) * ck_s + sim.start_s if ck_s else None
+    bar = _Progress(progress, sim, start_date)
+    next_day = (sim.t_s // SECONDS_PER_DAY + 1) * SECONDS_PER_DAY
+    view = sim.view
+    try:
+        while not sim.done:
+            sim.apply_orders(policy.decide(view))
+            sim.advance_until(sim.next_decision_s)
+            if sim.t_s >= next_day:
+                bar.update()
+                next_day = (sim.t_s // SECONDS_PER_DAY + 1) * SECONDS_PER_DAY
+            if next_ck is not None and sim.t_s >= next_ck and not sim.done:
+                assert out_dir is not None
+                sim.recorder.rechain()
+                write_checkpoint(out_dir, sim, meta)
+                next_ck = ((sim.t_s - sim.start_s) // ck_s + 1) * ck_s + sim.start_s
+    finally:
+        bar.close()
+
+
+def _start_date(replay: TripReplay) -> dt.date:
+    return dt.date(1970, 1, 1) + dt.timedelta(days=replay.period_start_epoch_s // SECONDS_PER_DAY)
+
+
+def run_scenario(
+    scenario: Scenario,
+    out_dir: Path | None,
+    *,
+    data_dir: str | os.PathLike[str] | None = None,
+    context: RunContext | None = None,
+    progress: bool = False,
+    policy: Policy | None = None,
+) -> dict[str, Any]:
+    """Simulate `scenario` to its horizon and return the summary (docs/run-directory.md, summary.json).
+
+    Args:
+        scenario: the resolved scenario.
+        out_dir: run directory to write (created; a previous `summary.json` there is removed first);
+            None = write nothing.
+        data_dir: data root for relative demand paths.
+        context: inputs from `prepare` (loaded here when None).
+        progress: show a progress bar on stderr.
+        policy: a policy object to use instead of `scenario.policy.name`.
+    """
+    t_wall = time.perf_counter()
+    started = dt.datetime.now(dt.UTC)
+    ctx = context if context is not None else prepare(scenario, data_dir)
+    replay = ctx.replay(scenario)
+    pol = _resolve_policy(scenario, policy)
+    sim = Simulator(scenario, replay, ctx.travel, keep_events=scenario.output.event_log)
+    meta = {
+        "started_at": started.isoformat(timespec="seconds"),
+        "policy": getattr(pol, "name", scenario.policy.name),
+        "data_dir": ctx.data_dir,
+        "input_hashes": ctx.input_hashes,
+        "wall_before_s": 0.0,
+        "t_wall0": t_wall,
+    }
+    if out_dir is not None:
+        out_dir = Path(out_dir)
+        out_dir.mkdir(parents=True, exist_ok=True)
+        remove_finished_marker(out_dir)
+        write_atomic_text(out_dir / "scenario.toml", scenario.to_toml())
+    pol.reset(sim.view, scenario.seed)
+    _simulate(scenario, sim, pol, out_dir, progress, meta, _start_date(replay))
+    return _finish(scenario, sim, ctx, out_dir, meta, t_wall)
+
+
+def _finish(
+    scenario: Scenario, sim: Simulator, ctx: RunContext, out_dir: Path | None, meta: dict[str, Any], t_wall: float
+) -> dict[str, Any]:
+    wall = float(meta["wall_before_s"]) + time.perf_counter() - t_wall
+    summary = summarize(scenario, sim, wall)
+    if out_dir is not None:
+        manifest = {
+            "evfleet_version": __version__,
+            "git_rev": git_revision(),
+            "seed": scenario.seed,
+            "scenario_hash": scenario.hash(),
+            "input_hashes": meta["input_hashes"],
+            "policy": meta["policy"],
+            "started_at": meta["started_at"],
+            "finished_at": dt.datetime.now(dt.UTC).isoformat(timespec="seconds"),
+            "wall_time_s": wall,
+            "status": "complete",
+            "resumed": bool(meta.get("resumed", False)),
+            "data_dir": meta.get("data_dir"),
+        }
+        write_outputs(out_dir, scenario, sim, ctx.demand, summary, manifest)
+    return summary
+
+
+def resume_run(run_dir: Path, *, data_dir: str | os.PathLike[str] | None = None, progress: bool = False,
+               context: RunContext | None = None, policy: Policy | None = None) -> dict[str, Any]:
+    """Continue an interrupted run from its last checkpoint; the result equals an uninterrupted run's.
+
+    Raises:
+        ConfigError: the directory has no scenario.toml or no checkpoint, or is already finished.
+    """
+    run_dir = Path(run_dir)
+    t_wall = time.perf_counter()
+    if (run_dir / "summary.json").is_file():
+        raise ConfigError(f"{run_dir}: the run is already finished (summary.json exists)")
+    toml_path = run_dir / "scenario.toml"
+    if not toml_path.is_file():
+        raise ConfigError(f"{run_dir}: no scenario.toml; not a run directory")
+    if not (run_dir / CHECKPOINT_DIR).is_dir():
+        raise ConfigError(
+            f"{run_dir}: no checkpoint to resume from (run with --checkpoint-every DAYS to write checkpoints)"
+        )
+    scenario = load_scenario_text(toml_path.read_text(encoding="utf-8"), str(toml_path))
+    arrays, meta = load_checkpoint(run_dir)
+    if meta.get("scenario_hash") != scenario.hash():
+        raise ConfigError(f"{run_dir}: the checkpoint belongs to another scenario (hash mismatch)")
+    dd = data_dir if data_dir is not None else meta.get("data_dir")
+    ctx = context if context is not None else prepare(scenario, dd)
+    replay = ctx.replay(scenario)
+    pol = _resolve_policy(scenario, policy)
+    sim = Simulator(scenario, replay, ctx.travel, keep_events=scenario.output.event_log)
+    sim.load_state_arrays({k[4:]: v for k, v in arrays.items() if k.startswith("sim.")})
+    sim.recorder.load_state_arrays({k: v for k, v in arrays.items() if k.startswith("rec.")})
+    meta["resumed"] = True
+    meta["t_wall0"] = t_wall
+    pol.reset(sim.view, scenario.seed)
+    _simulate(scenario, sim, pol, run_dir, progress, meta, _start_date(replay))
+    return _finish(scenario, sim, ctx, run_dir, meta, t_wall)
+
+
+def format_summary(summary: dict[str, Any]) -> str:
+    """A one-screen text summary of a run."""
+    s = summary
+    rel = max(1, int(s["jobs_released"]))
+    lines = [
+        f"horizon            {s['horizon_days']:.1f} days, {s['n_vehicles']} vehicles",
+        f"revenue            {s['revenue_total']:,.2f}",
+        f"jobs               {s['jobs_released']:,} released: {s['jobs_completed']:,} completed "
+        f"({100 * s['jobs_completed'] / rel:.1f} %), {s['jobs_rejected']:,} rejected, {s['jobs_failed']:,} failed, "
+        f"{s['jobs_pending']:,} pending",
+        f"strandings         {s['strandings']:,}    retired vehicles {s['vehicles_retired']}",
+        f"SoH at end         median {s['soh_median_end']:.4f} (IQR {s['soh_q25_end']:.4f}-{s['soh_q75_end']:.4f})",
+        f"grid power         peak {s['grid_peak_kw']:,.1f} kW, p95 {s['grid_p95_kw']:,.1f} kW, "
+        f"{s['hours_above_limit']:,.1f} h above {s['delta_kw']:,.0f} kW",
+        f"energy charged     {s['energy_charged_grid_kwh']:,.0f} kWh grid, {s['energy_charged_battery_kwh']:,.0f} kWh "
+        f"battery",
+        f"distance           {s['distance_km']:,.0f} km ({s['deadhead_km']:,.0f} km empty)",
+        f"wall time          {s['wall_time_s']:.1f} s",
+    ]
+    for y in s.get("soh_yearly", []):
+        lines.append(f"  SoH year {y['year']:<3}     median {y['median']:.4f} (IQR {y['q25']:.4f}-{y['q75']:.4f})")
+    return "\n".join(lines)
+
+
+def summary_json(summary: dict[str, Any]) -> str:
+    """The summary as JSON text."""
+    return json.dumps(summary, indent=2, sort_keys=True) + "\n"
