@@ -364,3 +364,26 @@ def test_zone_without_trips_stands_in_for_nearest_connected_zone_given_centroids
     assert sample_travel(k, i99, i1, 0, s_a) == sample_travel(k, i3, i1, 0, s_b)
     dur, dist = model.sample(np.full(100, 100), np.full(100, 99), np.zeros(100), rng)
     assert np.all(np.isfinite(dur) & (dur > 0) & np.isfinite(dist) & (dist > 0))
+
+
+def test_kernel_noise_is_a_standard_normal_truncated_at_the_table_ends() -> None:
+    """The inverse-CDF kernel noise has mean 0, variance NORMAL_VARIANCE and normal quantiles within |z| < 3."""
+    from statistics import NormalDist
+
+    import numba as nb
+
+    from evfleet.traffic.kernel import NORMAL_VARIANCE, _std_normal
+
+    @nb.njit
+    def draws(state: np.ndarray, n: int) -> np.ndarray:
+        out = np.empty(n)
+        for i in range(n):
+            out[i] = _std_normal(state)
+        return out
+
+    z = draws(kernel_state(np.random.default_rng(0)), 1_000_000)
+    assert abs(z.mean()) < 0.003
+    assert abs(z.var() - NORMAL_VARIANCE) < 0.005 and abs(NORMAL_VARIANCE - 1.0) < 0.001
+    assert np.abs(z).max() < 4.0
+    for q in (0.001, 0.025, 0.16, 0.5, 0.84, 0.975, 0.999):
+        assert abs(np.quantile(z, q) - NormalDist().inv_cdf(q)) < 0.01

@@ -61,7 +61,7 @@ from scipy.sparse.csgraph import connected_components, dijkstra
 from evfleet.config.base import to_dict
 from evfleet.config.traffic import TrafficConfig
 from evfleet.errors import DataError
-from evfleet.traffic.kernel import ALIAS, PATH, path_sums
+from evfleet.traffic.kernel import ALIAS, NORMAL_VARIANCE, PATH, path_sums
 from evfleet.traffic.model import (
     CITY_FALLBACK,
     COMPOSED,
@@ -492,8 +492,9 @@ def fit_travel_model(
     dist_start = block_start[d_block]
     dist_len = block_len[d_block]
     dist_chol = chol[d_block]
-    e_dur_d = mean_exp_x[d_block] * np.exp(d_shift[:, 0] + 0.5 * dist_chol[:, 0] ** 2)
-    e_dist_d = mean_exp_y[d_block] * np.exp(d_shift[:, 1] + 0.5 * (dist_chol[:, 1] ** 2 + dist_chol[:, 2] ** 2))
+    v = 0.5 * NORMAL_VARIANCE  # E[exp(l z)] of the kernel noise (see evfleet.traffic.kernel)
+    e_dur_d = mean_exp_x[d_block] * np.exp(d_shift[:, 0] + v * dist_chol[:, 0] ** 2)
+    e_dist_d = mean_exp_y[d_block] * np.exp(d_shift[:, 1] + v * (dist_chol[:, 1] ** 2 + dist_chol[:, 2] ** 2))
 
     # ---- entries, composed paths and fallbacks ---------------------------------------------------
     obs_pairs = np.flatnonzero(observed)

@@ -2,8 +2,9 @@
 
 A fitted model is a set of *distributions*, each a 2-D Gaussian kernel density estimate in log space:
 support points `(log duration_s, log distance_km)` plus one lower-triangular bandwidth factor `L` and a
-log shift. A draw picks a support point uniformly, adds `L @ z` (z standard normal) and the shift, and
-exponentiates, so every draw is positive and finite.
+log shift. A draw picks a support point uniformly, adds `L @ z` (z standard normal, from an inverse-CDF
+table truncated at |z| <= 3.99, see `NORMAL_TABLE_SIZE`) and the shift, and exponentiates, so every
+draw is positive and finite.
 
 Each (bucket, origin, destination) cell of `entry` says how that pair is sampled:
 
@@ -21,6 +22,7 @@ half of a draw). The numpy API (`KdeTravelModel.sample`) runs `sample_many` belo
 
 from __future__ import annotations
 
+from statistics import NormalDist
 from typing import NamedTuple
 
 import numba as nb
@@ -105,16 +107,45 @@ def time_bucket(k: TravelKernel, t_s: float, start_weekday: int) -> int:
     return int((season * k.n_daytypes + daytype) * k.n_tod + tod)
 
 
+def _normal_quantile_table(m: int) -> npt.NDArray[np.float64]:
+    """Knots z_i = inverse normal CDF at i / m for i = 1..m-1, plus two end knots.
+
+    Linear interpolation at `u * m` then reproduces the normal quantiles at every interior knot; each
+    end knot is set so its end segment has the mean of the normal tail it stands for.
+    """
+    nd = NormalDist()
+    q = np.array([0.0] + [nd.inv_cdf(i / m) for i in range(1, m)] + [0.0], dtype=np.float64)
+    tail_mean = -nd.pdf(q[1]) * m  # E[Z | Z < z_1], with P(Z < z_1) = 1 / m
+    q[0] = 2.0 * tail_mean - q[1]
+    q[m] = -q[0]
+    return q
+
+
+#: Knots of the inverse normal CDF used for the kernel noise (linear interpolation between them).
+#: The kernel is thus a Gaussian truncated at |z| <= 3.99 (variance 1.00005) rather than a full one;
+#: it replaces Box-Muller (a log, a square root, a sine and a cosine per pair of draws), which took
+#: about 45 % of a draw. The table (32 KB) stays in L1 cache.
+NORMAL_TABLE_SIZE = 4096
+_NORMAL_Q = _normal_quantile_table(NORMAL_TABLE_SIZE)
+#: Exact variance of that noise (integral of the piecewise-linear quantile function squared), used
+#: for the expected values: E[exp(l z)] = exp(l^2 * NORMAL_VARIANCE / 2) to well below 1e-4 for l < 1.
+NORMAL_VARIANCE = float(
+    np.sum(_NORMAL_Q[:-1] ** 2 + _NORMAL_Q[:-1] * _NORMAL_Q[1:] + _NORMAL_Q[1:] ** 2) / (3 * NORMAL_TABLE_SIZE)
+)
+
+
+@nb.njit(cache=True, inline="always")
+def _std_normal(rng_state: npt.NDArray[np.uint64]) -> float:
+    x = next_double(rng_state) * NORMAL_TABLE_SIZE
+    i = int(x)
+    return _NORMAL_Q[i] + (_NORMAL_Q[i + 1] - _NORMAL_Q[i]) * (x - i)
+
+
 @nb.njit(cache=True, inline="always")
 def _normal_pair(rng_state: npt.NDArray[np.uint64]) -> tuple[float, float]:
-    """Two independent standard normals from two uniforms (Box-Muller, both branches kept)."""
-    u1 = next_double(rng_state)
-    while u1 <= 0.0:
-        u1 = next_double(rng_state)
-    u2 = next_double(rng_state)
-    r = np.sqrt(-2.0 * np.log(u1))
-    theta = 2.0 * np.pi * u2
-    return r * np.cos(theta), r * np.sin(theta)
+    """Two independent (truncated, see NORMAL_TABLE_SIZE) standard normals from two uniforms."""
+    z1 = _std_normal(rng_state)
+    return z1, _std_normal(rng_state)
 
 
 @nb.njit(cache=True, inline="always")
