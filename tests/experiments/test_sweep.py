@@ -20,6 +20,8 @@ from evfleet.errors import ConfigError
 from evfleet.experiments.executor import LocalPoolExecutor, SerialExecutor, make_executor
 from evfleet.experiments.sweep import (
     RunTask,
+    clear_context_cache,
+    context_key,
     execute_run,
     pareto_mask,
     read_table,
@@ -322,3 +324,104 @@ def test_report_section_has_table_and_plot(tmp_path: Path) -> None:
     assert frag.count("<tr>") == 1 + 3
     assert "RuntimeError: unlucky fleet size" in frag and "data:image/png;base64," in frag
     assert "<th>fleet.size</th>" in frag
+
+
+# ------------------------------------------------------------------------------------------ sweeps on the engine
+
+#: A one-day demo city with a small fleet: the cheapest real run (well under a second).
+_TINY = '''
+base = "demo"
+[overrides]
+"clock.horizon_days" = 1.0
+"fleet.size" = 10
+"output.vehicle_daily" = false
+'''
+
+
+def _no_timing(summary: dict[str, Any] | None) -> dict[str, Any]:
+    return {k: v for k, v in (summary or {}).items() if k != "wall_time_s"}
+
+
+def test_context_key_follows_what_prepare_loads() -> None:
+    """Runs share a context unless demand source, synthetic seed or traffic differ; replay settings do not count."""
+    base = load_builtin("demo")
+    key = context_key(base)
+    assert context_key(base.with_overrides({"stations[0].ports": 2, "fleet.size": 5, "policy.name": "threshold",
+                                            "demand.share": 0.5, "grid.limit_kw": 100.0})) == key
+    assert context_key(base.with_overrides({"seed": 1})) != key
+    assert context_key(base.with_overrides({"traffic.min_trips_per_pair": 5})) != key
+    assert context_key(base.with_overrides({"demand.synthetic.trips_per_day": 900.0})) != key
+    nyc = apply_overrides(base, {"demand.source": "file", "demand.city": "nyc", "demand.path": "trips.parquet"})
+    assert context_key(nyc) == context_key(nyc.with_overrides({"seed": 9}))
+    assert context_key(nyc, "/data/a") != context_key(nyc, "/data/b")
+
+
+def test_worker_reuses_the_loaded_context(tmp_path: Path) -> None:
+    """Within one worker, runs that differ only in stations reuse the prepared demand and travel model."""
+    clear_context_cache()
+    cfg = _sweep(_TINY + '[grid]\nseed = [5, 6]\n"stations[0].ports" = [2, 3, 4]\n', tmp_path)
+    res = run_sweep(cfg, tmp_path / "out", executor=SerialExecutor(), progress=False)
+    assert res.n_complete == 6
+    reused = {(o.index // 3, o.context_reused) for o in res.outcomes.values()}
+    assert [res.outcomes[i].context_reused for i in range(6)] == [False, True, True, False, True, True], reused
+    assert all(res.outcomes[i].prepare_s == 0.0 for i in (1, 2, 4, 5))
+
+
+def test_crashing_run_is_recorded_and_resume_reruns_only_missing_or_failed(tmp_path: Path) -> None:
+    """A run failing at run time is recorded and the others complete; --resume reruns only failed or missing runs."""
+    text = _TINY + '[grid]\n"policy.name" = ["eighty-twenty", "no-such-policy", "threshold"]\nseed = [1, 2]\n'
+    cfg = _sweep(text, tmp_path)
+    out = tmp_path / "out"
+    first = run_sweep(cfg, out, executor=SerialExecutor(), progress=False)
+    assert (first.n_complete, first.n_failed) == (4, 2)
+    failed = sorted(o.index for o in first.outcomes.values() if o.status == "failed")
+    assert failed == [2, 3]
+    assert "policy.name = 'no-such-policy' is unknown" in (first.outcomes[2].error or "")
+    rows = {r["index"]: r for r in read_table(out / "sweep.parquet")}
+    assert rows[2]["status"] == "failed" and "no-such-policy" in rows[2]["error"]
+    assert rows[0]["status"] == "complete" and rows[0]["revenue_total"] == first.outcomes[0].summary["revenue_total"]
+    # Interrupt-like damage: one finished run loses its summary.json (written last, so "not finished").
+    (out / "runs" / first.runs[5].run_id / "summary.json").unlink()
+    second = run_sweep(cfg, out, executor=SerialExecutor(), progress=False, resume=True)
+    executed = sorted(o.index for o in second.outcomes.values() if not o.reused)
+    assert executed == [2, 3, 5] and second.executed == 3
+    assert (second.n_complete, second.n_failed) == (4, 2)
+    assert _no_timing(second.outcomes[5].summary) == _no_timing(first.outcomes[5].summary)
+    assert _no_timing(second.outcomes[0].summary) == _no_timing(first.outcomes[0].summary)
+    # A sweep extended by one value runs only the new runs.
+    cfg3 = _sweep(text.replace("seed = [1, 2]", "seed = [1, 2, 3]"), tmp_path)
+    third = run_sweep(cfg3, out, executor=SerialExecutor(), progress=False, resume=True)
+    ran = sorted((third.runs[o.index].scenario.policy.name, third.runs[o.index].scenario.seed)
+                 for o in third.outcomes.values() if not o.reused)
+    assert ran == [("eighty-twenty", 3), ("no-such-policy", 1), ("no-such-policy", 2), ("no-such-policy", 3),
+                   ("threshold", 3)]
+
+
+def test_pool_results_equal_serial_results(tmp_path: Path, pool: LocalPoolExecutor) -> None:
+    """The same sweep on a 2-worker pool and in-process gives equal summaries, run by run."""
+    cfg = _sweep(_TINY + '[grid]\nseed = [3, 4]\n"stations[0].ports" = [2, 4]\n', tmp_path)
+    serial = run_sweep(cfg, tmp_path / "a", executor=SerialExecutor(), progress=False)
+    pooled = run_sweep(cfg, tmp_path / "b", executor=pool, progress=False)
+    assert pooled.n_complete == 4
+    assert {i: _no_timing(o.summary) for i, o in pooled.outcomes.items()} == \
+        {i: _no_timing(o.summary) for i, o in serial.outcomes.items()}
+    assert len({o.worker for o in pooled.outcomes.values()}) <= 2
+
+
+def test_cli_sweep_reports_failures_and_resumes(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """`evfleet sweep` exits 1 naming the failed run and the resume command; --resume keeps complete runs."""
+    from evfleet.cli import main
+
+    p = tmp_path / "sweep.toml"
+    p.write_text(_TINY + '[grid]\n"policy.name" = ["eighty-twenty", "no-such-policy"]\n')
+    out = tmp_path / "out"
+    assert main(["sweep", str(p), "--out", str(out), "--workers", "0", "--quiet"]) == 1
+    cap = capsys.readouterr()
+    assert "2 runs, 1 complete, 1 failed" in cap.out
+    assert "failed 0001-" in cap.err and "--resume" in cap.err
+    assert main(["sweep", str(p), "--out", str(out), "--workers", "0", "--quiet"]) == 1
+    assert "already holds a sweep" in capsys.readouterr().err
+    assert main(["sweep", str(p), "--out", str(out), "--workers", "0", "--quiet", "--resume"]) == 1
+    assert "1 complete (1 reused), 1 failed" in capsys.readouterr().out
+    assert main(["sweep", str(p), "--out", str(out), "--dry-run"]) == 0
+    assert capsys.readouterr().out.count("policy.name=") == 2

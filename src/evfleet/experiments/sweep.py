@@ -140,14 +140,20 @@ class RunOutcome:
 
 
 def context_key(scenario: Scenario, data_dir: str | None = None) -> str:
-    """What a RunContext depends on: the demand source, the seed, the traffic settings and the data root.
+    """What a RunContext (`runner.prepare`) depends on: the demand source, the seed, the traffic settings.
 
-    Two scenarios with the same key share loaded demand and travel model; everything else (fleet,
-    stations, grid, policy, battery, clock, output) may differ between runs that share a context.
+    Two scenarios with the same key share the loaded demand and travel model; fleet, stations, grid,
+    policy, battery, clock and output may differ between them. The demand's replay settings (share,
+    scale, jitter_s, patience_s) are left out because `RunContext.replay` derives the replay per
+    scenario; the seed counts only for the synthetic city, whose trips it generates (a file's trips do
+    not depend on it, so a seed sweep on real data loads the file once per worker).
     """
+    demand = to_dict(scenario.demand)
+    for replay_only in ("share", "scale", "jitter_s", "patience_s"):
+        demand.pop(replay_only, None)
     return stable_hash({
-        "demand": to_dict(scenario.demand),
-        "seed": scenario.seed,
+        "demand": demand,
+        "seed": scenario.seed if scenario.demand.source == "synthetic" else None,
         "traffic": to_dict(scenario.traffic),
         "data_dir": data_dir if data_dir is not None else scenario.data_dir,
     })
