@@ -372,7 +372,7 @@ def test_kernel_noise_is_a_standard_normal_truncated_at_the_table_ends() -> None
 
     import numba as nb
 
-    from evfleet.traffic.kernel import NORMAL_VARIANCE, _std_normal
+    from evfleet.traffic.kernel import _NORMAL_Q, NORMAL_TABLE_SIZE, NORMAL_VARIANCE, _std_normal
 
     @nb.njit
     def draws(state: np.ndarray, n: int) -> np.ndarray:
@@ -386,4 +386,7 @@ def test_kernel_noise_is_a_standard_normal_truncated_at_the_table_ends() -> None
     assert abs(z.var() - NORMAL_VARIANCE) < 0.005 and abs(NORMAL_VARIANCE - 1.0) < 0.001
     assert np.abs(z).max() < 4.0
     for q in (0.001, 0.025, 0.16, 0.5, 0.84, 0.975, 0.999):
-        assert abs(np.quantile(z, q) - NormalDist().inv_cdf(q)) < 0.01
+        assert abs(np.quantile(z, q) - NormalDist().inv_cdf(q)) < 0.03  # sampling error ~0.01 at 0.001
+    m = NORMAL_TABLE_SIZE
+    for i in (1, 4, 100, m // 2, m - 1):  # interior knots are exact normal quantiles
+        assert _NORMAL_Q[i] == pytest.approx(NormalDist().inv_cdf(i / m), abs=1e-12)
