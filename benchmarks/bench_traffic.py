@@ -32,7 +32,7 @@ from evfleet.data import load_trips
 from evfleet.rng import kernel_state
 from evfleet.traffic import DisconnectedZonesWarning, TravelKernel, fit_travel_model, sample_travel, time_bucket
 from evfleet.traffic.evaluate import evaluate_model, ks_statistic
-from evfleet.traffic.fit import FitReport, _clean, bucket_of_timestamps, tod_of_hour
+from evfleet.traffic.fit import FitReport, bucket_of_timestamps, clean_trips, tod_of_hour
 
 GREEN = [
     "nyc/green/green_tripdata_2020-04.csv.gz",
@@ -64,7 +64,7 @@ def big_table(root: Path, n_target: int) -> pa.Table:
 def means_baseline_fit(trips: pa.Table, zone_ids: np.ndarray, cfg: TrafficConfig) -> np.ndarray:
     """The reference implementation's model: mean duration per (bucket, pair) (same cleaning, buckets)."""
     rep = FitReport()
-    t, oi, di, dur, dist = _clean(trips, zone_ids.astype(np.int32), cfg, rep)
+    t, oi, di, dur, dist = clean_trips(trips, zone_ids.astype(np.int32), cfg, rep)
     b = bucket_of_timestamps(t, tod_of_hour(cfg), 2, 1)
     n = zone_ids.size
     key = (b * n + oi) * n + di
@@ -83,14 +83,24 @@ def _kernel_loop(k: TravelKernel, oi: np.ndarray, di: np.ndarray, t_s: np.ndarra
     return acc
 
 
-def timed(fn, *a, repeat: int = 3, **kw):  # type: ignore[no-untyped-def]
-    """Best-of-`repeat` wall time and the last result."""
+CPU_TIMES: dict[str, float] = {}
+
+
+def timed(fn, *a, repeat: int = 3, label: str = "", **kw):  # type: ignore[no-untyped-def]
+    """Best-of-`repeat` wall time and the last result; the best process CPU time goes to CPU_TIMES[label].
+
+    The machine is shared, so wall time includes waiting for a core; CPU time does not.
+    """
     best = np.inf
+    best_cpu = np.inf
     out = None
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         out = fn(*a, **kw)
         best = min(best, time.perf_counter() - t0)
+        best_cpu = min(best_cpu, time.process_time() - c0)
+    if label:
+        CPU_TIMES[label] = best_cpu
     return best, out
 
 
@@ -110,13 +120,15 @@ def main() -> None:
     # ---- fit on ~1 M trips -------------------------------------------------------------------
     big = big_table(root, args.trips)
     fit_travel_model(big.slice(0, 20_000), ids, cfg, zone_lonlat=lonlat)  # warm numba caches
-    t_fit, (m_big, r_big) = timed(fit_travel_model, big, ids, cfg, data_hash="bench", zone_lonlat=lonlat, repeat=2)
-    t_base, _ = timed(means_baseline_fit, big, ids, cfg, repeat=2)
-    print(f"fit: {big.num_rows:,} trips in {t_fit:.2f} s (target < 20 s); per-pair means baseline "
-          f"{t_base:.2f} s; ratio {t_fit / t_base:.1f}x")
+    t_fit, (m_big, r_big) = timed(
+        fit_travel_model, big, ids, cfg, data_hash="bench", zone_lonlat=lonlat, repeat=2, label="fit"
+    )
+    t_base, _ = timed(means_baseline_fit, big, ids, cfg, repeat=2, label="fit_base")
+    print(f"fit: {big.num_rows:,} trips in {t_fit:.2f} s wall / {CPU_TIMES['fit']:.2f} s CPU (target < 20 s); "
+          f"per-pair means baseline {t_base:.2f} s; ratio {t_fit / t_base:.1f}x")
     print(f"     {r_big.n_trips_used:,} used, {r_big.n_pairs_observed} observed pairs, "
           f"{r_big.n_support_points:,} support points")
-    res.update(fit_trips=big.num_rows, fit_s=t_fit, fit_means_baseline_s=t_base)
+    res.update(fit_trips=big.num_rows, fit_s=t_fit, fit_cpu_s=CPU_TIMES["fit"], fit_means_baseline_s=t_base)
 
     # ---- model file size ------------------------------------------------------------------------
     jan = load_trips(root / "nyc/green/green_tripdata_2024-01.parquet", "nyc")[0]
@@ -136,31 +148,33 @@ def main() -> None:
     d = rng.choice(ids, n)
     t = rng.uniform(0, 7 * 86400, n)
     model.sample(o[:1000], d[:1000], t[:1000], rng)
-    t_np, _ = timed(model.sample, o, d, t, rng)
+    t_np, _ = timed(model.sample, o, d, t, rng, repeat=5, label="sample")
     k = model.kernel()
     oi, di = model.zone_index(o), model.zone_index(d)
     _kernel_loop(k, oi[:10], di[:10], t[:10], kernel_state(rng))
-    t_k, _ = timed(_kernel_loop, k, oi, di, t, kernel_state(rng))
+    t_k, _ = timed(_kernel_loop, k, oi, di, t, kernel_state(rng), repeat=5, label="kernel")
     bkt = model.bucket_of(t)
 
     def lookup() -> tuple[np.ndarray, np.ndarray]:
         i, j = model.zone_index(o), model.zone_index(d)
         return model.expected_duration_s[bkt, i, j], model.expected_distance_km[bkt, i, j]
 
-    t_lu, _ = timed(lookup)
-    print(f"sample: {n / t_np / 1e6:.2f} M draws/s via model.sample (numpy API, random pairs; target >= 2 M/s), "
-          f"{n / t_k / 1e6:.2f} M/s from an @njit loop over sample_travel; expected-table lookup baseline "
-          f"{n / t_lu / 1e6:.2f} M/s; ratio sample/lookup time {t_np / t_lu:.1f}x")
+    t_lu, _ = timed(lookup, repeat=5, label="lookup")
+    print(f"sample: {n / t_np / 1e6:.2f} M draws/s wall ({n / CPU_TIMES['sample'] / 1e6:.2f} M/s CPU) via "
+          f"model.sample (numpy API, random pairs; target >= 2 M/s); {n / t_k / 1e6:.2f} M/s wall "
+          f"({n / CPU_TIMES['kernel'] / 1e6:.2f} CPU) from an @njit loop over sample_travel; expected-table "
+          f"lookup baseline {n / t_lu / 1e6:.2f} M/s; ratio sample/lookup time {t_np / t_lu:.1f}x")
     kinds = np.bincount(model.pair_kind[oi, di], minlength=6) / n
     print(f"        random pairs by kind: observed {kinds[0]:.3f}, composed {kinds[1]:.3f}, reverse {kinds[2]:.3f}, "
           f"intra {kinds[3]:.3f}, city {kinds[4]:.3f}, proxy {kinds[5]:.3f}")
-    res.update(draws=n, sample_per_s=n / t_np, kernel_per_s=n / t_k, lookup_per_s=n / t_lu)
+    res.update(draws=n, sample_per_s=n / t_np, kernel_per_s=n / t_k, lookup_per_s=n / t_lu,
+               sample_per_cpu_s=n / CPU_TIMES["sample"], kernel_per_cpu_s=n / CPU_TIMES["kernel"])
 
     # ---- quality: fit January, evaluate July ----------------------------------------------------
     ev, _ = evaluate_model(model, jul)
     # Baseline: the deterministic per-pair means of the same model (every draw = its expected value).
     rep0 = FitReport()
-    tt, oi2, di2, dur2, _ = _clean(jul, model.zone_ids, cfg, rep0)
+    tt, oi2, di2, dur2, _ = clean_trips(jul, model.zone_ids, cfg, rep0)
     b2 = bucket_of_timestamps(tt, model.tod_of_hour, model.n_daytypes, model.n_seasons)
     pair = oi2 * model.n_zones + di2
     u, inv, cnt = np.unique(pair, return_inverse=True, return_counts=True)

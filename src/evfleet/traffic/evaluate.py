@@ -11,7 +11,7 @@ import numpy.typing as npt
 from evfleet.config.base import from_dict
 from evfleet.config.traffic import TrafficConfig
 from evfleet.errors import DataError
-from evfleet.traffic.fit import FitReport, _clean, bucket_of_timestamps
+from evfleet.traffic.fit import FitReport, bucket_of_timestamps, clean_trips
 from evfleet.traffic.model import OBSERVED, PAIR_KIND_NAMES, KdeTravelModel
 
 
@@ -170,7 +170,7 @@ def evaluate_model(
     """
     cfg = fit_settings(model)
     fr = FitReport()
-    t_s, oi, di, dur, dist = _clean(trips, model.zone_ids, cfg, fr)
+    t_s, oi, di, dur, dist = clean_trips(trips, model.zone_ids, cfg, fr)
     rep = EvaluationReport(
         n_trips_in=fr.n_trips_in,
         n_trips_used=fr.n_trips_used,

@@ -232,11 +232,21 @@ def bucket_of_timestamps(
     return ((season * n_daytypes + daytype) * n_tod + tod).astype(np.int64)
 
 
-def _clean(
+def clean_trips(
     trips: Any, zone_ids: npt.NDArray[np.int32], cfg: TrafficConfig, report: FitReport
 ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64], npt.NDArray[np.int64], npt.NDArray[np.float64],
            npt.NDArray[np.float64]]:
-    """Apply the sanity filters; return (pickup_s, origin idx, dest idx, duration_s, distance_km) kept."""
+    """Apply the fit's sanity filters to a trip table, counting each dropped row once in `report`.
+
+    Args:
+        trips: canonical trip table.
+        zone_ids: sorted zone ids of the model; rows with other zones are dropped (and their ids listed).
+        cfg: the bounds (duration, distance, speed).
+        report: filled with n_trips_in, n_trips_used and the dropped_* counts.
+
+    Returns:
+        (pickup_s, origin index, destination index, duration_s, distance_km) of the kept rows.
+    """
     t = _pickup_seconds(trips)
     pu = _column(trips, "pickup_zone").astype(np.int64)
     do = _column(trips, "dropoff_zone").astype(np.int64)
@@ -345,7 +355,7 @@ def fit_travel_model(
         lonlat = ll[np.argsort(zones)]
     n = int(zids.size)
     report = FitReport(n_zones=n, n_pairs=n * n)
-    t_s, oi, di, dur_s, dist_km = _clean(trips, zids, cfg, report)
+    t_s, oi, di, dur_s, dist_km = clean_trips(trips, zids, cfg, report)
     if t_s.size == 0:
         raise DataError(
             f"no trips left to fit the traffic model: {report.n_trips_in} in, all dropped "

@@ -212,7 +212,7 @@ def _sample(
     return _draw(params, support, e, rng_state)
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def sample_travel(
     k: TravelKernel, oi: int, di: int, b: int, rng_state: npt.NDArray[np.uint64]
 ) -> tuple[float, float]:
