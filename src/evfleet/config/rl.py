@@ -31,9 +31,9 @@ class RLConfig:
         initial_soh_lo, initial_soh_hi: range of the initial SoH drawn per vehicle at reset (uniform).
         initial_soc_lo, initial_soc_hi: range of the initial SoC drawn per vehicle at reset (uniform).
         obs_time: add time of day and day of week, as sin/cos pairs (4 features in [-1, 1]).
-        obs_waiting_jobs: add the number of waiting jobs divided by the fleet size (1 feature, >= 0).
+        obs_waiting_jobs: add the number of waiting jobs divided by the fleet size (1 feature in [0, 10], saturating).
         obs_free_ports: add the fraction of free ports of each station (n_stations features in [0, 1]).
-        obs_grid_headroom: add (delta - fleet grid power) / delta (1 feature, <= 1; negative above delta).
+        obs_grid_headroom: add (delta - fleet grid power) / delta (1 feature in [-9, 1]; negative above delta).
         obs_status: add each vehicle's status one-hot (8 x n_vehicles features in {0, 1}).
     """
 

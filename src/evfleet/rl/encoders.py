@@ -28,6 +28,11 @@ N_STATUS = len(VehicleStatus)
 #: Charge decision threshold on the rescaled action (paper: 0.5).
 CHARGE_THRESHOLD = 0.5
 
+#: Saturation of the unbounded features (waiting jobs per vehicle; grid power over delta), so that every
+#: observation space is finite.
+WAITING_CAP = 10.0
+GRID_CAP = 10.0
+
 
 class Bounds(NamedTuple):
     """Per-feature bounds of an observation vector (float32, shape (n_features,))."""
@@ -86,9 +91,14 @@ def free_port_fraction(view: SimView) -> npt.NDArray[np.float64]:
     return np.clip((ports - view.station_ports_busy) / ports, 0.0, 1.0)
 
 
+def waiting_per_vehicle(view: SimView) -> float:
+    """Waiting jobs per vehicle, saturating at WAITING_CAP."""
+    return min(WAITING_CAP, view.n_waiting / view.n_vehicles)
+
+
 def grid_headroom(view: SimView) -> float:
-    """(delta - fleet grid power) / delta: 1 with nothing charging, negative above delta."""
-    return float((view.delta_kw - view.grid_power_kw) / view.delta_kw)
+    """(delta - fleet grid power) / delta in [1 - GRID_CAP, 1]: 1 with nothing charging, < 0 above delta."""
+    return float(np.clip((view.delta_kw - view.grid_power_kw) / view.delta_kw, 1.0 - GRID_CAP, 1.0))
 
 
 # ----------------------------------------------------------------------------------------------------
@@ -120,12 +130,12 @@ class FlatEncoder:
             hi.append(np.ones(4))
         if self.rl.obs_waiting_jobs:
             lo.append(np.zeros(1))
-            hi.append(np.full(1, np.inf))
+            hi.append(np.full(1, WAITING_CAP))
         if self.rl.obs_free_ports:
             lo.append(np.zeros(m))
             hi.append(np.ones(m))
         if self.rl.obs_grid_headroom:
-            lo.append(np.full(1, -np.inf))
+            lo.append(np.full(1, 1.0 - GRID_CAP))
             hi.append(np.ones(1))
         if self.rl.obs_status:
             lo.append(np.zeros(N_STATUS * n))
@@ -139,11 +149,11 @@ class FlatEncoder:
         if rl.obs_time:
             parts.append(time_features(view.t_s, view.start_weekday))
         if rl.obs_waiting_jobs:
-            parts.append(np.array([view.n_waiting / view.n_vehicles]))
+            parts.append(np.array([waiting_per_vehicle(view)]))
         if rl.obs_free_ports:
             parts.append(free_port_fraction(view))
         if rl.obs_grid_headroom:
-            parts.append(np.array([min(1.0, grid_headroom(view))]))
+            parts.append(np.array([grid_headroom(view)]))
         if rl.obs_status:
             parts.append(status_one_hot(view.status).ravel())
         return np.concatenate(parts).astype(np.float32)
@@ -179,8 +189,9 @@ class PerVehicleEncoder:
     - charge_pending, held: 0/1;
     - busy_h: time until the current leg, charge or recovery ends, h, capped at 4 and divided by 4;
     - station_h: expected travel time to the nearest station, h, capped at 2 and divided by 2;
-    - global: time of day and week (sin, cos), waiting jobs per vehicle (>= 0), fleet grid power / delta
-      (>= 0), fraction of free ports over all stations, mean SoC, fraction of vehicles charging.
+    - global: time of day and week (sin, cos), waiting jobs per vehicle (saturating at 10), fleet grid
+      power / delta (saturating at 10), fraction of free ports over all stations, mean SoC, fraction of
+      vehicles charging.
 
     Nothing depends on zone ids or the fleet size, so one trained network runs on any fleet and city.
     """
@@ -193,7 +204,9 @@ class PerVehicleEncoder:
         """See `ObservationEncoder.bounds`."""
         n = view.n_vehicles
         lo = np.concatenate([np.zeros(n * self.n_vehicle_features), -np.ones(4), np.zeros(5)])
-        hi = np.concatenate([np.ones(n * self.n_vehicle_features), np.ones(4), [np.inf, np.inf, 1.0, 1.0, 1.0]])
+        hi = np.concatenate(
+            [np.ones(n * self.n_vehicle_features), np.ones(4), [WAITING_CAP, GRID_CAP, 1.0, 1.0, 1.0]]
+        )
         return Bounds(lo.astype(np.float32), hi.astype(np.float32))
 
     def encode(self, view: SimView) -> npt.NDArray[np.float32]:
@@ -219,8 +232,8 @@ class PerVehicleEncoder:
             [
                 time_features(t, view.start_weekday),
                 [
-                    view.n_waiting / n,
-                    max(0.0, view.grid_power_kw) / view.delta_kw,
+                    waiting_per_vehicle(view),
+                    float(np.clip(view.grid_power_kw / view.delta_kw, 0.0, GRID_CAP)),
                     float(np.clip((ports - view.station_ports_busy.sum()) / ports, 0.0, 1.0)),
                     float(veh[:, 1].mean()),
                     float(np.mean(view.status == VehicleStatus.CHARGING)),

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import csv
 import os
-import sys
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -238,7 +237,7 @@ def train(
         verbose: SB3 verbosity (1: print rollout statistics).
         torch_threads: torch intra-op threads (1 keeps runs reproducible and suits small nets).
         ppo_kwargs: PPO arguments replacing the defaults (e.g. {"n_steps": 256} for a smoke test).
-        command: the command line to record (default: sys.argv).
+        command: the command line to record (default: a description of this call).
     """
     encoder = encoder_of(policy)
     if timesteps < 1:
@@ -284,7 +283,10 @@ def train(
     meta = ModelMetadata(
         policy=policy, rl=to_dict(sc.rl), scenario=sc.name, scenario_hash=sc.hash(), n_vehicles=sc.fleet.size,
         seed=int(seed), timesteps=int(timesteps), n_envs=int(n_envs),
-        command=" ".join(command if command is not None else ["evfleet", *sys.argv[1:]]),
+        command=" ".join(command) if command is not None else (
+            f"evfleet.rl.train.train({sc.name!r}, timesteps={timesteps}, seed={seed}, n_envs={n_envs}, "
+            f"policy={policy!r}, ppo_kwargs={ppo_kwargs!r})"
+        ),
         wall_s=round(wall, 3), versions=library_versions(),
     )
     write_metadata(out_path, meta)
