@@ -10,7 +10,7 @@ import numba as nb
 import numpy as np
 import pyarrow as pa
 import pytest
-from tables import canonical
+from traffic_tables import canonical
 
 from evfleet.cli import main
 from evfleet.config import TrafficConfig

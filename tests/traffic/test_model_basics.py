@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from tables import canonical
+from traffic_tables import canonical
 
 from evfleet.config import TrafficConfig
 from evfleet.errors import DataError, ModelFileError
@@ -390,3 +390,19 @@ def test_kernel_noise_is_a_standard_normal_truncated_at_the_table_ends() -> None
     m = NORMAL_TABLE_SIZE
     for i in (1, 4, 100, m // 2, m - 1):  # interior knots are exact normal quantiles
         assert _NORMAL_Q[i] == pytest.approx(NormalDist().inv_cdf(i / m), abs=1e-12)
+
+
+def test_load_refuses_inconsistent_routing_arrays(tmp_path: Path) -> None:
+    """A model file whose composed pair has no next hop is refused (the kernel does no bounds checks)."""
+    rng = np.random.default_rng(17)
+    table, _ = _chain_table(rng)
+    model, _ = _fit(table, [1, 2, 3, 4])
+    path = model.save(tmp_path / "m.npz")
+    with np.load(path) as z:
+        arrays = {k: z[k].copy() for k in z.files}
+    i1, i3 = (int(v) for v in model.zone_index([1, 3]))
+    arrays["next_hop"][:, i1, i3] = -1
+    bad = tmp_path / "bad.npz"
+    np.savez(bad, **arrays)
+    with pytest.raises(ModelFileError, match="bad.npz: composed pairs without a next hop"):
+        load_travel_model(bad)

@@ -15,7 +15,7 @@ import numpy.typing as npt
 
 from evfleet.errors import DataError, ModelFileError
 from evfleet.rng import kernel_state
-from evfleet.traffic.kernel import ALIAS, TravelKernel, buckets_many, sample_many
+from evfleet.traffic.kernel import ALIAS, PATH, TravelKernel, buckets_many, sample_many
 
 #: Version of the model file layout; bump on any change of arrays or their meaning.
 FORMAT_VERSION = 1
@@ -366,6 +366,22 @@ def _check_arrays(m: KdeTravelModel, where: str) -> None:
         raise ModelFileError(f"{where}: alias must hold {n} zone indices in [-1, {n - 1}]")
     if np.any(m.next_hop >= n) or np.any(m.next_hop < -1):
         raise ModelFileError(f"{where}: next_hop holds zone indices outside [-1, {n - 1}]")
+    # The kernel does no bounds checks, so the routing arrays must be consistent: a composed cell has a
+    # next hop, every hop is a leg with its own distribution, and stand-ins point at sampleable cells.
+    path_cells = m.entry == PATH
+    if np.any(m.next_hop[path_cells] < 0):
+        raise ModelFileError(f"{where}: composed pairs without a next hop")
+    hop = m.next_hop >= 0
+    b_i, c_i, _ = np.nonzero(hop)
+    if np.any(m.entry[b_i, c_i, m.next_hop[hop]] < 0):
+        raise ModelFileError(f"{where}: a path leg has no distribution of its own")
+    b_a, o_a, d_a = np.nonzero(m.entry == ALIAS)
+    if b_a.size:
+        ao, ad = m.alias[o_a], m.alias[d_a]
+        if np.any(ao < 0) or np.any(ad < 0) or np.any(m.entry[b_a, ao, ad] == ALIAS):
+            raise ModelFileError(f"{where}: stand-in pairs must be sampleable without another stand-in")
+        if np.any((m.entry[b_a, ao, ad] == PATH) & (m.next_hop[b_a, ao, ad] < 0)):
+            raise ModelFileError(f"{where}: a stand-in pair has no path")
     for name in ("expected_duration_s", "expected_distance_km"):
         a = getattr(m, name)
         if not (np.all(np.isfinite(a)) and np.all(a > 0)):
