@@ -310,6 +310,27 @@ def action_orders(action: ChargeAction) -> Orders:
     return Orders.from_charge_flags(action.charge, rate_kw=action.rate_kw, otherwise=OrderKind.SERVE)
 
 
+class OrderBuffer:
+    """Reusable Orders for one fleet, refilled from each decoded action (saves allocations per step).
+
+    Same semantics as `action_orders`; the returned Orders are overwritten by the next `fill`.
+
+    >>> buf = OrderBuffer(2)
+    >>> buf.fill(ChargeAction(np.array([False, True]), np.array([1.0, 2.0]))).kind.tolist()
+    [1, 2]
+    """
+
+    def __init__(self, n_vehicles: int) -> None:
+        self.orders = action_orders(ChargeAction(np.zeros(n_vehicles, np.bool_), np.zeros(n_vehicles)))
+
+    def fill(self, action: ChargeAction) -> Orders:
+        """The orders of `action` (CHARGE where told, else SERVE) in the reused arrays."""
+        o = self.orders
+        np.copyto(o.kind, np.where(action.charge, np.int8(OrderKind.CHARGE), np.int8(OrderKind.SERVE)))
+        np.copyto(o.rate_kw, action.rate_kw)
+        return o
+
+
 def encode_charge_action(charge: npt.ArrayLike, rate_kw: npt.ArrayLike, max_rate_kw: float) -> npt.NDArray[np.float32]:
     """The normalised action that decodes to `charge` and `rate_kw` (inverse of `decode_action`).
 

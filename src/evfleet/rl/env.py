@@ -15,7 +15,7 @@ from evfleet.config.scenario import Scenario
 from evfleet.errors import ConfigError, SimulationError
 from evfleet.fleet.status import VehicleStatus
 from evfleet.rl.context import SimContext, load_context, resolve_scenario
-from evfleet.rl.encoders import ObservationEncoder, action_orders, decode_action, make_encoder
+from evfleet.rl.encoders import ObservationEncoder, OrderBuffer, decode_action, make_encoder
 from evfleet.rl.reward import DualAscent, RewardTerms, step_reward_terms
 from evfleet.sim.api import SimView, StepStats
 from evfleet.sim.engine import Simulator
@@ -111,6 +111,7 @@ class FleetChargingEnv(gym.Env[Obs, Act]):
         lo, hi = self.encoder.bounds(view)
         self.observation_space = gym.spaces.Box(lo, hi, dtype=np.float32)
         self.action_space = gym.spaces.Box(-1.0, 1.0, (2 * self.n_vehicles,), dtype=np.float32)
+        self._orders = OrderBuffer(self.n_vehicles)
         self._started = False
         self._steps = 0
         self._excess_kwh = 0.0
@@ -152,7 +153,7 @@ class FleetChargingEnv(gym.Env[Obs, Act]):
             raise SimulationError("FleetChargingEnv.step called before reset")
         if sim.done:
             raise SimulationError("FleetChargingEnv.step called after the episode was truncated; call reset")
-        sim.apply_orders(action_orders(decode_action(action, self.n_vehicles, self.max_rate_kw)))
+        sim.apply_orders(self._orders.fill(decode_action(action, self.n_vehicles, self.max_rate_kw)))
         stats = sim.advance_until(sim.next_decision_s)
         mu = self.dual.mu
         terms = step_reward_terms(stats, self.rl.reward_lambda, mu)
