@@ -1,6 +1,6 @@
 """Sweep throughput and per-run overhead on the local pool (issue 8 targets).
 
-Runs the same N-run sweep of the demo scenario (stations[0].ports varied, so every run shares one
+Runs the same N-run sweep of a scenario (default demo; stations[0].ports varied, so every run shares one
 demand table and travel model) three ways, all measured in this process run:
 
 1. baseline: an in-process loop: `prepare` once, then `run_scenario` N times (no pool, no sweep files);
@@ -8,12 +8,13 @@ demand table and travel model) three ways, all measured in this process run:
 3. the sweep on a 2-worker local pool (or --workers).
 
 It prints the throughput of each (runs/s), the ratio 2-worker / 1-worker (target: near 2x on 2 cores),
-and the per-run overhead of the sweep machinery: (1-worker sweep wall time - baseline wall time) / N,
-which holds pool start-up, pickling, context lookup, records and table writes (target: < 2 s). The cold
+and the per-run overhead of the sweep machinery: (1-worker sweep wall time - time spent inside
+`run_scenario`) / N, both from the same sweep so machine load affects them alike; it holds pool start-up,
+imports, pickling, context preparation, records and table writes (target: < 2 s). The cold
 `prepare` time (demand + travel model load, paid once per worker thanks to the per-worker cache) is
 printed too, with the overhead a run would pay without the cache.
 
-    python benchmarks/bench_sweep.py --runs 8 --days 3
+    python benchmarks/bench_sweep.py --runs 8 --days 30 --repeat 2
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from evfleet.config import load_builtin
+from evfleet.config import load_scenario
 from evfleet.config.sweep import SweepConfig
 from evfleet.experiments.executor import LocalPoolExecutor, available_cpus
 from evfleet.experiments.sweep import run_sweep
@@ -35,26 +36,32 @@ from evfleet.experiments.sweep import run_sweep
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--base", default="demo", help="base scenario, built-in name or file (default demo)")
+    ap.add_argument("--data-dir", default=None, help="data root for file demand (e.g. ../shared/data)")
     ap.add_argument("--runs", type=int, default=8, help="runs per sweep (default 8)")
     ap.add_argument("--days", type=float, default=3.0, help="simulated days per run (default 3)")
-    ap.add_argument("--fleet", type=int, default=30, help="vehicles (default 30, the demo fleet)")
+    ap.add_argument("--fleet", type=int, default=None, help="vehicles (default: the base scenario's)")
     ap.add_argument("--workers", type=int, default=2, help="workers of the parallel sweep (default 2)")
+    ap.add_argument("--repeat", type=int, default=2, help="alternating repeats of each sweep (default 2)")
     ap.add_argument("--keep", action="store_true", help="keep the sweep directories")
     args = ap.parse_args()
 
     from evfleet.experiments.runner import prepare, run_scenario
 
-    base = load_builtin("demo").with_overrides({"clock.horizon_days": args.days, "fleet.size": args.fleet})
+    fixed: dict[str, object] = {"clock.horizon_days": args.days}
+    if args.fleet is not None:
+        fixed["fleet.size"] = args.fleet
+    base = load_scenario(args.base).with_overrides(fixed)
     ports = [1 + i for i in range(args.runs)]
-    cfg = SweepConfig(name="bench", base="demo", grid=(("stations[0].ports", tuple(ports)),),
-                      overrides=(("clock.horizon_days", args.days), ("fleet.size", args.fleet)))
+    cfg = SweepConfig(name="bench", base=args.base, grid=(("stations[0].ports", tuple(ports)),),
+                      overrides=tuple(fixed.items()), data_dir=args.data_dir)
     tmp = Path(tempfile.mkdtemp(prefix="evfleet-bench-sweep-"))
-    print(f"evfleet sweep benchmark: {args.runs} runs of demo, {args.days:g} days, {args.fleet} vehicles; "
-          f"cores available: {available_cpus()}, os.cpu_count: {os.cpu_count()}")
+    print(f"evfleet sweep benchmark: {args.runs} runs of {args.base}, {args.days:g} days, {base.fleet.size} vehicles; "
+          f"cores available: {available_cpus()}; load average at start {os.getloadavg()[0]:.2f}")
     try:
         # 1. Baseline: in-process, one context for all runs (the least a sweep could cost).
         t0 = time.perf_counter()
-        ctx = prepare(base)
+        ctx = prepare(base, args.data_dir)
         prepare_s = time.perf_counter() - t0
         run_times = []
         t1 = time.perf_counter()
@@ -68,29 +75,42 @@ def main() -> int:
               f"{statistics.mean(run_times):.2f} s, median {statistics.median(run_times):.2f} s")
         print(f"baseline in-process loop: {base_wall:.2f} s for {args.runs} runs = {args.runs / base_wall:.3f} runs/s")
 
-        results = {}
-        for n in (1, args.workers):
-            out = tmp / f"sweep-{n}"
-            t = time.perf_counter()
-            with LocalPoolExecutor(n) as ex:
-                res = run_sweep(cfg, out, executor=ex, progress=False)
-            wall = time.perf_counter() - t
-            if res.n_complete != args.runs:
-                bad = [o.error for o in res.outcomes.values() if o.status != "complete"]
-                print(f"sweep with {n} worker(s) had failures: {bad[:3]}", file=sys.stderr)
-                return 1
-            outs = list(res.outcomes.values())
-            cold = [o.prepare_s for o in outs if not o.context_reused]
-            mean_run = statistics.mean(o.run_s for o in outs)
-            results[n] = wall
-            print(f"sweep, {n} worker(s): {wall:.2f} s = {args.runs / wall:.3f} runs/s; contexts prepared: "
-                  f"{len(cold)} (mean {statistics.mean(cold) if cold else 0:.2f} s), reused: "
-                  f"{sum(o.context_reused for o in outs)}; mean in-worker run {mean_run:.2f} s")
-        ratio = (args.runs / results[args.workers]) / (args.runs / results[1])
-        overhead = (results[1] - base_wall) / args.runs
-        print(f"throughput ratio {args.workers} workers / 1 worker: {ratio:.2f}x (ideal {args.workers}x)")
-        print(f"per-run overhead of the sweep (1-worker sweep - baseline) / runs: {overhead:.2f} s "
-              f"(target < 2 s); without the per-worker context cache each run would add ~{prepare_s:.2f} s")
+        # Alternate 1-worker and N-worker sweeps and keep the best of each: other work on a shared
+        # machine slows some repeats down, never speeds them up.
+        results: dict[int, list[float]] = {1: [], args.workers: []}
+        overheads: list[float] = []
+        for rep in range(args.repeat):
+            for n in (1, args.workers):
+                out = tmp / f"sweep-{n}-{rep}"
+                t = time.perf_counter()
+                with LocalPoolExecutor(n) as ex:
+                    res = run_sweep(cfg, out, executor=ex, progress=False)
+                wall = time.perf_counter() - t
+                if res.n_complete != args.runs:
+                    bad = [o.error for o in res.outcomes.values() if o.status != "complete"]
+                    print(f"sweep with {n} worker(s) had failures: {bad[:3]}", file=sys.stderr)
+                    return 1
+                outs = list(res.outcomes.values())
+                cold = [o for o in outs if not o.context_reused]
+                startup = statistics.mean(o.task_s - o.run_s - o.prepare_s for o in cold)
+                mean_run = statistics.mean(o.run_s for o in outs)
+                results[n].append(wall)
+                if n == 1:
+                    # Same sweep, same load: wall time not spent inside run_scenario, per run.
+                    overheads.append((wall - sum(o.run_s for o in outs)) / args.runs)
+                print(f"[{rep}] sweep, {n} worker(s): {wall:.2f} s = {args.runs / wall:.3f} runs/s; contexts "
+                      f"prepared {len(cold)} (mean {statistics.mean(o.prepare_s for o in cold):.2f} s), reused "
+                      f"{len(outs) - len(cold)}; mean in-worker run {mean_run:.2f} s; first task per worker spends "
+                      f"{startup:.2f} s on imports; load average {os.getloadavg()[0]:.2f}")
+        best1, bestn = min(results[1]), min(results[args.workers])
+        ratio = best1 / bestn
+        print(f"best of {args.repeat}: 1 worker {best1:.2f} s, {args.workers} workers {bestn:.2f} s")
+        print(f"throughput ratio {args.workers} workers / 1 worker: {ratio:.2f}x (ideal {args.workers}x; "
+              f"{available_cpus()} cores, shared with anything else running)")
+        print(f"per-run overhead, 1-worker sweep (wall - time inside run_scenario) / runs: min {min(overheads):.2f} s, "
+              f"max {max(overheads):.2f} s (target < 2 s; pool start-up, imports, prepare, records and table "
+              f"included); in-process baseline vs best 1-worker sweep: {(best1 - base_wall) / args.runs:+.2f} s/run")
+        print(f"without the per-worker context cache every run would also pay the prepare: {prepare_s:.2f} s here")
     finally:
         if args.keep:
             print(f"kept {tmp}")
