@@ -68,14 +68,14 @@ def test_quick_plan_shrinks_fleet_horizon_and_demand() -> None:
         assert s.demand.share == pytest.approx(QUICK_FLEET / 50)
 
 
-def _synthetic_reproduction(root: Path, *, learned: bool, days: int = 1826) -> Path:
+def _synthetic_reproduction(root: Path, *, learned: bool, days: int = 1826, n_vehicles: int = 50) -> Path:
     """Lay out synthetic runs under root/runs/<role> with the reproduce.json index the command writes."""
     roles: dict[str, Any] = {}
     fades = {"baseline": 0.25 / 1826, "learned": 0.15 / 1826}
     for i, r in enumerate(paper_plan(learned_policy="ppo:/x/m.zip" if learned else None)):
         write_run(
             root / "runs" / r.role, policy=r.scenario.policy.name, city=r.city, name=r.scenario.name, days=days,
-            seed=i, fade_per_day=fades[r.policy_kind] * (0.5 if r.city == "chicago" else 1.0),
+            n_vehicles=n_vehicles, seed=i, fade_per_day=fades[r.policy_kind] * (0.5 if r.city == "chicago" else 1.0),
             retire_below_soh=r.scenario.battery.retire_below_soh, interval_s=86_400, grid_limit_kw=None,
             overrides={"battery.model": r.scenario.battery.model},
         )
@@ -147,15 +147,16 @@ def test_headline_values_and_status_are_consistent(full: Path) -> None:
 
 def test_baseline_only_reproduction_says_so_and_draws_no_learned_curve(tmp_path: Path) -> None:
     """Without a learned policy the figures hold 80-20 only, learned rows are n/a, and the report says why."""
-    root = _synthetic_reproduction(tmp_path, learned=False, days=30)
+    root = _synthetic_reproduction(tmp_path, learned=False, days=30, n_vehicles=6)
     write_paper_outputs(load_paper_runs(root))
     for name in ("soh", "revenue", "week_power", "chicago", "power_dist", "sensitivity"):
         assert {r["series"] for r in _rows(root / "figures" / f"{name}.csv")} == {"80-20"}
     rows = {h.quantity: h for h in headline_rows(load_paper_runs(root))}
     learned = rows["NYC median SoH at year 5, PPO-RL"]
     assert learned.status == "n/a" and learned.ours is None and "no learned policy" in learned.reason
-    assert rows["NYC median SoH at year 5, 80-20"].status == "n/a"  # 30 days, not 5 years
-    assert "not 5 years" in rows["NYC median SoH at year 5, 80-20"].reason
+    assert rows["NYC median SoH at year 5, 80-20"].status == "n/a"  # 6 vehicles for 30 days
+    assert "not the paper's 50" in rows["NYC median SoH at year 5, 80-20"].reason
+    assert rows["NYC 80-20 peak hourly fleet power in the typical week"].status == "n/a"
     assert "No learned policy available" in (root / "report.html").read_text(encoding="utf-8")
 
 
@@ -170,3 +171,95 @@ def test_cli_plot_and_report_on_a_reproduction(full: Path, tmp_path: Path) -> No
     out = tmp_path / "again.html"
     assert main(["report", str(full), "--out", str(out)]) == 0
     assert out.read_text(encoding="utf-8").count("data:image/png;base64,") == len(ALL_FIGURES)
+
+
+# ---------------------------------------------------------------------------------------------------
+# The quick reproduction on the real trip files (../shared/data).
+
+
+def _check_figure_data(root: Path, policies: set[str]) -> None:
+    """Every figure's data file has its columns, both cities where due, and values in their ranges."""
+    soh = _rows(root / "figures" / "soh.csv")
+    assert {r["series"] for r in soh} == policies
+    for r in soh:
+        assert 0.0 <= float(r["soh_q25"]) <= float(r["soh_median"]) <= float(r["soh_q75"]) <= 1.0
+    for name in ("revenue", "chicago"):
+        rows = _rows(root / "figures" / f"{name}.csv")
+        assert {r["series"] for r in rows} == policies
+        for s in policies:
+            rev = [float(r["revenue_cum"]) for r in rows if r["series"] == s and r["revenue_cum"]]
+            assert len(rev) >= QUICK_HORIZON_DAYS - 1 and rev[-1] > 0 and np.all(np.diff(rev) >= 0)
+    week = _rows(root / "figures" / "week_power.csv")
+    assert {r["series"] for r in week} == policies
+    assert all(0.0 <= float(r["grid_kw"]) <= float(r["grid_kw_peak"]) + 1e-6 for r in week)
+    assert len({r["hour"] for r in week}) == 168
+    dist = _rows(root / "figures" / "power_dist.csv")
+    assert {r["group"] for r in dist} == {"New York City", "Chicago"}
+    for g in ("New York City", "Chicago"):
+        for s in policies:
+            share = [float(r["share"]) for r in dist if r["group"] == g and r["series"] == s]
+            assert all(0.0 <= x <= 1.0 for x in share) and sum(share) == pytest.approx(1.0)
+    sens = _rows(root / "figures" / "sensitivity.csv")
+    assert len({r["group"] for r in sens}) == 2
+
+
+def _check_records(root: Path) -> dict[str, Any]:
+    """reproduce.json records each run's seed and scenario hash, matching what the run itself wrote."""
+    index = json.loads((root / INDEX_FILE).read_text(encoding="utf-8"))
+    assert index["quick"] is True
+    for role, meta in index["runs"].items():
+        run = root / meta["dir"]
+        manifest = json.loads((run / "manifest.json").read_text(encoding="utf-8"))
+        assert manifest["scenario_hash"] == meta["scenario_hash"] and manifest["seed"] == meta["seed"] == 0
+        assert index["outcomes"][role]["ok"], index["outcomes"][role]
+    headline = _rows(root / "tables" / "headline.csv")
+    assert len(headline) == 9 and all(r["status"] == "n/a" for r in headline)  # quick: nothing comparable
+    assert (root / "report.html").stat().st_size > 50_000
+    return index
+
+
+@pytest.fixture(scope="module")
+def quick(shared_data: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    from evfleet.cli import main
+
+    out = tmp_path_factory.mktemp("quick") / "paper"
+    assert main(["reproduce", "paper", "--quick", "--out", str(out), "--data-dir", str(shared_data),
+                 "--workers", "0"]) == 0
+    return out
+
+
+def test_quick_reproduction_on_shared_data(quick: Path) -> None:
+    """`reproduce paper --quick` trains the policy, runs both policies in both cities and draws every figure."""
+    for name in ALL_FIGURES:
+        assert (quick / "figures" / f"{name}.png").stat().st_size > 5000
+    _check_figure_data(quick, {"80-20", "PPO-RL (NYC-trained)"})
+    index = _check_records(quick)
+    model = Path(index["training"]["model"])
+    assert model.is_file() and index["learned_policy"] == f"ppo:{model}"
+    assert index["training"]["timesteps"] == 512 and index["training"]["scenario_hash"]
+    assert index["runs"]["chicago_learned_soh"]["policy"] == index["runs"]["nyc_learned_soh"]["policy"]
+    assert index["learned_policy_file"]["sha256"] == index["training"]["sha256"]
+
+
+def test_quick_reproduction_reuses_finished_work(quick: Path, shared_data: Path,
+                                                 capsys: pytest.CaptureFixture[str]) -> None:
+    """A second `reproduce paper` into the same folder reuses the trained policy and every finished run."""
+    from evfleet.cli import main
+
+    assert main(["reproduce", "paper", "--quick", "--out", str(quick), "--data-dir", str(shared_data),
+                 "--workers", "0"]) == 0
+    out = capsys.readouterr().out
+    assert out.count("[reuse]") == 11 and "running" not in out and "training" not in out
+
+
+def test_quick_reproduction_baseline_only_on_shared_data(shared_data: Path, tmp_path: Path) -> None:
+    """`reproduce paper --quick --no-train` writes every figure and table with 80-20 alone and says why."""
+    from evfleet.cli import main
+
+    out = tmp_path / "paper"
+    assert main(["reproduce", "paper", "--quick", "--no-train", "--out", str(out), "--data-dir", str(shared_data),
+                 "--workers", "0"]) == 0
+    _check_figure_data(out, {"80-20"})
+    index = _check_records(out)
+    assert index["learned_policy"] is None and "training was switched off" in index["notes"][0]
+    assert "no learned curve is drawn" in (out / "report.html").read_text(encoding="utf-8")

@@ -47,7 +47,11 @@ def register(sub: Any) -> None:
                        help="10 vehicles for 14 days instead of 50 for 5 years (checks the pipeline in minutes)")
     paper.add_argument("--data-dir", metavar="DIR", help="root of the trip files (shared-data layout)")
     paper.add_argument("--policy", metavar="ZIP", help="learned PPO policy trained on paper-nyc (default: the "
-                                                       "bundled one, if any; without one only 80-20 runs)")
+                                                       "bundled one if any, else one trained here)")
+    paper.add_argument("--no-train", action="store_true",
+                       help="without --policy, do not train one: run the 80-20 baseline only")
+    paper.add_argument("--train-steps", type=int, metavar="N",
+                       help="PPO steps when training the learned policy (default: the paper's 10000; 512 quick)")
     paper.add_argument("--workers", type=int, default=None, metavar="N",
                        help="parallel runs (default: one per core; 0 = in this process)")
     paper.set_defaults(func=_reproduce)
@@ -92,6 +96,6 @@ def _reproduce(args: argparse.Namespace) -> int:
     from evfleet.experiments.reproduce import reproduce_paper
 
     paper = reproduce_paper(args.out, quick=args.quick, data_dir=args.data_dir, policy_path=args.policy,
-                            workers=args.workers, log=print)
-    print(f"report: {paper.root / 'report.html'}")
+                            train_policy=not args.no_train, train_steps=args.train_steps, workers=args.workers,
+                            log=print)
     return 0

@@ -14,13 +14,20 @@ The plan (`paper_plan`) is a list of runs, each a resolved scenario with a role:
 
 SoH is drawn from runs without retirement (a retired pack stops aging, which would flatten the band at
 80 %), revenue from runs that retire vehicles crossing 80 % SoH, as in the paper. Every run of a city uses
-the scenario's seed, so both policies see the same demand. Without a learned policy (no `--policy` and no
-bundled model) the learned runs are left out and the report says so: no learned curve is ever drawn.
+the scenario's seed, so both policies see the same demand.
+
+The learned policy is, in this order: `--policy PATH.zip`; the model bundled with the package
+(`evfleet/rl/models/paper-nyc.zip`, if any); or one trained here as the paper did (PPO, flat MLP 64x64 over
+SoH and SoC, 10,000 steps of 1-h decisions on the NYC scenario, seed 0), saved under `policy/` and reused on
+a rerun. Chicago runs use that same NYC-trained model. When there is none (`--no-train`, the `rl` extra
+missing, or training failed) the learned runs are left out and the report says so: no learned curve is ever
+drawn.
 
 Output folder:
 
 ```
-DIR/reproduce.json     plan, seeds, scenario hashes, policy file hash, versions, outcome of each run
+DIR/reproduce.json     plan, seeds, scenario hashes, policy file hash and training, versions, outcomes
+DIR/policy/*.zip       the learned policy when trained here (with its metadata inside)
 DIR/runs/<role>/       one run directory per role (docs/run-directory.md)
 DIR/figures/*.png,csv  soh, revenue, week_power, chicago, power_dist, sensitivity (+ data)
 DIR/tables/*.csv,md    headline (ours vs the paper), sensitivity
@@ -45,7 +52,7 @@ from typing import Any
 
 from evfleet import __version__
 from evfleet.config import Scenario, load_builtin
-from evfleet.errors import ConfigError, DataError
+from evfleet.errors import ConfigError, DataError, DependencyNotInstalled, EvfleetError
 from evfleet.experiments import plots
 from evfleet.experiments.plots import FigureFiles, Series
 from evfleet.experiments.report import HeadlineRow, Table, render_report
@@ -63,6 +70,11 @@ RETIRE_SOH = 0.80
 #: The authors' battery calculation is only unit-correct at 1-h ticks (specs/battery-degradation.md §2.1).
 REFERENCE_MODEL = "yuhas2025_reference"
 REFERENCE_TICK_S = 3600
+#: PPO training steps of the learned policy (paper: "train ... for 1e4 steps").
+PAPER_TRAIN_STEPS = 10_000
+#: `--quick` training: two rollouts of 256 steps (checks the pipeline; the policy is barely trained).
+QUICK_TRAIN_STEPS = 512
+QUICK_ROLLOUT_STEPS = 256
 #: Bundled learned policy looked for when `--policy` is not given (shipped by the RL package, if any).
 BUNDLED_POLICY = "paper-nyc.zip"
 
@@ -145,19 +157,10 @@ def paper_plan(*, quick: bool = False, learned_policy: str | None = None) -> lis
         learned_policy: policy string of the learned policy (e.g. "ppo:/path/model.zip"); None leaves the
             learned runs out.
     """
-    cities = {"nyc": load_builtin("paper-nyc"), "chicago": load_builtin("paper-chicago")}
+    cities = _bases(quick)
     policies = {"baseline": "eighty-twenty"}
     if learned_policy:
         policies["learned"] = learned_policy
-    if quick:
-        cities = {
-            city: base.with_overrides({
-                "fleet.size": QUICK_FLEET,
-                "clock.horizon_days": QUICK_HORIZON_DAYS,
-                "demand.share": min(1.0, base.demand.share * QUICK_FLEET / base.fleet.size),
-            })
-            for city, base in cities.items()
-        }
     plan: list[PlannedRun] = []
     for city, base in cities.items():
         for kind, pol in policies.items():
@@ -183,6 +186,29 @@ def paper_plan(*, quick: bool = False, learned_policy: str | None = None) -> lis
     return plan
 
 
+def _bases(quick: bool) -> dict[str, Scenario]:
+    """The paper's NYC and Chicago scenarios, shrunk for `--quick` (same demand per vehicle)."""
+    cities = {"nyc": load_builtin("paper-nyc"), "chicago": load_builtin("paper-chicago")}
+    if not quick:
+        return cities
+    return {
+        city: base.with_overrides({
+            "fleet.size": QUICK_FLEET,
+            "clock.horizon_days": QUICK_HORIZON_DAYS,
+            "demand.share": min(1.0, base.demand.share * QUICK_FLEET / base.fleet.size),
+        })
+        for city, base in cities.items()
+    }
+
+
+def training_scenario(*, quick: bool = False) -> Scenario:
+    """The scenario the learned policy is trained on: the NYC fleet of the plan (paper: 50 vehicles).
+
+    Training uses its `[rl]` section (paper: lambda = 100, delta = 500 kW, 168-step episodes of 1 h).
+    """
+    return _bases(quick)["nyc"]
+
+
 def _round_up(value_s: int, step_s: int) -> int:
     return -(-value_s // step_s) * step_s
 
@@ -200,6 +226,8 @@ def reproduce_paper(
     quick: bool = False,
     data_dir: str | Path | None = None,
     policy_path: str | Path | None = None,
+    train_policy: bool = True,
+    train_steps: int | None = None,
     workers: int | None = 0,
     log: Log | None = None,
 ) -> PaperRuns:
@@ -209,7 +237,11 @@ def reproduce_paper(
         out_dir: output folder (created; existing finished runs of the same scenario are reused).
         quick: shrink horizon and fleet so the whole reproduction takes minutes.
         data_dir: root of the NYC and Chicago trip files (else $EVFLEET_DATA or the download cache).
-        policy_path: the learned policy file (.zip); None = the bundled one, if the package ships it.
+        policy_path: the learned policy file (.zip); None = the bundled one if the package ships it, else
+            one trained here (`train_policy`).
+        train_policy: with no policy file, train PPO on the NYC scenario as the paper did (flat MLP 64x64,
+            `train_steps` steps, seed = the scenario's); False = run the 80-20 baseline only.
+        train_steps: training steps (default: the paper's 10,000; `QUICK_TRAIN_STEPS` with `quick`).
         workers: parallel local runs (0 = in this process, None = one per core).
         log: receives one line per step (the CLI passes `print`).
 
@@ -219,11 +251,15 @@ def reproduce_paper(
     say = log or (lambda _msg: None)
     root = Path(out_dir)
     root.mkdir(parents=True, exist_ok=True)
-    learned, policy_note = _resolve_policy(policy_path)
+    learned, policy_note, training = _learned_policy(
+        root, quick=quick, data_dir=data_dir, policy_path=policy_path, train_policy=train_policy,
+        train_steps=train_steps, say=say,
+    )
     if policy_note:
         say(policy_note)
     plan = paper_plan(quick=quick, learned_policy=learned)
     index = _index(plan, quick=quick, learned=learned, data_dir=data_dir, note=policy_note)
+    index["training"] = training
     _write_json(root / INDEX_FILE, index)
     outcomes = _execute(plan, root, data_dir=data_dir, workers=workers, say=say)
     index["outcomes"] = {o.role: {"ok": o.ok, "wall_time_s": round(o.wall_time_s, 3), "error": o.error}
@@ -235,20 +271,73 @@ def reproduce_paper(
     return paper
 
 
-def _resolve_policy(policy_path: str | Path | None) -> tuple[str | None, str]:
+def _learned_policy(
+    root: Path, *, quick: bool, data_dir: str | Path | None, policy_path: str | Path | None, train_policy: bool,
+    train_steps: int | None, say: Log,
+) -> tuple[str | None, str, dict[str, Any] | None]:
+    """(policy string or None, note for the report, training record) for the learned runs."""
     if policy_path is not None:
         p = Path(policy_path).expanduser().resolve()
         if not p.is_file():
             raise ConfigError(f"--policy {str(policy_path)!r}: no such file")
-        return f"ppo:{p}", ""
+        _check_fleet_size(p, training_scenario(quick=quick).fleet.size, quick)
+        return f"ppo:{p}", "", None
     bundled = bundled_policy()
-    if bundled is not None:
-        return f"ppo:{bundled}", ""
-    return None, (
-        "No learned policy available: pass --policy PATH.zip (a PPO policy trained on paper-nyc) or install a "
-        f"package that bundles evfleet/rl/models/{BUNDLED_POLICY}. Running the 80-20 baseline only; every "
-        "figure shows the baseline alone and no learned curve is drawn."
-    )
+    if bundled is not None and not quick:
+        return f"ppo:{bundled}", "", None
+    baseline_only = "Running the 80-20 baseline only; every figure shows it alone and no learned curve is drawn."
+    if not train_policy:
+        return None, f"No learned policy: none given (--policy PATH.zip) and training was switched off. " \
+                     f"{baseline_only}", None
+    try:
+        return _train(root, quick=quick, data_dir=data_dir, steps=train_steps, say=say)
+    except DependencyNotInstalled as exc:
+        return None, f"No learned policy: training it needs the rl extra ({exc}). {baseline_only}", None
+
+
+def _check_fleet_size(model: Path, fleet: int, quick: bool) -> None:
+    """Refuse a flat (paper) model trained on another fleet size before any run starts."""
+    try:
+        from evfleet.rl.modelfile import read_metadata
+    except DependencyNotInstalled:
+        return  # the runs will report the missing extra
+    meta = read_metadata(model)
+    if meta.policy == "flat" and meta.n_vehicles != fleet:
+        hint = " (--quick uses a 10-vehicle fleet: omit --policy to train one)" if quick else ""
+        raise ConfigError(
+            f"--policy {model}: a flat policy trained on {meta.n_vehicles} vehicles cannot drive the "
+            f"{fleet}-vehicle fleet of this reproduction{hint}; or pass a per-vehicle model"
+        )
+
+
+def _train(root: Path, *, quick: bool, data_dir: str | Path | None, steps: int | None,
+           say: Log) -> tuple[str | None, str, dict[str, Any]]:
+    """Train (or reuse) the paper's PPO policy on the NYC scenario into root/policy/."""
+    from evfleet.rl.modelfile import read_metadata
+    from evfleet.rl.train import train
+
+    sc = training_scenario(quick=quick)
+    n = steps or (QUICK_TRAIN_STEPS if quick else PAPER_TRAIN_STEPS)
+    out = (root / "policy" / f"ppo-{sc.name}-{n}.zip").resolve()
+    record: dict[str, Any] = {"scenario": sc.name, "scenario_hash": sc.hash(), "timesteps": n, "seed": sc.seed,
+                              "policy": "flat", "model": str(out)}
+    if out.is_file():
+        meta = read_metadata(out)
+        if meta.scenario_hash == sc.hash() and meta.timesteps == n and meta.seed == sc.seed:
+            say(f"[reuse] learned policy {out}")
+            return f"ppo:{out}", "", {**record, "reused": True, "wall_s": meta.wall_s, "sha256": _sha256(out)}
+    say(f"training the learned policy: PPO, flat MLP 64x64, {n:,} steps on {sc.name} "
+        f"({sc.fleet.size} vehicles, seed {sc.seed})")
+    kwargs = {"n_steps": QUICK_ROLLOUT_STEPS, "batch_size": 64} if quick else None
+    try:
+        res = train(sc, out=out, timesteps=n, seed=sc.seed, policy="flat", data_dir=data_dir, ppo_kwargs=kwargs,
+                    command=["evfleet", "reproduce", "paper", *(["--quick"] if quick else [])])
+    except (EvfleetError, RuntimeError, ValueError) as exc:
+        note = (f"No learned policy: training failed ({type(exc).__name__}: {exc}). Running the 80-20 baseline "
+                "only; no learned curve is drawn.")
+        return None, note, {**record, "error": str(exc)}
+    say(f"trained in {res.wall_s:,.1f} s: {out}")
+    return f"ppo:{out}", "", {**record, "reused": False, "wall_s": round(res.wall_s, 3), "sha256": _sha256(out)}
 
 
 def _index(plan: Sequence[PlannedRun], *, quick: bool, learned: str | None, data_dir: str | Path | None,
@@ -449,8 +538,21 @@ def _model_reason(run: RunDir) -> str:
             "authors' per-call loss (specs/battery-degradation.md §4.6): see the yuhas2025_reference rows")
 
 
+#: The paper's fleet size (Table "Experiment parameters").
+PAPER_FLEET = 50
+
+
 def _short_reason(run: RunDir) -> str:
     return f"horizon is {run.summary.horizon_days:g} days, not 5 years: value at the end of the run"
+
+
+def _setup_gap(run: RunDir, *, need_horizon: bool = True) -> str:
+    """Why a run is not the paper's setup ("" when it is): fleet size, and horizon when it matters."""
+    if run.summary.n_vehicles != PAPER_FLEET:
+        return f"{run.summary.n_vehicles} vehicles, not the paper's {PAPER_FLEET}: not comparable"
+    if need_horizon and run.summary.horizon_days < FULL_HORIZON_DAYS:
+        return _short_reason(run)
+    return ""
 
 
 def _soh_row(paper: PaperRuns, role: str, quantity: str, paper_value: float, *, mean: bool = False,
@@ -462,8 +564,9 @@ def _soh_row(paper: PaperRuns, role: str, quantity: str, paper_value: float, *, 
     value, full = _soh_year5(r)
     if mean:
         value = plots.soh_mean_end(r) if not math.isnan(plots.soh_mean_end(r)) else value
-    if not full:
-        return HeadlineRow(quantity, value, shown, "fraction", "n/a", _short_reason(r))
+    gap = _setup_gap(r) or ("" if full else _short_reason(r))
+    if gap:
+        return HeadlineRow(quantity, value, shown, "fraction", "n/a", gap)
     if abs(value - paper_value) <= 0.03:
         return HeadlineRow(quantity, value, shown, "fraction", "agrees")
     reason = _model_reason(r) + (f"; {extra_reason}" if extra_reason else "")
@@ -505,6 +608,9 @@ def _peak_row(paper: PaperRuns) -> HeadlineRow:
     ts = r.timeseries()
     w = plots.week_power(ts, plots.typical_week_start(ts))
     peak = float(w.grid_kw.max()) if w.grid_kw.size else math.nan
+    gap = _setup_gap(r, need_horizon=False)
+    if gap:
+        return HeadlineRow(q, peak, "> 200", "kW", "n/a", gap)
     if peak > 200.0:
         return HeadlineRow(q, peak, "> 200", "kW", "agrees")
     return HeadlineRow(
@@ -523,8 +629,8 @@ def _crossover_row(paper: PaperRuns) -> HeadlineRow:
     ca, cb = plots.revenue_daily(a.timeseries()), plots.revenue_daily(b.timeseries())
     x = plots.crossover_year(ca.year, ca.revenue_cum, cb.year, cb.revenue_cum)
     text = "never" if x is None else ""
-    if a.summary.horizon_days < FULL_HORIZON_DAYS:
-        return HeadlineRow(q, x, "≈ 4.5", "years", "n/a", _short_reason(a), ours_text=text)
+    if _setup_gap(a):
+        return HeadlineRow(q, x, "≈ 4.5", "years", "n/a", _setup_gap(a), ours_text=text)
     if x is not None and abs(x - 4.5) <= 0.5:
         return HeadlineRow(q, x, "≈ 4.5", "years", "agrees", ours_text=text)
     return HeadlineRow(
@@ -542,8 +648,8 @@ def _chicago_revenue_row(paper: PaperRuns) -> HeadlineRow:
         return HeadlineRow(q, None, "yes", "", "n/a", _missing_reason(paper, missing))
     ratio = b.summary.revenue_total / a.summary.revenue_total if a.summary.revenue_total else math.nan
     text = f"{'yes' if ratio > 1 else 'no'} (×{ratio:.3f})"
-    if a.summary.horizon_days < FULL_HORIZON_DAYS:
-        return HeadlineRow(q, ratio, "yes", "", "n/a", _short_reason(a), ours_text=text)
+    if _setup_gap(a):
+        return HeadlineRow(q, ratio, "yes", "", "n/a", _setup_gap(a), ours_text=text)
     if ratio > 1:
         return HeadlineRow(q, ratio, "yes", "", "agrees", ours_text=text)
     return HeadlineRow(
