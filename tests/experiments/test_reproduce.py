@@ -160,6 +160,23 @@ def test_baseline_only_reproduction_says_so_and_draws_no_learned_curve(tmp_path:
     assert "No learned policy available" in (root / "report.html").read_text(encoding="utf-8")
 
 
+def test_failed_run_is_noted_and_its_rows_say_so(tmp_path: Path) -> None:
+    """A run that did not finish is listed as missing, noted with its error, and its headline rows are n/a."""
+    root = _synthetic_reproduction(tmp_path, learned=True, days=30, n_vehicles=6)
+    (root / "runs" / "nyc_learned_revenue" / "summary.json").unlink()
+    index = json.loads((root / INDEX_FILE).read_text())
+    index["outcomes"] = {"nyc_learned_revenue": {"ok": False, "error": "SimulationError: boom"}}
+    (root / INDEX_FILE).write_text(json.dumps(index))
+    paper = load_paper_runs(root)
+    assert paper.missing == ("nyc_learned_revenue",)
+    assert any("nyc_learned_revenue" in n and "boom" in n for n in paper.notes)
+    rows = {h.quantity: h for h in headline_rows(paper)}
+    xo = rows["NYC revenue crossover (PPO-RL overtakes 80-20), with retirement"]
+    assert xo.status == "n/a" and "did not finish" in xo.reason
+    write_paper_outputs(paper)
+    assert {r["series"] for r in _rows(root / "figures" / "revenue.csv")} == {"80-20"}
+
+
 def test_cli_plot_and_report_on_a_reproduction(full: Path, tmp_path: Path) -> None:
     """`evfleet plot DIR --figure chicago` and `evfleet report DIR` work from a reproduction folder."""
     from evfleet.cli import main

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -98,4 +99,9 @@ def _reproduce(args: argparse.Namespace) -> int:
     paper = reproduce_paper(args.out, quick=args.quick, data_dir=args.data_dir, policy_path=args.policy,
                             train_policy=not args.no_train, train_steps=args.train_steps, workers=args.workers,
                             log=print)
+    if paper.missing:
+        # Figures, tables and the report are written from the runs that finished; the exit code says not all did.
+        print(f"evfleet: {len(paper.missing)} run(s) failed: {', '.join(paper.missing)} (see reproduce.json)",
+              file=sys.stderr)
+        return 1
     return 0

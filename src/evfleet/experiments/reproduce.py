@@ -127,6 +127,7 @@ class PaperRuns:
         quick: whether it was a `--quick` reproduction.
         learned_policy: the learned policy string used ("ppo:PATH"), or None.
         notes: sentences for the report (missing learned policy, failed runs).
+        missing: planned roles whose run did not finish.
     """
 
     root: Path
@@ -134,6 +135,7 @@ class PaperRuns:
     quick: bool
     learned_policy: str | None
     notes: tuple[str, ...] = field(default=())
+    missing: tuple[str, ...] = field(default=())
 
     def get(self, role: str) -> RunDir | None:
         """The run of `role`, or None when it was not run or did not finish."""
@@ -423,6 +425,7 @@ def load_paper_runs(root: str | Path) -> PaperRuns:
     except (json.JSONDecodeError, KeyError, TypeError) as exc:
         raise DataError(f"{index_path}: malformed reproduction index ({exc})") from None
     runs: dict[str, RunDir] = {}
+    missing: list[str] = []
     notes = list(index.get("notes", []))
     outcomes = index.get("outcomes", {})
     for role, meta in roles.items():
@@ -430,9 +433,11 @@ def load_paper_runs(root: str | Path) -> PaperRuns:
         if is_run_dir(d):
             runs[role] = read_run(d)
         else:
+            missing.append(role)
             err = outcomes.get(role, {}).get("error") or "not finished"
             notes.append(f"Run {role} is missing from this report: {err.splitlines()[-1] if err else ''}")
-    return PaperRuns(root, runs, bool(index.get("quick", False)), index.get("learned_policy"), tuple(notes))
+    return PaperRuns(root, runs, bool(index.get("quick", False)), index.get("learned_policy"), tuple(notes),
+                     tuple(missing))
 
 
 # ---------------------------------------------------------------------------------------------------
