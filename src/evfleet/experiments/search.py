@@ -356,6 +356,8 @@ def _trial_rows(
     state = optuna.trial.TrialState
     rows: list[dict[str, Any]] = []
     names = [o.key for o in config.objectives]
+    param_cols = [p.path for p in config.params] + (
+        [WINDOW_FLAG, "policy.window_start_h", "policy.window_end_h"] if config.window else [])
     for t in study.get_trials(deepcopy=False):
         if t.state in (state.RUNNING, state.WAITING):
             continue
@@ -368,6 +370,7 @@ def _trial_rows(
             "run_id": t.user_attrs.get("run_id"), "status": status, "error": t.user_attrs.get("error"),
             "run_dir": os.path.relpath(run[1], out) if run else None,
         }
+        row.update(dict.fromkeys(param_cols))
         row.update({k: v for k, v in t.params.items()})
         values = list(t.values) if t.state == state.COMPLETE and t.values is not None else [math.nan] * len(names)
         row.update(dict(zip(names, values, strict=True)))

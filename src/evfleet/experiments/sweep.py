@@ -497,6 +497,7 @@ def sweep_rows(
     summary values (soh_yearly) and mixed-type override columns are stored as JSON text.
     """
     rows = []
+    paths = list(dict.fromkeys(k for r in runs for k in r.overrides))
     for r in runs:
         o = outcomes.get(r.index)
         d = run_dirs.get(r.index, root / RUNS_DIR / r.run_id)
@@ -506,8 +507,8 @@ def sweep_rows(
             "run_dir": os.path.relpath(d, root), "task_s": o.task_s if o else None,
             "prepare_s": o.prepare_s if o else None, "context_reused": o.context_reused if o else None,
         }
-        for path, value in r.overrides.items():
-            row[path if path not in TABLE_COLUMNS else f"override:{path}"] = value
+        for path in paths:  # every override column on every row, in one order ([[runs]] may differ)
+            row[path if path not in TABLE_COLUMNS else f"override:{path}"] = r.overrides.get(path)
         for k, v in ((o.summary or {}) if o else {}).items():
             if k not in row:
                 row[k] = v
