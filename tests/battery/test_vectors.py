@@ -10,7 +10,7 @@ import pytest
 from evfleet.battery import BatteryParams, BatteryState, apply_segments, idle_all, make_params, new_state, soc
 from evfleet.battery import kernel as K
 from evfleet.config import BatteryConfig, VehicleConfig
-from evfleet.errors import ConfigError
+from evfleet.errors import ConfigError, SimulationError
 
 Q_NOM = 71.7
 REF_CYCLE = 0.2 / 513  # L_EoL / N_cref
@@ -198,8 +198,18 @@ def test_paper_printed_is_refused() -> None:
 
 
 def test_zero_duration_with_energy_is_an_error() -> None:
-    """A segment that moves energy in zero time is rejected: its C-rate is undefined."""
+    """The numpy wrapper rejects a segment that moves energy in zero time, naming it: its C-rate is undefined."""
     p = params()
     st = new_state(1, p, soc0=0.5)
-    with pytest.raises(ValueError, match="dur_h must be > 0"):
-        apply_segments(p, st, [0], [-1.0], [0.0])
+    with pytest.raises(SimulationError, match=r"segment 1 \(vehicle 0\) has de_kwh = -1.0 over dur_h = 0.0"):
+        apply_segments(p, st, [0, 0], [-1.0, -1.0], [1.0, 0.0])
+
+
+def test_kernel_takes_zero_duration_at_top_c_rate() -> None:
+    """The compiled kernel (which cannot raise cheaply) applies a zero-duration segment at c_hi = 3 C."""
+    p = params()
+    a = new_state(1, p, soc0=0.8)
+    b = new_state(1, p, soc0=0.8)
+    de = -0.6 * Q_NOM
+    assert K.apply_segment(p, a, 0, de, 0.0, 25.0) == K.apply_segment(p, b, 0, de, abs(de) / (3.0 * Q_NOM), 25.0)
+    assert a.energy_kwh[0] == pytest.approx(0.2 * Q_NOM)

@@ -76,6 +76,10 @@ def apply_segments(
     Returns:
         Capacity lost per segment, kWh, shape (m,).
 
+    Raises:
+        SimulationError: an index is outside the state, or a segment moves energy in no (or a
+            non-finite) time.
+
     >>> from evfleet.battery import make_params, new_state
     >>> from evfleet.config import BatteryConfig, VehicleConfig
     >>> p = make_params(BatteryConfig(), VehicleConfig())
@@ -86,8 +90,17 @@ def apply_segments(
     """
     i = _index(st, idx)
     m = i.shape[0]
+    de = _column("de_kwh", de_kwh, m)
+    dur = _column("dur_h", dur_h, m)
+    bad = ~np.isfinite(de) | ~np.isfinite(dur) | ((dur <= 0.0) & (de != 0.0))
+    if bad.any():
+        j = int(np.flatnonzero(bad)[0])
+        raise SimulationError(
+            f"battery: segment {j} (vehicle {i[j]}) has de_kwh = {float(de[j])!r} over dur_h = {float(dur[j])!r}; "
+            "energy needs a finite, positive duration (its C-rate is |dE| / dur_h)"
+        )
     out = np.zeros(m)
-    _apply_many(p, st, i, _column("de_kwh", de_kwh, m), _column("dur_h", dur_h, m), _column("temp_c", temp_c, m), out)
+    _apply_many(p, st, i, de, dur, _column("temp_c", temp_c, m), out)
     return out
 
 

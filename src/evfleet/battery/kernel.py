@@ -1,8 +1,8 @@
 """Compiled per-vehicle battery kernel: degradation segments, idle, CC-CV taper, charging, temperature.
 
-Every function is `@numba.njit` and works on one vehicle index `v` of a BatteryState (struct of arrays,
-mutated in place) under a BatteryParams; both NamedTuples pass straight into numba. The formulas are
-those of shared/specs/battery-degradation.md (sections cited per function).
+Every public function is `@numba.njit` and works on one vehicle index `v` of a BatteryState (struct of
+arrays, mutated in place) under a BatteryParams; both NamedTuples pass straight into numba. The formulas
+are those of shared/specs/battery-degradation.md (sections cited per function).
 
 Calling contract (spec 3.2): a tick may hold several charge/discharge segments; call `apply_segment`
 once per constant-sign segment, in chronological order, with the time the energy actually flowed, and
@@ -10,15 +10,31 @@ once per constant-sign segment, in chronological order, with the time the energy
 `wan_kernel` do not depend on the tick length. `yuhas2025_reference` is the authors' per-call formula:
 valid only with 1-h ticks, one discharge call per trip leg and one call per charging tick, with
 `dur_h` = the tick length (1 h), as their simulator does.
+
+Performance notes: the state-mutating entry points (`apply_segment`, `idle`, `charge_for`) are compiled
+with `_nrt=False`: they never allocate, and without it numba wraps every read of an array field of the
+state in reference-count updates it often cannot prune (across branches and loops), which cost several
+times the arithmetic (~0.5-1 us per segment before, measured with benchmarks/bench_battery.py).
+BatteryParams holds no arrays (its 3-stage tables are tuples read at constant indices), the helpers are
+inlined (`inline="always"`), the kernel does not raise (division by zero follows numpy semantics,
+error_model="numpy", and the guards keep it unreachable), and `rf_tail` caches the last rainflow range's
+power so that extending a half-cycle, the common case, costs one power instead of two. numba's on-disk
+cache does not notice edits to functions called from another module: clear __pycache__ after editing.
 """
 
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numba as nb
+import numpy as np
+import numpy.typing as npt
 
 from evfleet.battery.state import RF_MAX, BatteryParams, BatteryState
+
+FloatArray = npt.NDArray[np.float64]
+IntArray = npt.NDArray[np.int64]
 
 # Plain ints: numba freezes module-level globals as compile-time constants.
 WAN_RAINFLOW = 0
@@ -35,18 +51,33 @@ KELVIN_OFFSET = 273.15
 #: The reference code treats |I| <= 1e-5 kW as idle (no aging, no state change).
 REFERENCE_IDLE_KW = 1e-5
 
+#: Options of the state-mutating entry points. `_nrt=False` is numba's switch (leading underscore, but a
+#: long-standing CPU target option) to compile without its reference-counting runtime; see the notes above.
+_STATEFUL_OPTIONS: dict[str, Any] = {"cache": True, "error_model": "numpy", "_nrt": False}
+_stateful = nb.njit(**_STATEFUL_OPTIONS)
 
-@nb.njit(cache=True)
+
+@nb.njit(cache=True, error_model="numpy", inline="always")
 def stage_of(p: BatteryParams, soh: float) -> int:
-    """Stage index k (0-based) for SoH: the first k with SoH > soh_above[k], else the last (spec 3.3)."""
-    n = p.soh_above.shape[0]
-    for k in range(n):
-        if soh > p.soh_above[k]:
-            return k
-    return n
+    """Stage index k (0-based): 0 if SoH > soh_above[0], 1 if SoH > soh_above[1], else 2 (spec 3.3)."""
+    if soh > p.soh_above[0]:
+        return 0
+    if soh > p.soh_above[1]:
+        return 1
+    return 2
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy", inline="always")
+def stage_value(table: tuple[float, ...], k: int) -> float:
+    """table[k] for a 3-stage tuple, read at constant indices (a runtime tuple index would block pruning)."""
+    if k == 0:
+        return table[0]
+    if k == 1:
+        return table[1]
+    return table[2]
+
+
+@nb.njit(cache=True, error_model="numpy", inline="always")
 def c_rate_factor(p: BatteryParams, k: int, c_per_h: float) -> float:
     """C-rate stress factor f_C = (clip(c, c_lo, c_hi) / c_ref)^(1/beta_k) (spec 3.4).
 
@@ -58,10 +89,10 @@ def c_rate_factor(p: BatteryParams, k: int, c_per_h: float) -> float:
     c = min(max(c_per_h, p.c_lo_per_h), p.c_hi_per_h)
     if c == p.c_ref_per_h:
         return 1.0
-    return (c / p.c_ref_per_h) ** p.inv_beta[k]
+    return (c / p.c_ref_per_h) ** stage_value(p.inv_beta, k)
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy", inline="always")
 def temperature_factor(p: BatteryParams, k: int, temp_c: float) -> float:
     """Temperature stress factor f_T = exp(-psi_k (1/T~ - 1/T_ref)), T~ clamped (spec 3.4).
 
@@ -71,76 +102,75 @@ def temperature_factor(p: BatteryParams, k: int, temp_c: float) -> float:
         t = min(max(temp_c, p.t_lo_c), p.t_hi_c)
         if t == p.t_ref_c:
             return 1.0
-        return math.exp(-p.psi[k] * (1.0 / t - 1.0 / p.t_ref_c))
+        return math.exp(-stage_value(p.psi, k) * (1.0 / t - 1.0 / p.t_ref_c))
     if p.temp_mode == TEMP_KELVIN:
         t = min(max(temp_c, p.t_lo_c), p.t_hi_c) + KELVIN_OFFSET
-        return math.exp(-p.psi[k] * (1.0 / t - 1.0 / (p.t_ref_c + KELVIN_OFFSET)))
+        return math.exp(-stage_value(p.psi, k) * (1.0 / t - 1.0 / (p.t_ref_c + KELVIN_OFFSET)))
     return 1.0
 
 
-@nb.njit(cache=True)
-def refresh_capacity(p: BatteryParams, st: BatteryState, v: int) -> None:
-    """Recompute Q_bar = max(0, Q_nom (1 - q_init - q_cyc - q_cal)) and cap E at Q_bar (spec 3.4)."""
-    q = p.capacity_nom_kwh * (1.0 - st.q_init[v] - st.q_cyc[v] - st.q_cal[v])
-    if q < 0.0:
-        q = 0.0
-    st.capacity_kwh[v] = q
-    if st.energy_kwh[v] > q:
-        st.energy_kwh[v] = q
+@nb.njit(cache=True, error_model="numpy", inline="always")
+def _rainflow_push(rf: FloatArray, rf_len: IntArray, rf_tail: FloatArray, v: int, x: float, ia: float) -> float:
+    """Push signal value x onto row v of the rainflow residual; return the damage increment (spec 3.4).
 
-
-@nb.njit(cache=True)
-def rainflow_push(p: BatteryParams, st: BatteryState, v: int, x: float, k: int) -> float:
-    """Push signal value x onto vehicle v's rainflow residual; return the damage increment (spec 3.4).
-
-    The increment is closed + D_k(R_after) - D_k(R_before) in reference-cycle units (multiply by
-    L_EoL/N_cref), where D_k(R) = sum of half-cycles 0.5 d^(1/alpha_k) over the residual. It is computed
-    from the few terms each rule changes instead of re-summing R (the slow twin in tests/ re-sums):
-    extending the last range, appending a range, freezing the oldest half (net zero: it moves from the
-    residual to `closed`), and closing an inner 4-point cycle.
+    The increment is closed + D(R_after) - D(R_before) in reference-cycle units (multiply by L_EoL/N_cref)
+    with D(R) = sum of half-cycles 0.5 d^ia over the residual, ia = 1/alpha_k. It is computed from the
+    few terms each rule changes instead of re-summing R (the slow twin in tests/ re-sums): extending the
+    last range, appending a range, freezing the oldest half (net zero: it moves from the residual to
+    `closed`), and closing an inner 4-point cycle. rf_tail[v] caches (d^ia of the last range, ia), so
+    the common case, extending the current half-cycle, costs one power instead of two.
     """
-    rf = st.rf
-    n = st.rf_len[v]
-    ia = p.inv_alpha[k]
+    n = rf_len[v]
     dd = 0.0
     last = rf[v, n - 1]
+    tail = 0.0  # d^ia of the last range R[n-2] -> R[n-1]
+    if n >= 2:
+        tail = rf_tail[v, 0] if rf_tail[v, 1] == ia else abs(last - rf[v, n - 2]) ** ia
     if n == 1:
         if x != last:
             rf[v, 1] = x
             n = 2
-            dd += 0.5 * abs(x - last) ** ia
+            tail = abs(x - last) ** ia
+            dd += 0.5 * tail
     else:
         prev = rf[v, n - 2]
         if (x - last) * (last - prev) > 0.0:
-            dd += 0.5 * (abs(x - prev) ** ia - abs(last - prev) ** ia)
+            grown = abs(x - prev) ** ia
+            dd += 0.5 * (grown - tail)
+            tail = grown
             rf[v, n - 1] = x
         elif x != last:
             rf[v, n] = x
             n += 1
-            dd += 0.5 * abs(x - last) ** ia
+            tail = abs(x - last) ** ia
+            dd += 0.5 * tail
     while n > RF_MAX:
         for i in range(n - 1):
             rf[v, i] = rf[v, i + 1]
         n -= 1
-    while n >= 4:
+    closing = True
+    while closing and n >= 4:
         a = rf[v, n - 4]
         b = rf[v, n - 3]
         c = rf[v, n - 2]
         d = rf[v, n - 1]
         bc = abs(b - c)
         ab = abs(a - b)
-        cd = abs(c - d)
-        if bc <= ab and bc <= cd:
-            dd += 0.5 * (abs(a - d) ** ia - ab**ia + bc**ia - cd**ia)
+        if bc <= ab and bc <= abs(c - d):
+            spans = abs(a - d) ** ia  # the new last range A -> D
+            dd += 0.5 * (spans - ab**ia + bc**ia - tail)  # tail = |C - D|^ia
+            tail = spans
             rf[v, n - 3] = d
             n -= 2
         else:
-            break
-    st.rf_len[v] = n
+            closing = False
+    rf_len[v] = n
+    rf_tail[v, 0] = tail
+    rf_tail[v, 1] = ia
     return dd
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy", inline="always")
 def calendar_loss(p: BatteryParams, q_cal: float, soc: float, temp_c: float, dur_h: float) -> float:
     """Calendar-loss increment over dur_h at mean SoC and temperature, sqrt-time law (spec 3.6).
 
@@ -163,21 +193,20 @@ def calendar_loss(p: BatteryParams, q_cal: float, soc: float, temp_c: float, dur
     return k_cal * tau / (math.sqrt(t_eq + tau) + math.sqrt(t_eq))
 
 
-@nb.njit(cache=True)
-def _wan_cycle_loss(p: BatteryParams, st: BatteryState, v: int, de: float, dur_h: float, temp_c: float) -> float:
+@nb.njit(cache=True, error_model="numpy", inline="always")
+def _wan_cycle_loss(p: BatteryParams, q: float, e0: float, rf: FloatArray, rf_len: IntArray, rf_tail: FloatArray,
+                    v: int, de: float, dur_h: float, temp_c: float) -> float:
     """Cycle loss (fraction of Q_nom) of one clipped segment under wan_rainflow or wan_kernel (3.4, 3.5)."""
-    q = st.capacity_kwh[v]
     k = stage_of(p, q / p.capacity_nom_kwh)
+    ia = stage_value(p.inv_alpha, k)
     if p.model_id == WAN_RAINFLOW:
-        x = st.rf[v, st.rf_len[v] - 1] + de / q
-        dd = rainflow_push(p, st, v, x, k)
+        dd = _rainflow_push(rf, rf_len, rf_tail, v, rf[v, rf_len[v] - 1] + de / q, ia)
     else:
-        x0 = min(max(st.energy_kwh[v] / q, 0.0), 1.0)
-        x1 = min(max((st.energy_kwh[v] + de) / q, 0.0), 1.0)
+        x0 = min(max(e0 / q, 0.0), 1.0)
+        x1 = min(max((e0 + de) / q, 0.0), 1.0)
         if p.kernel_var != KERNEL_SOC:
             x0 = 1.0 - x0
             x1 = 1.0 - x1
-        ia = p.inv_alpha[k]
         dd = 0.5 * abs(x1**ia - x0**ia)
     if dd <= 0.0:  # rounding only: the increment is >= 0 by majorisation (spec 3.4)
         return 0.0
@@ -185,13 +214,15 @@ def _wan_cycle_loss(p: BatteryParams, st: BatteryState, v: int, de: float, dur_h
     return p.kappa * dd * p.damage_per_cycle * c_rate_factor(p, k, c) * temperature_factor(p, k, temp_c)
 
 
-@nb.njit(cache=True)
-def _reference_segment(p: BatteryParams, st: BatteryState, v: int, dw: float, dur_h: float, temp_c: float) -> None:
-    """The authors' MultiStageBattery.recalculate_capacity, ported as is (spec 2.1), kappa-scaled."""
-    q = st.capacity_kwh[v]
-    if q <= 0.0:
-        return
-    e = st.energy_kwh[v]
+@nb.njit(cache=True, error_model="numpy", inline="always")
+def _reference_loss(
+    p: BatteryParams, q: float, e: float, dw: float, dur_h: float, temp_c: float
+) -> tuple[float, float]:
+    """The authors' MultiStageBattery.recalculate_capacity, ported as is (spec 2.1), kappa-scaled.
+
+    Returns:
+        (loss_kwh, soc_after); loss_kwh < 0 flags the code's idle return (no state change at all).
+    """
     soc = e / q
     k = stage_of(p, q / p.capacity_nom_kwh)
     x = (e + dw) / q
@@ -203,83 +234,102 @@ def _reference_segment(p: BatteryParams, st: BatteryState, v: int, dw: float, du
         dw = (1.0 - soc) * q
     current_kw = dw / dur_h
     if abs(current_kw) <= REFERENCE_IDLE_KW:
-        return
+        return -1.0, soc
     i_ref_kw = p.c_ref_per_h * p.capacity_nom_kwh
     # abs() of the complex power the code takes for negative currents equals |I/I_ref|^(1/beta).
     theta = abs(
-        x ** p.inv_alpha[k]
-        * abs(current_kw / i_ref_kw) ** p.inv_beta[k]
-        * math.exp(-p.psi[k] * (1.0 / temp_c - 1.0 / p.t_ref_c))
+        x ** stage_value(p.inv_alpha, k)
+        * abs(current_kw / i_ref_kw) ** stage_value(p.inv_beta, k)
+        * math.exp(-stage_value(p.psi, k) * (1.0 / temp_c - 1.0 / p.t_ref_c))
     )
-    loss_kwh = p.kappa * theta / p.n_cref
-    st.fec[v] += abs(x * q - e) / (2.0 * p.capacity_nom_kwh)
-    st.q_cyc[v] += loss_kwh / p.capacity_nom_kwh
-    refresh_capacity(p, st, v)
-    st.energy_kwh[v] = x * st.capacity_kwh[v]  # the reference keeps the SoC fraction, not the kWh
+    return p.kappa * theta / p.n_cref, x
 
 
-@nb.njit(cache=True)
+@_stateful
 def apply_segment(p: BatteryParams, st: BatteryState, v: int, de_kwh: float, dur_h: float, temp_c: float) -> float:
     """Apply one constant-sign charge (+) or discharge (-) segment to vehicle v (spec 3.2, 3.4).
 
     dE is clipped to [-E, Q_bar - E]; the cycle loss follows the configured model; with the calendar
     term on, calendar aging over dur_h at the segment's mean SoC is added. Updates E, q_cyc, q_cal,
-    Q_bar, FEC and the rainflow residual in place.
+    Q_bar = max(0, Q_nom (1 - q_init - q_cyc - q_cal)), E <= Q_bar, FEC and the rainflow residual.
 
     Args:
         p: battery parameters.
         st: battery state (mutated).
         v: vehicle index.
         de_kwh: battery-side energy of the segment, kWh (+ charge, - discharge).
-        dur_h: time during which the energy flowed, h (> 0 whenever de_kwh != 0).
+        dur_h: time during which the energy flowed, h (> 0 whenever de_kwh != 0). A segment given
+            with dur_h <= 0 is taken as flowing at the top of the fitted range, c_hi x Q_nom (the
+            numpy wrapper `apply_segments` rejects it instead).
         temp_c: battery temperature during the segment, deg C.
 
     Returns:
         Capacity lost by this segment, kWh (>= 0).
     """
-    if dur_h <= 0.0:
-        if de_kwh != 0.0:
-            raise ValueError("apply_segment: dur_h must be > 0 when de_kwh != 0 (the C-rate is |dE|/dur_h)")
-        return 0.0
-    q_before = st.capacity_kwh[v]
-    e0 = st.energy_kwh[v]
-    if p.model_id == YUHAS2025_REFERENCE:
-        _reference_segment(p, st, v, de_kwh, dur_h, temp_c)
-        soc_mean = st.energy_kwh[v] / st.capacity_kwh[v] if st.capacity_kwh[v] > 0.0 else 0.0
-    else:
-        de = min(max(de_kwh, -e0), q_before - e0)
-        soc_mean = 0.0
-        if q_before > 0.0:
-            soc_mean = (e0 + 0.5 * de) / q_before
-        if de != 0.0:
-            dq = _wan_cycle_loss(p, st, v, de, dur_h, temp_c)
-            st.energy_kwh[v] = e0 + de
-            st.q_cyc[v] += dq
-            st.fec[v] += abs(de) / (2.0 * p.capacity_nom_kwh)
-            refresh_capacity(p, st, v)
-    if p.calendar:
-        st.q_cal[v] += calendar_loss(p, st.q_cal[v], soc_mean, temp_c, dur_h)
-        refresh_capacity(p, st, v)
-    return q_before - st.capacity_kwh[v]
+    # Load, compute on scalars, store back (see the module's performance notes).
+    cap, energy, q_init, q_cyc, q_cal = st.capacity_kwh, st.energy_kwh, st.q_init, st.q_cyc, st.q_cal
+    fec, rf, rf_len, rf_tail = st.fec, st.rf, st.rf_len, st.rf_tail
+    q_nom = p.capacity_nom_kwh
+    if dur_h <= 0.0:  # no raise in the kernel (performance notes): energy without time flows at c_hi
+        dur_h = abs(de_kwh) / (p.c_hi_per_h * q_nom)
+    q0 = cap[v]
+    e = energy[v]
+    qc = q_cyc[v]
+    qk = q_cal[v]
+    fe = fec[v]
+    keep_soc = -1.0  # >= 0: the reference variant keeps this SoC fraction instead of the kWh
+    soc_mean = 0.0
+    if dur_h > 0.0 and q0 > 0.0:
+        if p.model_id == YUHAS2025_REFERENCE:
+            loss_kwh, x = _reference_loss(p, q0, e, de_kwh, dur_h, temp_c)
+            soc_mean = x
+            if loss_kwh >= 0.0:
+                fe += abs(x * q0 - e) / (2.0 * q_nom)
+                qc += loss_kwh / q_nom
+                keep_soc = x
+        else:
+            de = min(max(de_kwh, -e), q0 - e)
+            soc_mean = (e + 0.5 * de) / q0
+            if de != 0.0:
+                qc += _wan_cycle_loss(p, q0, e, rf, rf_len, rf_tail, v, de, dur_h, temp_c)
+                e += de
+                fe += abs(de) / (2.0 * q_nom)
+        if keep_soc >= 0.0:  # the reference keeps the SoC fraction of the capacity left by its loss
+            e = keep_soc * max(q_nom * (1.0 - q_init[v] - qc - qk), 0.0)
+        if p.calendar:
+            qk += calendar_loss(p, qk, soc_mean, temp_c, dur_h)
+    q = max(q_nom * (1.0 - q_init[v] - qc - qk), 0.0)
+    q_cyc[v] = qc
+    q_cal[v] = qk
+    fec[v] = fe
+    cap[v] = q
+    energy[v] = min(e, q)
+    return q0 - q
 
 
-@nb.njit(cache=True)
+@_stateful
 def idle(p: BatteryParams, st: BatteryState, v: int, dur_h: float, temp_c: float) -> float:
     """Let vehicle v rest for dur_h with no current: calendar aging only (spec 3.2, 3.6).
 
     Returns:
         Capacity lost, kWh; exactly 0.0 (and no state change) when the calendar term is off.
     """
-    if not p.calendar or dur_h <= 0.0:
-        return 0.0
-    q_before = st.capacity_kwh[v]
-    soc = st.energy_kwh[v] / q_before if q_before > 0.0 else 0.0
-    st.q_cal[v] += calendar_loss(p, st.q_cal[v], soc, temp_c, dur_h)
-    refresh_capacity(p, st, v)
-    return q_before - st.capacity_kwh[v]
+    cap, energy, q_init, q_cyc, q_cal = st.capacity_kwh, st.energy_kwh, st.q_init, st.q_cyc, st.q_cal
+    q0 = cap[v]
+    e = energy[v]
+    qk = q_cal[v]
+    q = q0
+    if p.calendar and dur_h > 0.0:
+        qk += calendar_loss(p, qk, e / q0 if q0 > 0.0 else 0.0, temp_c, dur_h)
+        q = max(p.capacity_nom_kwh * (1.0 - q_init[v] - q_cyc[v] - qk), 0.0)
+        e = min(e, q)
+    q_cal[v] = qk
+    cap[v] = q
+    energy[v] = e
+    return q0 - q
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy", inline="always")
 def max_charge_kw(p: BatteryParams, soc: float) -> float:
     """Vehicle (battery-side) charging limit at SoC under the CC-CV taper, kW (spec section 6).
 
@@ -293,7 +343,7 @@ def max_charge_kw(p: BatteryParams, soc: float) -> float:
     return p.max_charge_kw + (p.taper_end_kw - p.max_charge_kw) * frac
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def charge_power_kw(p: BatteryParams, port_kw: float, efficiency: float, soc: float) -> float:
     """Battery-side charging power from a port: min(efficiency x P_port, P_vehicle_max(SoC)) (spec 3.1).
 
@@ -306,7 +356,7 @@ def charge_power_kw(p: BatteryParams, port_kw: float, efficiency: float, soc: fl
     return min(efficiency * port_kw, max_charge_kw(p, soc))
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy", inline="always")
 def charge_energy(p: BatteryParams, capacity_kwh: float, energy_kwh: float, p_batt_kw: float, dur_h: float,
                   target_soc: float) -> tuple[float, float]:
     """Energy a battery takes in dur_h at offered power p_batt_kw under the CC-CV taper (no state change).
@@ -361,7 +411,7 @@ def charge_energy(p: BatteryParams, capacity_kwh: float, energy_kwh: float, p_ba
     return (min(s, target) - s0) * q, t
 
 
-@nb.njit(cache=True)
+@_stateful
 def charge_for(p: BatteryParams, st: BatteryState, v: int, p_batt_kw: float, dur_h: float, target_soc: float,
                temp_c: float) -> tuple[float, float]:
     """Charge vehicle v for up to dur_h at battery-side power p_batt_kw under the taper; age it.
@@ -382,18 +432,17 @@ def charge_for(p: BatteryParams, st: BatteryState, v: int, p_batt_kw: float, dur
         (energy_kwh, time_used_h): battery-side energy stored and the time it took (<= dur_h).
     """
     e, t = charge_energy(p, st.capacity_kwh[v], st.energy_kwh[v], p_batt_kw, dur_h, target_soc)
-    if e > 0.0 and t > 0.0:
-        apply_segment(p, st, v, e, t, temp_c)
+    apply_segment(p, st, v, e, t, temp_c)  # unconditional (single exit); e = 0 leaves the state as is
     return e, t
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def drive_energy_kwh(p: BatteryParams, distance_km: float) -> float:
     """Battery-side energy to drive distance_km, kWh (spec 3.1: e_km x d, battery side)."""
     return p.consumption_kwh_per_km * distance_km
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def temperature_c(p: BatteryParams, t_s: float) -> float:
     """Battery temperature at t_s seconds from scenario start: mean + daily and seasonal cosines, deg C."""
     day = t_s / SECONDS_PER_DAY

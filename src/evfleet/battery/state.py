@@ -1,7 +1,8 @@
 """Numba-friendly battery parameters and per-vehicle battery state (spec battery-degradation.md 3.1).
 
-`BatteryParams` is a NamedTuple of ints, floats, bools and small float64 arrays, so it can be passed
-straight into `@numba.njit` functions (see evfleet.battery.kernel). `BatteryState` is a struct of
+`BatteryParams` is a NamedTuple of ints, floats, bools and small tuples of floats (the stage tables; no
+arrays, so numba passes it without reference counting), ready for `@numba.njit` functions (see
+evfleet.battery.kernel). `BatteryState` is a struct of
 per-vehicle arrays, mutated in place by the kernel.
 """
 
@@ -64,7 +65,7 @@ class BatteryParams(NamedTuple):
     Attributes:
         model_id: ModelId of the degradation model.
         kernel_var: KernelVar of wan_kernel.
-        soh_above: stage k applies while SoH > soh_above[k]; shape (n_stages - 1,), fraction.
+        soh_above: stage k applies while SoH > soh_above[k]; n_stages - 1 values, fraction.
         inv_alpha: 1/alpha_k per stage (the reference variant's alphas for yuhas2025_reference).
         inv_beta: 1/beta_k per stage.
         psi: psi_k per stage, in the unit of T (deg C).
@@ -94,10 +95,10 @@ class BatteryParams(NamedTuple):
 
     model_id: int
     kernel_var: int
-    soh_above: npt.NDArray[np.float64]
-    inv_alpha: npt.NDArray[np.float64]
-    inv_beta: npt.NDArray[np.float64]
-    psi: npt.NDArray[np.float64]
+    soh_above: tuple[float, ...]
+    inv_alpha: tuple[float, ...]
+    inv_beta: tuple[float, ...]
+    psi: tuple[float, ...]
     damage_per_cycle: float
     n_cref: float
     kappa: float
@@ -140,6 +141,8 @@ class BatteryState(NamedTuple):
         fec: full equivalent cycles sum |dE| / (2 Q_nom), shape (n,).
         rf: rainflow residual (turning points of s), shape (n, RF_SIZE), SoC units.
         rf_len: number of valid entries of each rf row (>= 1), shape (n,).
+        rf_tail: cache of the last residual range's d^(1/alpha) and the 1/alpha it used, shape (n, 2);
+            a speed-up only (a stale or zero entry is recomputed).
     """
 
     capacity_kwh: npt.NDArray[np.float64]
@@ -150,10 +153,7 @@ class BatteryState(NamedTuple):
     fec: npt.NDArray[np.float64]
     rf: npt.NDArray[np.float64]
     rf_len: npt.NDArray[np.int64]
-
-
-def _f64(values: tuple[float, ...]) -> npt.NDArray[np.float64]:
-    return np.array(values, dtype=np.float64)
+    rf_tail: npt.NDArray[np.float64]
 
 
 def make_params(battery: BatteryConfig, vehicle: VehicleConfig) -> BatteryParams:
@@ -167,7 +167,7 @@ def make_params(battery: BatteryConfig, vehicle: VehicleConfig) -> BatteryParams
         vehicle: pack size, consumption, charging limit and taper.
 
     Returns:
-        A fresh BatteryParams (its arrays are new copies).
+        A fresh BatteryParams (immutable: scalars and tuples).
 
     Raises:
         ConfigError: the parameter file is missing or malformed, or the reference variant is asked to
@@ -200,10 +200,10 @@ def make_params(battery: BatteryConfig, vehicle: VehicleConfig) -> BatteryParams
     return BatteryParams(
         model_id=int(model_id),
         kernel_var=int(KERNEL_VARS[battery.kernel_var]),
-        soh_above=_f64(table.soh_above),
-        inv_alpha=1.0 / _f64(alpha),
-        inv_beta=1.0 / _f64(table.beta),
-        psi=_f64(table.psi),
+        soh_above=tuple(table.soh_above),
+        inv_alpha=tuple(1.0 / a for a in alpha),
+        inv_beta=tuple(1.0 / b for b in table.beta),
+        psi=tuple(table.psi),
         damage_per_cycle=battery.l_eol / battery.n_cref,
         n_cref=battery.n_cref,
         kappa=battery.cycle_aging_scale,
@@ -282,6 +282,7 @@ def new_state(
         fec=np.zeros(n),
         rf=rf,
         rf_len=np.ones(n, dtype=np.int64),
+        rf_tail=np.zeros((n, 2)),
     )
 
 
@@ -296,5 +297,6 @@ def copy_state(st: BatteryState) -> BatteryState:
         fec=st.fec.copy(),
         rf=st.rf.copy(),
         rf_len=st.rf_len.copy(),
+        rf_tail=st.rf_tail.copy(),
     )
 
