@@ -166,10 +166,16 @@ def _simulate(
     bar = _Progress(progress, sim, start_date)
     next_day = (sim.t_s // SECONDS_PER_DAY + 1) * SECONDS_PER_DAY
     view = sim.view
+    spec_fn = getattr(policy, "native_spec", None)
+    native = spec_fn() if callable(spec_fn) else None
     try:
         while not sim.done:
-            sim.apply_orders(policy.decide(view))
-            sim.advance_until(sim.next_decision_s)
+            if native is not None:
+                # compiled fast path: the kernel evaluates the policy at every decision time of the day
+                sim.advance_until(min(sim.end_s, next_day), native=native)
+            else:
+                sim.apply_orders(policy.decide(view))
+                sim.advance_until(sim.next_decision_s)
             if sim.t_s >= next_day:
                 bar.update()
                 next_day = (sim.t_s // SECONDS_PER_DAY + 1) * SECONDS_PER_DAY

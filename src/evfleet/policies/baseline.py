@@ -12,7 +12,7 @@ import numpy.typing as npt
 
 from evfleet.config.sim import PolicyConfig
 from evfleet.fleet.status import VehicleStatus
-from evfleet.sim.api import OrderKind, Orders, SimView
+from evfleet.sim.api import NativePolicySpec, OrderKind, Orders, SimView
 
 _OUT = (VehicleStatus.RECOVERY, VehicleStatus.RETIRED)
 
@@ -75,6 +75,14 @@ class ThresholdPolicy:
         free = (view.station < 0) & ~view.charge_pending & (st != _OUT[0]) & (st != _OUT[1])
         return free & (view.soc < self.low_soc)
 
+    def native_spec(self) -> NativePolicySpec | None:
+        """The compiled fast path of these rules (see NativePolicySpec); None for subclasses that change them."""
+        if type(self).decide is not ThresholdPolicy.decide:
+            return None
+        ws = np.nan if self.window_start_h is None else float(self.window_start_h)
+        we = np.nan if self.window_end_h is None else float(self.window_end_h)
+        return NativePolicySpec(0, self.low_soc, self.high_soc, self.rate_kw, 0.0, ws, we)
+
     def decide(self, view: SimView) -> Orders:
         """CHARGE (nearest station, `rate_kw`, until `high_soc`) for vehicles below `low_soc`; KEEP others."""
         n = view.n_vehicles
@@ -112,6 +120,12 @@ class UncontrolledPolicy(ThresholdPolicy):
     def __init__(self, level_soc: float = 0.8, low_soc: float = 0.2, name: str = "uncontrolled") -> None:
         super().__init__(low_soc, 1.0, None, None, None, name)
         self.level_soc = float(level_soc)
+
+    def native_spec(self) -> NativePolicySpec | None:
+        """The compiled fast path of these rules (see NativePolicySpec)."""
+        if type(self).decide is not UncontrolledPolicy.decide:
+            return None
+        return NativePolicySpec(1, self.low_soc, 1.0, np.inf, self.level_soc, np.nan, np.nan)
 
     def decide(self, view: SimView) -> Orders:
         """CHARGE to 1.0 for IDLE vehicles below `level_soc` and busy ones below `low_soc`; KEEP others."""

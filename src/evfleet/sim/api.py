@@ -199,6 +199,31 @@ class Orders:
             raise SimulationError(f"vehicle {v}: serve job = {int(self.job[v])} must be a job id or -1")
 
 
+class NativePolicySpec(NamedTuple):
+    """A threshold-type policy the engine can evaluate in compiled code (a fast path, identical orders).
+
+    A policy whose `native_spec()` returns one lets `evfleet run` advance whole days per kernel call
+    instead of returning to Python at every decision. The rules are those of
+    `evfleet.policies.ThresholdPolicy` (kind 0) and `UncontrolledPolicy` (kind 1).
+
+    Attributes:
+        kind: 0 threshold, 1 uncontrolled.
+        low_soc: vehicles below this (in service, not already charging or deferred) get CHARGE.
+        high_soc: target SoC of those orders (1.0 for uncontrolled).
+        rate_kw: requested grid-side power, kW (inf: maximum).
+        level_soc: uncontrolled only: IDLE vehicles below this also charge.
+        window_start_h, window_end_h: daily window for new orders, hours (NaN: always).
+    """
+
+    kind: int
+    low_soc: float
+    high_soc: float
+    rate_kw: float
+    level_soc: float
+    window_start_h: float
+    window_end_h: float
+
+
 class WaitingJobs(NamedTuple):
     """Jobs released and not yet assigned (state ARRIVED), in release order.
 

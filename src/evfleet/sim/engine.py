@@ -25,7 +25,7 @@ from evfleet.fleet.state import FleetArrays, FleetBlocks, fleet_views, new_fleet
 from evfleet.fleet.status import VehicleStatus
 from evfleet.rng import kernel_state, stream
 from evfleet.sim import kernel as K
-from evfleet.sim.api import DISPATCH_NAMES, OrderKind, Orders, SimView, StepStats, WaitingJobs
+from evfleet.sim.api import DISPATCH_NAMES, NativePolicySpec, OrderKind, Orders, SimView, StepStats, WaitingJobs
 from evfleet.sim.recorder import Recorder
 from evfleet.traffic.kernel import TravelKernel, time_bucket
 from evfleet.traffic.protocol import TravelModel
@@ -175,6 +175,13 @@ class Simulator:
         self.acc = np.zeros(K.N_ACC, dtype=np.float64)
         self.ctr[K.C_T] = self.start_s
         self.ctr[K.C_LOADED_UNTIL] = self.start_s
+        self.ctr[K.C_LAST_DECISION] = -1
+        self._pol_off = np.zeros(K.N_POL)
+        self._ok = np.zeros(n, np.int8)
+        self._oj = np.zeros(n, np.int64)
+        self._os = np.zeros(n, np.int64)
+        self._orate = np.zeros(n)
+        self._otarget = np.zeros(n)
         self.ji, self.jf = _empty_jobs(1024)
         self.recorder = Recorder(self, keep_events=keep_events)
         self._load_jobs_until(self.start_s + self.tick_s)
@@ -250,6 +257,7 @@ class Simulator:
         """
         n = self.n_vehicles
         orders.validate(n, len(self.scenario.stations))
+        self.ctr[K.C_LAST_DECISION] = self.ctr[K.C_T]
         kind = np.asarray(orders.kind, dtype=np.int8)
         if not kind.any():
             return
@@ -282,8 +290,29 @@ class Simulator:
             np.asarray(orders.rate_kw, dtype=np.float64), np.asarray(orders.target_soc, dtype=np.float64),
         )
 
-    def advance_until(self, t_s: int) -> StepStats:
-        """Simulate until t_s (a tick multiple, <= the horizon end); return what happened meanwhile."""
+    def native_policy_array(self, spec: NativePolicySpec) -> npt.NDArray[np.float64]:
+        """The kernel's parameter array for a compiled threshold policy."""
+        pol = np.zeros(K.N_POL)
+        pol[K.POL_ON] = 1.0
+        pol[K.POL_KIND] = spec.kind
+        pol[K.POL_LOW] = spec.low_soc
+        pol[K.POL_HIGH] = spec.high_soc
+        pol[K.POL_RATE] = spec.rate_kw
+        pol[K.POL_LEVEL] = spec.level_soc
+        pol[K.POL_WSTART] = spec.window_start_h
+        pol[K.POL_WEND] = spec.window_end_h
+        pol[K.POL_INTERVAL] = self.decision_interval_s
+        pol[K.POL_START] = self.start_s
+        return pol
+
+    def advance_until(self, t_s: int, native: NativePolicySpec | None = None) -> StepStats:
+        """Simulate until t_s (a tick multiple, <= the horizon end); return what happened meanwhile.
+
+        Args:
+            t_s: the time to reach, s.
+            native: a compiled threshold policy deciding at every decision time on the way (the fast path
+                of `evfleet run`); None: no decisions (the caller applies orders between calls).
+        """
         t_s = int(t_s)
         t0 = self.t_s
         if t_s < t0 or t_s > self.end_s or (t_s - self.start_s) % self.tick_s:
@@ -295,7 +324,10 @@ class Simulator:
         self.acc[K.A_STEP_PEAK_KW] = 0.0
         while self.t_s < t_s:
             self._load_jobs_until(min(t_s, self.t_s + SECONDS_PER_DAY) + self.tick_s)
-            code = K.advance(*self._world(), t_s)  # type: ignore[call-arg]
+            pol = self._pol_off if native is None else self.native_policy_array(native)
+            code = K.advance(  # type: ignore[call-arg]
+                *self._world(), t_s, pol, self._ok, self._oj, self._os, self._orate, self._otarget
+            )
             if code == K.NEED_FLUSH:
                 self.recorder.drain()
         return StepStats(
@@ -359,7 +391,10 @@ class Simulator:
         for name, arr in self._state_items():
             if name == "ctr":
                 arr = arr.copy()
-                arr[[K.C_NEV, K.C_NSESS, K.C_NSTRAND, K.C_NTS, K.C_NDAILY]] = 0
+                arr[[K.C_NEV, K.C_NSESS, K.C_NSTRAND, K.C_NTS, K.C_NDAILY, K.C_HEAP]] = 0
+            elif name == "acc":
+                arr = arr.copy()
+                arr[K.A_STEP_PEAK_KW] = 0.0  # a per-call statistic
             h.update(np.ascontiguousarray(arr).tobytes())
         return h.hexdigest()
 

@@ -125,10 +125,15 @@ EP_TICK, EP_TSINT, EP_PATIENCE, EP_RECOVERY, EP_GRID_LIMIT, EP_DELTA, EP_SHARING
 EP_MAXPICKUP, EP_WEEKDAY, EP_RETIRE, EP_REC_EVENTS, EP_RECORD, EP_HISTBIN, EP_TOL = 8, 9, 10, 11, 12, 13, 14
 N_EP = 16
 
+# Native (compiled) threshold policies (pol, float64): the same rules as evfleet.policies.baseline.
+POL_ON, POL_KIND, POL_LOW, POL_HIGH, POL_RATE, POL_LEVEL, POL_WSTART, POL_WEND, POL_INTERVAL, POL_START = range(10)
+N_POL = 12
+POLICY_THRESHOLD, POLICY_UNCONTROLLED = 0, 1
+
 # Integer counters (ctr) and float accumulators (acc).
 C_T, C_RELEASED, C_HEAD, C_LOADED, C_COMPLETED, C_REJECTED, C_FAILED, C_STRANDINGS = 0, 1, 2, 3, 4, 5, 6, 7
 C_RETIRED, C_NEV, C_NSESS, C_NSTRAND, C_NTS, C_NDAILY, C_PLUGSEQ, C_ABOVE_TICKS = 8, 9, 10, 11, 12, 13, 14, 15
-C_LOADED_UNTIL, C_TICKS, C_TS_TICKS, C_HEAP = 16, 17, 18, 19
+C_LOADED_UNTIL, C_TICKS, C_TS_TICKS, C_HEAP, C_LAST_DECISION = 16, 17, 18, 19, 20
 N_CTR = 24
 A_REVENUE, A_GRID_KWH, A_BATT_KWH, A_DIST_KM, A_DEADHEAD_KM, A_PEAK_KW, A_STEP_PEAK_KW = 0, 1, 2, 3, 4, 5, 6
 A_EXCESS_KWH, A_RECOVERY_KWH, A_CAP_LOSS_KWH, A_TS_GRID_KWH, A_TS_PEAK_KW, A_GRID_USED_KW = 7, 8, 9, 10, 11, 12
@@ -262,20 +267,12 @@ def _advance_to(vi: I64, vf: F64, sf: F64, acc: F64, bp: BatteryParams, bs: Batt
             vf[VF_DEADHEAD, v] += dk
             acc[A_DEADHEAD_KM] += dk
     elif st == CHARGING:
+        # the charge planned tick by tick since the cursor, applied as one segment (spec 3.2: same-sign
+        # sub-segments merge); its energy was counted when planned (_charge_plan)
         e = vf[VF_CHE, v]
-        h = vf[VF_CHH, v]
+        h = min(vf[VF_CHH, v], dt / 3600.0)
         if e > 0.0 and h > 0.0:
-            e = min(e, bs.capacity_kwh[v] - bs.energy_kwh[v])
-            if e > 0.0:
-                apply_segment(bp, bs, v, e, h, temp)
-                s = vi[VI_STATION, v]
-                g = e / sf[SF_EFF, s]
-                vf[VF_CHARGED, v] += e
-                vf[VF_CHARGED_GRID, v] += g
-                acc[A_BATT_KWH] += e
-                acc[A_GRID_KWH] += g
-                sf[SF_ENERGY, s] += g
-                acc[A_TS_GRID_KWH] += g
+            apply_segment(bp, bs, v, e, h, temp)
             rest = dt / 3600.0 - h
             if rest > 0.0:
                 idle(bp, bs, v, rest, temperature_c(bp, t_c + h * 3600.0))
@@ -368,12 +365,15 @@ def _become_idle(vi: I64, vb: B8, vf: F64, ep: F64, ev: F64, ctr: I64, v: int, t
 
 
 @nb.njit(cache=True)
-def _charge_plan(vi: I64, vf: F64, sf: F64, bp: BatteryParams, bs: BatteryState, v: int, t: float,
+def _charge_plan(vi: I64, vf: F64, sf: F64, acc: F64, bp: BatteryParams, bs: BatteryState, v: int, t: float,
                  t_end: float) -> None:
-    """Energy and time vehicle v charges over [t, t_end) at its allocated power; sets its event."""
+    """Plan vehicle v's charging over [t, t_end) at its allocated power; sets its event.
+
+    The battery is not touched: the energy and time are added to the vehicle's pending charge segment
+    (applied by `_advance_to`), the SoC mirror is set to the planned SoC at the end of the interval, and the
+    energy is counted (vehicle, station, fleet) for this tick.
+    """
     target = _target(vf, v)
-    vf[VF_CHE, v] = 0.0
-    vf[VF_CHH, v] = 0.0
     vf[VF_EVENT, v] = np.inf
     if vf[VF_SOC, v] >= target - SOC_EPS:
         if not np.isnan(vf[VF_TARGET, v]):
@@ -386,14 +386,24 @@ def _charge_plan(vi: I64, vf: F64, sf: F64, bp: BatteryParams, bs: BatteryState,
         vf[VF_BUSY, v] = np.inf
         return
     avail_h = (t_end - t) / 3600.0
-    e, h = charge_energy(bp, bs.capacity_kwh[v], bs.energy_kwh[v], pb, avail_h, target)
-    vf[VF_CHE, v] = e
-    vf[VF_CHH, v] = h
+    q = bs.capacity_kwh[v]
+    e0 = bs.energy_kwh[v] + vf[VF_CHE, v]
+    e, h = charge_energy(bp, q, e0, pb, avail_h, target)
+    vf[VF_CHE, v] += e
+    vf[VF_CHH, v] += h
+    vf[VF_SOC, v] = (e0 + e) / q if q > 0.0 else 0.0
+    g = e / sf[SF_EFF, s]
+    vf[VF_CHARGED, v] += e
+    vf[VF_CHARGED_GRID, v] += g
+    acc[A_BATT_KWH] += e
+    acc[A_GRID_KWH] += g
+    sf[SF_ENERGY, s] += g
+    acc[A_TS_GRID_KWH] += g
     if h < avail_h:
         vf[VF_EVENT, v] = t + h * 3600.0
         vf[VF_BUSY, v] = vf[VF_EVENT, v]
     else:
-        left = target * bs.capacity_kwh[v] - bs.energy_kwh[v] - e
+        left = target * q - e0 - e
         vf[VF_BUSY, v] = t_end + max(0.0, left) / pb * 3600.0
 
 
@@ -422,7 +432,7 @@ def _plug(vi: I64, vf: F64, sf: F64, si: I64, pv: I64, ep: F64, ev: F64, ht: F64
         vf[VF_POWER, v] = x
         sf[SF_USED, s] += x
         acc[A_GRID_USED_KW] += x
-        _charge_plan(vi, vf, sf, bp, bs, v, t, t_end)
+        _charge_plan(vi, vf, sf, acc, bp, bs, v, t, t_end)
         if vf[VF_EVENT, v] < t_end:
             _heap_push(ht, hv, ctr, vf[VF_EVENT, v], v)
 
@@ -757,7 +767,7 @@ def _allocate(vi: I64, vf: F64, sf: F64, ep: F64, ht: F64, hv: I64, ctr: I64, ac
         vf[VF_POWER, v] = x[i]
         sf[SF_USED, sof[i]] += x[i]
         tot += x[i]
-        _charge_plan(vi, vf, sf, bp, bs, v, t0, t1)
+        _charge_plan(vi, vf, sf, acc, bp, bs, v, t0, t1)
         if vf[VF_EVENT, v] < t1:
             _heap_push(ht, hv, ctr, vf[VF_EVENT, v], v)
     for s in range(m):
@@ -879,13 +889,13 @@ def tick(vi: I64, vb: B8, vf: F64, si: I64, sf: F64, pv: I64, qu: I64, ji: I64, 
     ft1 = float(t1)
     n = vi.shape[1]
     ctr[C_HEAP] = 0
+    g0 = acc[A_GRID_KWH]
     _dispatch(vi, vb, vf, sf, ji, ep, ctr, acc, ev, bp, bs, tk, rng, t0)
     _allocate(vi, vf, sf, ep, ht, hv, ctr, acc, bp, bs, ft0, ft1)
     for v in range(n):
         if vi[VI_STATUS, v] != CHARGING and vf[VF_EVENT, v] < ft1:
             _heap_push(ht, hv, ctr, vf[VF_EVENT, v], v)
     _check_limits(sf, ep, acc)
-    g0 = acc[A_GRID_KWH]
     while ctr[C_HEAP] > 0:
         te, v = _heap_pop(ht, hv, ctr)
         if te != vf[VF_EVENT, v]:
@@ -895,9 +905,6 @@ def tick(vi: I64, vb: B8, vf: F64, si: I64, sf: F64, pv: I64, qu: I64, ji: I64, 
         _check_limits(sf, ep, acc)
         if vf[VF_EVENT, v] < ft1 and vi[VI_STATUS, v] != CHARGING:
             _heap_push(ht, hv, ctr, vf[VF_EVENT, v], v)  # a plug-in pushes its own charging event
-    for v in range(n):
-        if vi[VI_STATUS, v] == CHARGING:
-            _advance_to(vi, vf, sf, acc, bp, bs, v, ft1)
     ctr[C_T] = t1
     _record_tick(vi, vf, sf, ji, ep, ctr, acc, ts, dy, hist, scr, bp, bs, acc[A_GRID_KWH] - g0, t1)
     _prepare_boundary(sf, ji, ep, hh, hf, ctr, ev, t1)
@@ -907,27 +914,73 @@ def tick(vi: I64, vb: B8, vf: F64, si: I64, sf: F64, pv: I64, qu: I64, ji: I64, 
 def advance(vi: I64, vb: B8, vf: F64, si: I64, sf: F64, pv: I64, qu: I64, ji: I64, jf: F64, ep: F64, hh: F64,
             hf: F64, near: I64, ctr: I64, acc: F64, ev: F64, se: F64, sd: F64, ts: F64, dy: F64, hist: I64,
             ht: F64, hv: I64, scr: F64, bp: BatteryParams, bs: BatteryState, tk: TravelKernel, rng: U64,
-            t_end: int) -> int:
+            t_end: int, pol: F64, ok: npt.NDArray[np.int8], oj: I64, os_: I64, orate: F64, otarget: F64) -> int:
     """Run ticks until ctr[C_T] >= t_end, then advance every battery to it.
 
-    Returns NEED_FLUSH early, at a boundary, when a buffer is nearly full or more jobs must be loaded.
+    With `pol[POL_ON]`, a compiled threshold policy decides at every decision time (scratch order arrays
+    ok, oj, os_, orate, otarget of shape (n,)), exactly as the Python loop `apply_orders(decide(view));
+    advance_until(next decision)` would. Returns NEED_FLUSH early, at a boundary, when a buffer is nearly
+    full or more jobs must be loaded.
     """
     n = vi.shape[1]
     tick_s = int(ep[EP_TICK])
     rec_ev = ep[EP_REC_EVENTS] != 0.0
     rec = ep[EP_RECORD] != 0.0
+    native = pol[POL_ON] != 0.0
+    interval = int(pol[POL_INTERVAL]) if native else 1
+    start = int(pol[POL_START]) if native else 0
     while ctr[C_T] < t_end:
-        if rec_ev and ev.shape[0] - ctr[C_NEV] < 12 * n + 64:
+        if rec_ev and ev.shape[0] - ctr[C_NEV] < 14 * n + 64:
             return NEED_FLUSH
-        if rec and (se.shape[0] - ctr[C_NSESS] < 2 * n + 8 or sd.shape[0] - ctr[C_NSTRAND] < n + 8
+        if rec and (se.shape[0] - ctr[C_NSESS] < 3 * n + 8 or sd.shape[0] - ctr[C_NSTRAND] < n + 8
                     or ts.shape[0] - ctr[C_NTS] < 2 or dy.shape[0] - ctr[C_NDAILY] < n):
             return NEED_FLUSH
         if ctr[C_LOADED_UNTIL] <= ctr[C_T] + tick_s:
             return NEED_FLUSH
+        t = ctr[C_T]
+        if native and (t - start) % interval == 0 and ctr[C_LAST_DECISION] != t:
+            ctr[C_LAST_DECISION] = t
+            sync_all(vi, vf, sf, acc, bp, bs, float(t))
+            _native_decide(vi, vb, vf, pol, t, ok, oj, os_, orate, otarget)
+            _apply_orders(vi, vb, vf, si, sf, pv, qu, ji, ep, near, ctr, acc, ev, se, ht, hv, bp, bs, tk, rng,
+                          ok, oj, os_, orate, otarget)
         tick(vi, vb, vf, si, sf, pv, qu, ji, jf, ep, hh, hf, near, ctr, acc, ev, se, sd, ts, dy, hist, ht, hv, scr,
              bp, bs, tk, rng)
     sync_all(vi, vf, sf, acc, bp, bs, float(ctr[C_T]))
     return DONE
+
+
+@nb.njit(cache=True)
+def _native_decide(vi: I64, vb: B8, vf: F64, pol: F64, t: int, ok: npt.NDArray[np.int8], oj: I64, os_: I64,
+                   orate: F64, otarget: F64) -> None:
+    """The threshold / uncontrolled rules of evfleet.policies.baseline, compiled (identical orders)."""
+    n = vi.shape[1]
+    for v in range(n):
+        ok[v] = K_KEEP
+        oj[v] = -1
+        os_[v] = -1
+        orate[v] = np.inf
+        otarget[v] = np.nan
+    ws = pol[POL_WSTART]
+    we = pol[POL_WEND]
+    if not np.isnan(ws):
+        h = (t % 86_400) / 3600.0
+        inside = (ws <= h < we) if ws <= we else (h >= ws or h < we)
+        if not inside:
+            return
+    unc = pol[POL_KIND] == POLICY_UNCONTROLLED
+    for v in range(n):
+        st = vi[VI_STATUS, v]
+        free = vi[VI_STATION, v] < 0 and not vb[VB_PENDING, v]
+        if not free:
+            continue
+        need = st != RECOVERY and st != RETIRED and vf[VF_SOC, v] < pol[POL_LOW]
+        if unc and st == IDLE and vf[VF_SOC, v] < pol[POL_LEVEL]:
+            need = True
+        if need:
+            ok[v] = K_CHARGE
+            orate[v] = pol[POL_RATE]
+            otarget[v] = pol[POL_HIGH]
 
 
 @nb.njit(cache=True)
@@ -942,6 +995,15 @@ def apply_orders(vi: I64, vb: B8, vf: F64, si: I64, sf: F64, pv: I64, qu: I64, j
                  tk: TravelKernel, rng: U64, kind: npt.NDArray[np.int8], job: I64, station: I64, rate_kw: F64,
                  target_soc: F64) -> None:
     """Apply validated orders at the current boundary, in vehicle index order (rules: evfleet.sim.api)."""
+    _apply_orders(vi, vb, vf, si, sf, pv, qu, ji, ep, near, ctr, acc, ev, se, ht, hv, bp, bs, tk, rng, kind, job,
+                  station, rate_kw, target_soc)
+
+
+@nb.njit(cache=True)
+def _apply_orders(vi: I64, vb: B8, vf: F64, si: I64, sf: F64, pv: I64, qu: I64, ji: I64, ep: F64, near: I64,
+                  ctr: I64, acc: F64, ev: F64, se: F64, ht: F64, hv: I64, bp: BatteryParams, bs: BatteryState,
+                  tk: TravelKernel, rng: U64, kind: npt.NDArray[np.int8], job: I64, station: I64, rate_kw: F64,
+                  target_soc: F64) -> None:
     t = float(ctr[C_T])
     ctr[C_HEAP] = 0
     n = vi.shape[1]

@@ -75,6 +75,10 @@ class Recorder:
             self.chunks[key] = [np.concatenate(parts)]
         return self.chunks[key][0]
 
+    def event_rows(self) -> npt.NDArray[np.float64]:
+        """Event log rows (when kept), shape (n, 5): t_s, vehicle, kind, a, soc."""
+        return self._rows("ev", K.EV_COLS)
+
     def events(self) -> Columns:
         """Event log (when kept): t_s, vehicle, kind (EventKind), a (job or station), soc (after)."""
         r = self._rows("ev", K.EV_COLS)

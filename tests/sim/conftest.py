@@ -1,0 +1,70 @@
+"""Fixtures of the engine tests: a tiny synthetic city, its fitted travel model, scenario and sim builders."""
+
+from __future__ import annotations
+
+import os
+import sys
+import warnings
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+import pyarrow as pa
+import pytest
+
+from evfleet.config import Scenario, SyntheticCityConfig, scenario_from_dict
+from evfleet.data.synthetic import make_demo_trips
+from evfleet.demand import TripReplay
+from evfleet.sim.engine import Simulator
+from evfleet.traffic import KdeTravelModel, fit_travel_model
+
+# the reference engine (reference.py, beside this file) is imported by name under importlib mode
+_HERE = os.path.dirname(os.path.abspath(__file__))
+if _HERE not in sys.path:
+    sys.path.insert(0, _HERE)
+
+CITY = SyntheticCityConfig(grid_size=3, zone_km=2.0, trips_per_day=500.0, days=7)
+
+
+@pytest.fixture(scope="session")
+def tiny_city() -> tuple[pa.Table, np.ndarray[Any, Any], KdeTravelModel]:
+    """Trips, zone ids and a fitted travel model of a 3x3 synthetic city (one week of trips)."""
+    trips, zone_ids = make_demo_trips(CITY, seed=7)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        model, _ = fit_travel_model(trips, zone_ids)
+    return trips, zone_ids, model
+
+
+def base_scenario(**over: Any) -> Scenario:
+    """A small scenario on the tiny city: 8 vehicles, two stations, one day (dotted-path overrides)."""
+    data: dict[str, Any] = {
+        "name": "tiny",
+        "seed": 3,
+        "fleet": {"size": 8, "initial_soc": 0.6},
+        "stations": [
+            {"name": "a", "zone": 5, "ports": 2, "port_max_kw": 50.0, "max_kw": 80.0, "efficiency": 0.9},
+            {"name": "b", "zone": 1, "ports": 1, "port_max_kw": 40.0, "max_kw": 40.0, "efficiency": 0.85},
+        ],
+        "demand": {"source": "synthetic", "city": "synthetic", "patience_s": 1800,
+                   "synthetic": {"grid_size": 3, "zone_km": 2.0, "trips_per_day": 500.0, "days": 7}},
+        "clock": {"tick_s": 60, "decision_interval_s": 3600, "horizon_days": 1.0},
+    }
+    for path, value in over.items():
+        node = data
+        *parents, leaf = path.split(".")
+        for key in parents:
+            node = node.setdefault(key, {})
+        node[leaf] = value
+    return scenario_from_dict(data)
+
+
+@pytest.fixture()
+def make_sim(tiny_city: tuple[pa.Table, np.ndarray[Any, Any], KdeTravelModel]) -> Callable[..., Simulator]:
+    """Build a Simulator of a scenario on the tiny city (keyword args go to Simulator)."""
+    trips, _, model = tiny_city
+
+    def build(sc: Scenario, **kw: Any) -> Simulator:
+        return Simulator(sc, TripReplay(trips, sc.demand, sc.seed), model, **kw)
+
+    return build

@@ -1,0 +1,684 @@
+"""A slow, plain-Python reference engine implementing the rules of `evfleet.sim.kernel` independently.
+
+One Python object per vehicle, `heapq` for the tick's events, plain loops for dispatch and power
+sharing, `scipy.optimize.linear_sum_assignment` for batch dispatch. It shares only the physics and
+sampling primitives of other packages (battery segments, CC-CV charge energy, traffic draws), which have
+their own tests, and the initial conditions of a freshly built Simulator (depots, battery state, jobs,
+random state). Every vehicle transition is checked against `LEGAL_VEHICLE_TRANSITIONS` and every job
+transition against `LEGAL_JOB_TRANSITIONS`. The fast engine must reproduce its event log exactly.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import scipy.optimize
+
+from evfleet.battery.kernel import apply_segment, charge_energy, drive_energy_kwh, idle, max_charge_kw, temperature_c
+from evfleet.battery.state import copy_state
+from evfleet.demand.jobs import JobState, check_job_transition
+from evfleet.fleet.status import VehicleStatus as S
+from evfleet.fleet.status import check_vehicle_transition
+from evfleet.sim import kernel as K
+from evfleet.sim.api import OrderKind, Orders
+from evfleet.sim.engine import Simulator
+from evfleet.traffic.kernel import sample_travel, time_bucket
+
+INF = math.inf
+FORBIDDEN = 1e12
+SOC_EPS = 1e-9
+
+
+@dataclass
+class Vehicle:
+    """One vehicle of the reference engine."""
+
+    status: int
+    zone: int
+    dest: int
+    depot: int
+    soc: float
+    soh: float
+    job: int = -1
+    station: int = -1
+    route: int = -1
+    port: int = -1
+    pstation: int = -1
+    plug_seq: int = 0
+    trips: int = 0
+    strand: bool = False
+    active: bool = False
+    pending: bool = False
+    held: bool = False
+    t0: float = 0.0
+    t1: float = 0.0
+    kwh: float = 0.0
+    km: float = 0.0
+    event: float = INF
+    cursor: float = 0.0
+    rate: float = INF
+    target: float = math.nan
+    power: float = 0.0
+    che: float = 0.0
+    chh: float = 0.0
+    odo: float = 0.0
+    deadhead: float = 0.0
+    charged: float = 0.0
+    charged_grid: float = 0.0
+    revenue: float = 0.0
+    s_start: float = 0.0
+    s_arrive: float = 0.0
+
+
+@dataclass
+class Station:
+    """One station: ports, FIFO queue, limits."""
+
+    zone: int
+    ports: list[int]
+    port_max_kw: float
+    max_kw: float
+    efficiency: float
+    limit_kw: float
+    used_kw: float = 0.0
+    queue: list[int] | None = None
+
+
+class ReferenceEngine:
+    """Plain-Python twin of the fast engine, initialised from a fresh `Simulator` (which it never advances).
+
+    Args:
+        sim: a freshly built Simulator (t = start, nothing applied yet); its jobs are loaded up to the
+            horizon here.
+    """
+
+    def __init__(self, sim: Simulator) -> None:
+        sim._load_jobs_until(sim.end_s + sim.tick_s)
+        self.tick_s = sim.tick_s
+        self.end_s = sim.end_s
+        self.start_s = sim.start_s
+        self.decision_interval_s = sim.decision_interval_s
+        self.bp = sim.bp
+        self.bs = copy_state(sim.bs)
+        self.tk = sim.tk
+        self.rng = sim.rng.copy()
+        self.near = sim.nearest
+        sc = sim.scenario
+        self.patience = float(sc.demand.patience_s)
+        self.recovery_s = float(sc.fleet.recovery_s)
+        self.grid_limit = sim.grid_limit_kw
+        self.sharing = sc.grid.sharing
+        self.dispatch = sc.policy.dispatch
+        self.max_pickup = float(sc.policy.max_pickup_s)
+        self.weekday = int(sim.replay.start_weekday)
+        r = sc.battery.retire_below_soh
+        self.retire = -1.0 if r is None else float(r)
+        self.hh = list(sim.headroom_hours)
+        self.hf = list(sim.headroom_factors)
+        F = sim.F
+        self.v = [
+            Vehicle(status=int(F.status[i]), zone=int(F.zone[i]), dest=int(F.dest[i]), depot=int(F.depot[i]),
+                    soc=float(F.soc[i]), soh=float(F.soh[i]), cursor=float(F.cursor_s[i]))
+            for i in range(sim.n_vehicles)
+        ]
+        St = sim.S
+        self.s = [
+            Station(zone=int(St.zone[i]), ports=[-1] * int(St.n_ports[i]), port_max_kw=float(St.port_max_kw[i]),
+                    max_kw=float(St.max_kw[i]), efficiency=float(St.efficiency[i]), limit_kw=float(St.max_kw[i]),
+                    queue=[])
+            for i in range(len(St.zone))
+        ]
+        n = sim.jobs_loaded
+        self.j_release = [int(x) for x in sim.ji[K.JI_RELEASE, :n]]
+        self.j_pu = [int(x) for x in sim.ji[K.JI_PU, :n]]
+        self.j_do = [int(x) for x in sim.ji[K.JI_DO, :n]]
+        self.j_dist = [float(x) for x in sim.jf[K.JF_DIST, :n]]
+        self.j_dur = [float(x) for x in sim.jf[K.JF_DUR, :n]]
+        self.j_fare = [float(x) for x in sim.jf[K.JF_FARE, :n]]
+        self.j_state = [int(JobState.ARRIVED)] * n
+        self.j_vehicle = [-1] * n
+        self.j_pickup = [-1.0] * n
+        self.j_dropoff = [-1.0] * n
+        self.t = sim.start_s
+        self.released = 0
+        self.head = 0
+        self.plug_seq = 0
+        self.grid_used = 0.0
+        self.heap: list[tuple[float, int]] = []
+        self.events: list[tuple[float, int, int, int, float]] = []
+        self.completed = self.rejected = self.failed = self.strandings = self.retired = 0
+        self.revenue_total = 0.0
+        self.grid_kwh = 0.0
+        self.tick_grid_kwh: list[float] = []
+        self.max_station_excess = 0.0
+        self.max_grid_excess = 0.0
+        self._prepare(self.t)
+
+    # ------------------------------------------------------------------ helpers
+    def log(self, t: float, v: int, kind: int, a: int, x: float) -> None:
+        """Append one event row."""
+        self.events.append((float(t), float(v), float(kind), float(a), float(x)))
+
+    def set_status(self, v: int, new: int) -> None:
+        """Change a vehicle status, checking the transition is legal."""
+        check_vehicle_transition(self.v[v].status, new, [v])
+        self.v[v].status = new
+
+    def set_job(self, j: int, new: int) -> None:
+        """Change a job state, checking the transition is legal."""
+        check_job_transition(self.j_state[j], new, [j])
+        self.j_state[j] = new
+
+    def sync_mirror(self, v: int) -> None:
+        """Refresh the SoC/SoH mirrors from the battery."""
+        q = float(self.bs.capacity_kwh[v])
+        self.v[v].soc = float(self.bs.energy_kwh[v]) / q if q > 0.0 else 0.0
+        self.v[v].soh = q / self.bp.capacity_nom_kwh
+
+    def target(self, v: int) -> float:
+        """Target SoC of the active order (1.0 for "until told")."""
+        t = self.v[v].target
+        return 1.0 if math.isnan(t) else t
+
+    def bucket(self, t: float) -> int:
+        """Traffic time bucket of t."""
+        return int(time_bucket(self.tk, float(t), self.weekday))
+
+    def sample(self, o: int, d: int, t: float) -> tuple[float, float]:
+        """Draw a leg (duration_s, distance_km) from the travel model."""
+        dur, dist = sample_travel(self.tk, o, d, self.bucket(t), self.rng)
+        return float(dur), float(dist)
+
+    def request(self, v: int) -> float:
+        """Port request: min(rate, port max, taper / efficiency)."""
+        veh = self.v[v]
+        if veh.soc >= self.target(v) - SOC_EPS:
+            return 0.0
+        st = self.s[veh.station]
+        r = min(veh.rate, st.port_max_kw)
+        return max(0.0, min(r, float(max_charge_kw(self.bp, veh.soc)) / st.efficiency))
+
+    # ------------------------------------------------------------------ battery advance
+    def advance_to(self, v: int, t: float) -> None:
+        """Advance vehicle v's battery from its cursor to t."""
+        veh = self.v[v]
+        dt = t - veh.cursor
+        if dt <= 0.0:
+            return
+        if veh.status == S.RETIRED:
+            veh.cursor = t
+            return
+        temp = float(temperature_c(self.bp, veh.cursor))
+        if veh.status in (S.TO_PICKUP, S.WITH_PASSENGER, S.TO_CHARGER):
+            frac = dt / (veh.t1 - veh.t0)
+            de = veh.kwh * frac
+            dk = veh.km * frac
+            if de > 0.0:
+                apply_segment(self.bp, self.bs, v, -de, dt / 3600.0, temp)
+            else:
+                idle(self.bp, self.bs, v, dt / 3600.0, temp)
+            veh.odo += dk
+            if veh.status != S.WITH_PASSENGER:
+                veh.deadhead += dk
+        elif veh.status == S.CHARGING:
+            e = veh.che
+            h = min(veh.chh, dt / 3600.0)
+            if e > 0.0 and h > 0.0:
+                apply_segment(self.bp, self.bs, v, e, h, temp)
+                rest = dt / 3600.0 - h
+                if rest > 0.0:
+                    idle(self.bp, self.bs, v, rest, float(temperature_c(self.bp, veh.cursor + h * 3600.0)))
+            else:
+                idle(self.bp, self.bs, v, dt / 3600.0, temp)
+            veh.che = 0.0
+            veh.chh = 0.0
+        else:
+            idle(self.bp, self.bs, v, dt / 3600.0, temp)
+        veh.cursor = t
+        self.sync_mirror(v)
+
+    def sync_all(self, t: float) -> None:
+        """Advance every battery to t."""
+        for v in range(len(self.v)):
+            self.advance_to(v, t)
+
+    # ------------------------------------------------------------------ transitions
+    def start_leg(self, v: int, t: float, dest: int, status: int, dur: float, dist: float) -> None:
+        """Start a leg; precompute a stranding when the energy does not suffice."""
+        veh = self.v[v]
+        self.set_status(v, status)
+        veh.dest = dest
+        veh.t0 = t
+        veh.t1 = t + dur
+        veh.km = dist
+        e = float(drive_energy_kwh(self.bp, dist))
+        veh.kwh = e
+        veh.power = 0.0
+        have = float(self.bs.energy_kwh[v])
+        if e > have:
+            veh.strand = True
+            veh.event = t + dur * (have / e)
+        else:
+            veh.strand = False
+            veh.event = t + dur
+
+    def depart_pickup(self, v: int, j: int, t: float) -> None:
+        """Assign job j to v and drive to its pickup."""
+        self.set_job(j, JobState.ASSIGNED)
+        self.j_vehicle[j] = v
+        veh = self.v[v]
+        veh.job = j
+        veh.held = False
+        dur, dist = self.sample(veh.zone, self.j_pu[j], t)
+        self.start_leg(v, t, self.j_pu[j], S.TO_PICKUP, dur, dist)
+        self.log(t, v, K.EV_DISPATCH, j, veh.soc)
+
+    def depart_charger(self, v: int, s: int, t: float) -> None:
+        """Drive v to station s (nearest when s < 0)."""
+        veh = self.v[v]
+        b = self.bucket(t)
+        if s < 0:
+            s = int(self.near[b, veh.zone])
+        veh.station = s
+        veh.route = s
+        veh.active = True
+        veh.pending = False
+        veh.pstation = -1
+        dur, dist = sample_travel(self.tk, veh.zone, self.s[s].zone, b, self.rng)
+        self.start_leg(v, t, self.s[s].zone, S.TO_CHARGER, float(dur), float(dist))
+        self.log(t, v, K.EV_TO_CHARGER, s, veh.soc)
+
+    def become_idle(self, v: int, t: float) -> None:
+        """Make v IDLE (or RETIRED below the SoH threshold)."""
+        veh = self.v[v]
+        veh.job = veh.station = veh.route = veh.port = -1
+        veh.dest = veh.zone
+        veh.power = 0.0
+        veh.active = False
+        veh.strand = False
+        veh.event = INF
+        if veh.status != S.IDLE:
+            self.set_status(v, S.IDLE)
+        if self.retire > 0.0 and veh.soh < self.retire:
+            self.set_status(v, S.RETIRED)  # becomes idle and leaves service at the same instant
+            veh.pending = False
+            veh.held = False
+            self.retired += 1
+            self.log(t, v, K.EV_RETIRE, -1, veh.soc)
+
+    def charge_plan(self, v: int, t: float, t_end: float) -> None:
+        """Plan v's charging over [t, t_end) at its allocated power."""
+        veh = self.v[v]
+        target = self.target(v)
+        veh.event = INF
+        if veh.soc >= target - SOC_EPS:
+            if not math.isnan(veh.target):
+                veh.event = t
+            return
+        st = self.s[veh.station]
+        pb = veh.power * st.efficiency
+        if pb <= 0.0:
+            return
+        avail = (t_end - t) / 3600.0
+        q = float(self.bs.capacity_kwh[v])
+        e0 = float(self.bs.energy_kwh[v]) + veh.che
+        e, h = charge_energy(self.bp, q, e0, pb, avail, target)
+        veh.che += e
+        veh.chh += h
+        veh.soc = (e0 + e) / q if q > 0.0 else 0.0
+        g = e / st.efficiency
+        veh.charged += e
+        veh.charged_grid += g
+        self.grid_kwh += g
+        if h < avail:
+            veh.event = t + h * 3600.0
+
+    def plug(self, v: int, s: int, p: int, t: float, in_tick: bool, t_end: float) -> None:
+        """Plug v into port p of station s at t."""
+        st = self.s[s]
+        veh = self.v[v]
+        assert st.ports[p] == -1, "no port holds two vehicles"
+        st.ports[p] = v
+        self.set_status(v, S.CHARGING)
+        veh.port = p
+        veh.station = s
+        veh.plug_seq = self.plug_seq
+        self.plug_seq += 1
+        veh.s_start = t
+        veh.power = 0.0
+        veh.event = INF
+        self.log(t, v, K.EV_PLUG, s, veh.soc)
+        if in_tick:
+            r = self.request(v)
+            head = min(st.limit_kw - st.used_kw, self.grid_limit - self.grid_used)
+            x = max(0.0, min(r, head))
+            veh.power = x
+            st.used_kw += x
+            self.grid_used += x
+            self.charge_plan(v, t, t_end)
+            if veh.event < t_end:
+                heapq.heappush(self.heap, (veh.event, v))
+
+    def unplug(self, v: int, t: float, in_tick: bool, t_end: float) -> None:
+        """End v's session; give the port to the queue head."""
+        veh = self.v[v]
+        s, p = veh.station, veh.port
+        st = self.s[s]
+        self.log(t, v, K.EV_UNPLUG, s, veh.soc)
+        st.ports[p] = -1
+        st.used_kw = max(0.0, st.used_kw - veh.power)
+        self.grid_used = max(0.0, self.grid_used - veh.power)
+        veh.power = 0.0
+        veh.port = -1
+        assert st.queue is not None
+        if st.queue:
+            w = st.queue.pop(0)
+            self.advance_to(w, t)
+            self.plug(w, s, p, t, in_tick, t_end)
+
+    def strand(self, v: int, t: float) -> None:
+        """V runs empty at t: its job fails, it enters RECOVERY."""
+        veh = self.v[v]
+        dt = t - veh.cursor
+        if dt > 0.0:
+            dk = veh.km * dt / (veh.t1 - veh.t0)
+            e = float(self.bs.energy_kwh[v])
+            temp = float(temperature_c(self.bp, veh.cursor))
+            if e > 0.0:
+                apply_segment(self.bp, self.bs, v, -e, dt / 3600.0, temp)
+            else:
+                idle(self.bp, self.bs, v, dt / 3600.0, temp)
+            veh.odo += dk
+            if veh.status != S.WITH_PASSENGER:
+                veh.deadhead += dk
+            veh.cursor = t
+        self.sync_mirror(v)
+        j = veh.job
+        self.log(t, v, K.EV_STRAND, j, veh.soc)
+        if j >= 0:
+            self.set_job(j, JobState.FAILED)
+            self.failed += 1
+        self.strandings += 1
+        veh.job = veh.station = veh.route = -1
+        self.set_status(v, S.RECOVERY)
+        veh.active = veh.pending = veh.held = veh.strand = False
+        veh.event = t + self.recovery_s
+
+    def recover(self, v: int, t: float) -> None:
+        """End v's recovery: at its depot, full."""
+        veh = self.v[v]
+        veh.zone = veh.depot
+        de = float(self.bs.capacity_kwh[v] - self.bs.energy_kwh[v])
+        if de > 0.0:
+            apply_segment(self.bp, self.bs, v, de, de / self.bp.max_charge_kw, float(temperature_c(self.bp, t)))
+        self.sync_mirror(v)
+        self.log(t, v, K.EV_RECOVERED, -1, veh.soc)
+        self.become_idle(v, t)
+
+    def on_event(self, v: int, t: float, t_end: float) -> None:
+        """Handle v's event at t."""
+        veh = self.v[v]
+        st = veh.status
+        if veh.strand and st in (S.TO_PICKUP, S.WITH_PASSENGER, S.TO_CHARGER):
+            self.strand(v, t)
+            return
+        self.advance_to(v, t)
+        if st == S.TO_PICKUP:
+            veh.zone = veh.dest
+            j = veh.job
+            self.set_job(j, JobState.IN_PROGRESS)
+            self.j_pickup[j] = t
+            self.log(t, v, K.EV_PICKUP, j, veh.soc)
+            dur, dist = self.j_dur[j], self.j_dist[j]
+            if not (dur > 0.0 and dist > 0.0 and math.isfinite(dur) and math.isfinite(dist)):
+                dur, dist = self.sample(veh.zone, self.j_do[j], t)
+            self.start_leg(v, t, self.j_do[j], S.WITH_PASSENGER, dur, dist)
+        elif st == S.WITH_PASSENGER:
+            veh.zone = veh.dest
+            j = veh.job
+            self.set_job(j, JobState.COMPLETE)
+            self.j_dropoff[j] = t
+            self.completed += 1
+            self.revenue_total += self.j_fare[j]
+            veh.trips += 1
+            veh.revenue += self.j_fare[j]
+            self.log(t, v, K.EV_DROPOFF, j, veh.soc)
+            veh.job = -1
+            if veh.pending:
+                self.depart_charger(v, veh.pstation, t)
+            else:
+                self.become_idle(v, t)
+        elif st == S.TO_CHARGER:
+            veh.zone = veh.dest
+            if not veh.active:
+                self.log(t, v, K.EV_IDLE_AT_STATION, veh.route, veh.soc)
+                self.become_idle(v, t)
+                return
+            s = veh.station
+            if s != veh.route:
+                self.depart_charger(v, s, t)
+                return
+            veh.s_arrive = t
+            veh.event = INF
+            ports = self.s[s].ports
+            p = next((i for i, x in enumerate(ports) if x < 0), -1)
+            if p >= 0:
+                self.plug(v, s, p, t, True, t_end)
+            else:
+                self.set_status(v, S.WAITING)
+                veh.power = 0.0
+                assert self.s[s].queue is not None
+                self.s[s].queue.append(v)
+                self.log(t, v, K.EV_QUEUE, s, veh.soc)
+        elif st == S.CHARGING:
+            s = veh.station
+            if math.isnan(veh.target):
+                self.s[s].used_kw = max(0.0, self.s[s].used_kw - veh.power)
+                self.grid_used = max(0.0, self.grid_used - veh.power)
+                veh.power = 0.0
+                veh.event = INF
+                self.log(t, v, K.EV_FULL, s, veh.soc)
+            else:
+                self.unplug(v, t, True, t_end)
+                self.become_idle(v, t)
+        elif st == S.RECOVERY:
+            self.recover(v, t)
+        else:
+            raise AssertionError(f"event for vehicle {v} in status {st}")
+
+    # ------------------------------------------------------------------ the tick
+    def _prepare(self, t: int) -> None:
+        n = len(self.j_release)
+        while self.released < n and self.j_release[self.released] <= t:
+            self.released += 1
+        j = self.head
+        while j < self.released and t - self.j_release[j] > self.patience:
+            if self.j_state[j] == JobState.ARRIVED:
+                self.set_job(j, JobState.REJECTED)
+                self.rejected += 1
+                self.log(float(t), -1, K.EV_REJECT, j, 0.0)
+            j += 1
+        while self.head < self.released and self.j_state[self.head] != JobState.ARRIVED:
+            self.head += 1
+        f = 1.0
+        h = (float(t) % 86_400.0) / 3600.0
+        for hi, fi in zip(self.hh, self.hf, strict=True):
+            if h >= hi:
+                f = fi
+        for st in self.s:
+            st.limit_kw = st.max_kw * f
+
+    def _dispatch(self, t: int) -> None:
+        avail = [v for v, veh in enumerate(self.v) if veh.status == S.IDLE and not veh.held]
+        jobs = [j for j in range(self.head, self.released) if self.j_state[j] == JobState.ARRIVED]
+        if not avail or not jobs:
+            return
+        b = self.bucket(t)
+        exp = self.tk.expected_duration_s
+        if self.dispatch == "nearest-vehicle":
+            taken = [False] * len(avail)
+            left = len(avail)
+            for j in jobs:
+                best, best_c = -1, INF
+                for i, v in enumerate(avail):
+                    c = float(exp[b, self.v[v].zone, self.j_pu[j]])
+                    if not taken[i] and c <= self.max_pickup and c < best_c:
+                        best, best_c = i, c
+                if best < 0:
+                    continue
+                taken[best] = True
+                self.advance_to(avail[best], float(t))
+                self.depart_pickup(avail[best], j, float(t))
+                left -= 1
+                if left == 0:
+                    break
+            return
+        cost = np.empty((len(jobs), len(avail)))
+        for a, j in enumerate(jobs):
+            for i, v in enumerate(avail):
+                c = float(exp[b, self.v[v].zone, self.j_pu[j]])
+                cost[a, i] = c if c <= self.max_pickup else FORBIDDEN
+        rows, cols = scipy.optimize.linear_sum_assignment(cost)
+        pairs = dict(zip(rows.tolist(), cols.tolist(), strict=True))
+        for a, j in enumerate(jobs):
+            i = pairs.get(a, -1)
+            if i >= 0 and cost[a, i] < FORBIDDEN:
+                self.advance_to(avail[i], float(t))
+                self.depart_pickup(avail[i], j, float(t))
+
+    def _allocate(self, t0: float, t1: float) -> None:
+        charging = [v for v, veh in enumerate(self.v) if veh.status == S.CHARGING]
+        for st in self.s:
+            st.used_kw = 0.0
+        self.grid_used = 0.0
+        if not charging:
+            return
+        req = [self.request(v) for v in charging]
+        sof = [self.v[v].station for v in charging]
+        x = [0.0] * len(charging)
+        if self.sharing == "proportional":
+            tot = [0.0] * len(self.s)
+            for r, s in zip(req, sof, strict=True):
+                tot[s] += r
+            scale = [st.limit_kw / tot[s] if tot[s] > st.limit_kw else 1.0 for s, st in enumerate(self.s)]
+            total = 0.0
+            for i, (r, s) in enumerate(zip(req, sof, strict=True)):
+                x[i] = r * scale[s]
+                total += x[i]
+            if total > self.grid_limit:
+                g = self.grid_limit / total
+                x = [xi * g for xi in x]
+        else:
+            order = sorted(range(len(charging)), key=lambda i: self.v[charging[i]].plug_seq)
+            head = [st.limit_kw for st in self.s]
+            grid = self.grid_limit
+            for i in order:
+                xi = max(0.0, min(req[i], head[sof[i]], grid))
+                x[i] = xi
+                head[sof[i]] -= xi
+                grid -= xi
+        tot_all = 0.0
+        for i, v in enumerate(charging):
+            self.v[v].power = x[i]
+            self.s[sof[i]].used_kw += x[i]
+            tot_all += x[i]
+            self.charge_plan(v, t0, t1)
+            if self.v[v].event < t1:
+                heapq.heappush(self.heap, (self.v[v].event, v))
+        self.grid_used = tot_all
+
+    def _check_limits(self) -> None:
+        for st in self.s:
+            self.max_station_excess = max(self.max_station_excess, st.used_kw - st.limit_kw)
+        self.max_grid_excess = max(self.max_grid_excess, self.grid_used - self.grid_limit)
+
+    def tick(self) -> None:
+        """Simulate one tick."""
+        t0 = self.t
+        t1 = t0 + self.tick_s
+        self.heap = []
+        g0 = self.grid_kwh
+        self._dispatch(t0)
+        self._allocate(float(t0), float(t1))
+        for v, veh in enumerate(self.v):
+            if veh.status != S.CHARGING and veh.event < t1:
+                heapq.heappush(self.heap, (veh.event, v))
+        self._check_limits()
+        while self.heap:
+            te, v = heapq.heappop(self.heap)
+            assert te == self.v[v].event, "stale event"
+            self.on_event(v, te, float(t1))
+            self._check_limits()
+            if self.v[v].event < t1 and self.v[v].status != S.CHARGING:
+                heapq.heappush(self.heap, (self.v[v].event, v))
+        self.t = t1
+        self.tick_grid_kwh.append(self.grid_kwh - g0)
+        if t1 % 3600 == 0:
+            self.sync_all(float(t1))
+        self._prepare(t1)
+
+    # ------------------------------------------------------------------ public
+    def apply_orders(self, orders: Orders) -> None:
+        """Apply orders in vehicle index order."""
+        t = float(self.t)
+        for v in range(len(self.v)):
+            k = int(orders.kind[v])
+            veh = self.v[v]
+            st = veh.status
+            if k == OrderKind.KEEP or st in (S.RECOVERY, S.RETIRED):
+                continue
+            self.advance_to(v, t)
+            if k in (OrderKind.SERVE, OrderKind.HOLD):
+                veh.held = k == OrderKind.HOLD
+                veh.pending = False
+                veh.pstation = -1
+                if st == S.WAITING:
+                    q = self.s[veh.station].queue
+                    assert q is not None
+                    q.remove(v)
+                    self.become_idle(v, t)
+                elif st == S.CHARGING:
+                    self.unplug(v, t, False, t)
+                    self.become_idle(v, t)
+                elif st == S.TO_CHARGER:
+                    veh.active = False
+                if k == OrderKind.SERVE and orders.job[v] >= 0 and veh.status == S.IDLE:
+                    self.depart_pickup(v, int(orders.job[v]), t)
+                continue
+            veh.held = False
+            veh.rate = float(orders.rate_kw[v])
+            veh.target = float(orders.target_soc[v])
+            s = int(orders.station[v])
+            if st == S.IDLE:
+                self.depart_charger(v, s, t)
+            elif st in (S.TO_PICKUP, S.WITH_PASSENGER):
+                veh.pending = True
+                veh.pstation = s
+            elif st == S.TO_CHARGER:
+                veh.active = True
+                if s >= 0:
+                    veh.station = s
+            elif st == S.WAITING:
+                if s >= 0 and s != veh.station:
+                    q = self.s[veh.station].queue
+                    assert q is not None
+                    q.remove(v)
+                    self.depart_charger(v, s, t)
+            elif st == S.CHARGING:
+                if s >= 0 and s != veh.station:
+                    self.unplug(v, t, False, t)
+                    self.depart_charger(v, s, t)
+
+    def advance_until(self, t_end: int) -> None:
+        """Run ticks to t_end, then sync batteries."""
+        while self.t < t_end:
+            self.tick()
+        self.sync_all(float(self.t))
+
+    def events_array(self) -> np.ndarray[Any, Any]:
+        """Event rows as an array (n, 5)."""
+        return np.array(self.events, dtype=np.float64).reshape(-1, K.EV_COLS)

@@ -1,0 +1,130 @@
+"""Reference parity: the compiled engine reproduces the plain-Python reference engine event for event."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+import pytest
+from reference import ReferenceEngine
+
+from conftest import base_scenario
+from evfleet.policies import EightyTwentyPolicy, ThresholdPolicy, UncontrolledPolicy
+from evfleet.sim.api import Orders, Policy
+from evfleet.sim.engine import Simulator
+
+
+def run_both(make_sim: Callable[..., Simulator], sc: Any, policy: Policy,
+             extra: Callable[[Simulator, Orders], Orders] | None = None) -> tuple[Simulator, ReferenceEngine]:
+    """Drive the fast and the reference engine with the same policy decisions at every decision time."""
+    sim = make_sim(sc, keep_events=True)
+    ref = ReferenceEngine(make_sim(sc))
+    policy.reset(sim.view, 0)
+    while not sim.done:
+        orders = policy.decide(sim.view)
+        if extra is not None:
+            orders = extra(sim, orders)
+        sim.apply_orders(orders)
+        ref.apply_orders(orders)
+        t = sim.next_decision_s
+        sim.advance_until(t)
+        ref.advance_until(t)
+    return sim, ref
+
+
+def assert_same(sim: Simulator, ref: ReferenceEngine) -> None:
+    """Event logs equal row for row; final vehicle and job states equal."""
+    ev_fast = sim.recorder.event_rows()
+    ev_ref = ref.events_array()
+    assert ev_fast.shape == ev_ref.shape, f"event counts differ: fast {ev_fast.shape[0]}, reference {ev_ref.shape[0]}"
+    bad = np.flatnonzero(~np.all(ev_fast == ev_ref, axis=1))
+    assert bad.size == 0, f"first differing event #{bad[0]}: fast {ev_fast[bad[0]]} vs reference {ev_ref[bad[0]]}"
+    F = sim.F
+    np.testing.assert_array_equal(F.status, [v.status for v in ref.v])
+    np.testing.assert_array_equal(F.zone, [v.zone for v in ref.v])
+    np.testing.assert_array_equal(F.soc, [v.soc for v in ref.v])
+    np.testing.assert_array_equal(F.soh, [v.soh for v in ref.v])
+    np.testing.assert_array_equal(F.odometer_km, [v.odo for v in ref.v])
+    np.testing.assert_array_equal(F.charged_grid_kwh, [v.charged_grid for v in ref.v])
+    np.testing.assert_array_equal(sim.bs.energy_kwh, ref.bs.energy_kwh)
+    tot = sim.totals()
+    assert (tot["jobs_completed"], tot["jobs_rejected"], tot["jobs_failed"], tot["strandings"]) == (
+        ref.completed, ref.rejected, ref.failed, ref.strandings)
+    assert tot["revenue_total"] == pytest.approx(ref.revenue_total, rel=1e-12)
+    assert tot["energy_charged_grid_kwh"] == pytest.approx(ref.grid_kwh, rel=1e-12)
+
+
+def test_parity_eighty_twenty(make_sim: Callable[..., Simulator]) -> None:
+    """With the 80-20 policy over a day, both engines produce the identical event log and final state."""
+    sc = base_scenario(**{"fleet.initial_soc": 0.3})
+    sim, ref = run_both(make_sim, sc, EightyTwentyPolicy())
+    assert sim.totals()["jobs_completed"] > 50 and sim.totals()["energy_charged_grid_kwh"] > 0
+    assert_same(sim, ref)
+
+
+def test_parity_strandings(make_sim: Callable[..., Simulator]) -> None:
+    """Vehicles that never charge strand, fail their jobs and recover identically in both engines."""
+    sc = base_scenario(**{"fleet.initial_soc": 0.08, "fleet.recovery_s": 5400, "clock.horizon_days": 0.5})
+    sim, ref = run_both(make_sim, sc, ThresholdPolicy(0.0, 0.0))
+    assert sim.totals()["strandings"] >= 3 and sim.totals()["jobs_failed"] >= 1
+    assert_same(sim, ref)
+
+
+def test_parity_queueing_and_station_limits(make_sim: Callable[..., Simulator]) -> None:
+    """Many vehicles charging at few ports queue FIFO and share a station limit below the ports' sum identically."""
+    sc = base_scenario(**{
+        "fleet.size": 10, "fleet.initial_soc": 0.15, "clock.horizon_days": 0.5,
+        "stations": [{"name": "a", "zone": 5, "ports": 3, "port_max_kw": 50.0, "max_kw": 70.0, "efficiency": 0.9}],
+    })
+    sim, ref = run_both(make_sim, sc, ThresholdPolicy(0.5, 0.9, rate_kw=45.0))
+    kinds = sim.recorder.event_rows()[:, 2]
+    assert (kinds == 5).sum() >= 3, "some vehicles must queue"
+    assert_same(sim, ref)
+    assert sim.totals()["max_station_excess_kw"] <= 1e-9
+
+
+def test_parity_grid_limit_fifo_batch(make_sim: Callable[..., Simulator]) -> None:
+    """A fleet grid limit with FIFO sharing and batch dispatch behaves identically in both engines."""
+    sc = base_scenario(**{
+        "fleet.initial_soc": 0.25, "grid.limit_kw": 60.0, "grid.sharing": "fifo", "policy.dispatch": "batch",
+        "clock.horizon_days": 0.5,
+    })
+    sim, ref = run_both(make_sim, sc, UncontrolledPolicy(0.7, 0.3))
+    assert_same(sim, ref)
+    assert sim.totals()["max_grid_excess_kw"] <= 1e-9
+
+
+def test_parity_headroom_profile_and_retirement(make_sim: Callable[..., Simulator]) -> None:
+    """A time-varying station limit and retirement below an SoH threshold are applied identically."""
+    sc = base_scenario(**{
+        "fleet.initial_soc": 0.3, "fleet.initial_soh": 0.8003, "battery.retire_below_soh": 0.8,
+        "battery.cycle_aging_scale": 20.0, "grid.headroom_hours": [0.0, 6.0, 12.0],
+        "grid.headroom_factors": [1.0, 0.5, 0.75],
+    })
+    sim, ref = run_both(make_sim, sc, EightyTwentyPolicy())
+    assert sim.totals()["vehicles_retired"] >= 1
+    assert_same(sim, ref)
+
+
+def test_parity_explicit_orders(make_sim: Callable[..., Simulator]) -> None:
+    """Explicit serve/hold/charge-at-station orders (incl. overriding a charge) take the same effect in both."""
+    rng = np.random.default_rng(5)
+
+    def extra(sim: Simulator, orders: Orders) -> Orders:
+        n = sim.n_vehicles
+        kinds = rng.integers(0, 4, n).astype(np.int8)
+        o = Orders.keep(n)
+        o.kind[:] = kinds
+        o.station[:] = rng.integers(-1, 2, n)
+        o.rate_kw[:] = rng.choice([np.inf, 10.0, 0.0], n)
+        o.target_soc[:] = rng.choice([np.nan, 0.5, 0.9], n)
+        waiting = sim.view.waiting_jobs().job
+        idle = np.flatnonzero(np.isin(sim.F.status, [0, 4, 5]) & (kinds == 1))
+        for v, j in zip(idle[: len(waiting)], waiting[: len(idle)], strict=False):
+            o.job[v] = j
+        return o
+
+    sc = base_scenario(**{"fleet.initial_soc": 0.5, "clock.decision_interval_s": 1800})
+    sim, ref = run_both(make_sim, sc, EightyTwentyPolicy(), extra)
+    assert_same(sim, ref)
