@@ -329,14 +329,15 @@ def limit_line(run: RunDir) -> tuple[float, str]:
 # Drawing (matplotlib imported inside the functions below only).
 
 
-def _new_figure(ncols: int = 1, *, width_in: float = 7.0, height_in: float = 4.0) -> tuple[Figure, list[Axes]]:
+def _new_figure(ncols: int = 1, *, width_in: float = 7.0, height_in: float = 4.0,
+                sharey: bool = False) -> tuple[Figure, list[Axes]]:
     try:
         from matplotlib.figure import Figure
     except ImportError:
         raise DependencyNotInstalled("matplotlib", "plot") from None
     fig = Figure(figsize=(width_in * ncols if ncols > 1 else width_in, height_in), dpi=100,
                  layout="constrained")
-    axes = fig.subplots(1, ncols, squeeze=False)[0]
+    axes = fig.subplots(1, ncols, squeeze=False, sharey=sharey)[0]
     return fig, list(axes)
 
 
@@ -400,7 +401,8 @@ def _draw_soh(ax: Axes, items: Sequence[tuple[Series, SohBand]], colors: dict[st
 def _draw_revenue(ax: Axes, items: Sequence[tuple[Series, RevenueCurve]], colors: dict[str, str],
                   title: str) -> None:
     for s, curve in items:
-        ax.plot(curve.year, curve.revenue_cum, color=colors[s.label], label=s.label)
+        # Cumulative revenue is 0 at scenario start by definition; draw from there.
+        ax.plot(np.r_[0.0, curve.year], np.r_[0.0, curve.revenue_cum], color=colors[s.label], label=s.label)
     ax.set_xlabel("time (years)")
     ax.set_ylabel("cumulative revenue (currency of the fares)")
     ax.set_title(title)
@@ -430,7 +432,7 @@ def plot_soh(series: Sequence[Series], png: Path, data: Path, *, title: str = ""
     _write_csv(data, ["group", "series", "day", "year", "soh_q25", "soh_median", "soh_q75", "n_vehicles"],
                _soh_rows(items))
     groups = _groups(series)
-    fig, axes = _new_figure(len(groups))
+    fig, axes = _new_figure(len(groups), sharey=True)  # panels compare levels: one SoH scale
     colors = _colors(series)
     for ax, (g, members) in zip(axes, groups, strict=True):
         panel = [(s, b) for s, b in items if any(s is m for m in members)]
