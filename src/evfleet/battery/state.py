@@ -65,10 +65,10 @@ class BatteryParams(NamedTuple):
     Attributes:
         model_id: ModelId of the degradation model.
         kernel_var: KernelVar of wan_kernel.
-        soh_above: stage k applies while SoH > soh_above[k]; n_stages - 1 values, fraction.
-        inv_alpha: 1/alpha_k per stage (the reference variant's alphas for yuhas2025_reference).
-        inv_beta: 1/beta_k per stage.
-        psi: psi_k per stage, in the unit of T (deg C).
+        soh_above: (s1, s2): stage 1 while SoH > s1, stage 2 while SoH > s2, else stage 3; fraction.
+        inv_alpha: 1/alpha_k of the 3 stages (the reference variant's alphas for yuhas2025_reference).
+        inv_beta: 1/beta_k of the 3 stages.
+        psi: psi_k of the 3 stages, in the unit of T (deg C).
         damage_per_cycle: l_eol / n_cref, fraction of nameplate lost per reference full cycle.
         n_cref: reference cycles to end of life (the reference variant's kWh divisor), cycles.
         kappa: cycle_aging_scale multiplier, dimensionless.
@@ -178,6 +178,11 @@ def make_params(battery: BatteryConfig, vehicle: VehicleConfig) -> BatteryParams
     (71.7, 0.0003898635, 7.17)
     """
     table = load_stage_table(battery.parameter_set)
+    if len(table.alpha) != 3:
+        raise ConfigError(
+            f"battery.parameter_set = {battery.parameter_set!r} has {len(table.alpha)} stages; the kernel "
+            "implements the three-stage law of spec section 3.3 (stage thresholds soh_above = [a, b])"
+        )
     model_id = MODEL_IDS[battery.model]
     alpha = table.reference_alpha if model_id == ModelId.YUHAS2025_REFERENCE else table.alpha
     t_lo = battery.temperature_c - battery.temperature_daily_amplitude_c - battery.temperature_seasonal_amplitude_c
