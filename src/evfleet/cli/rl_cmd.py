@@ -30,6 +30,8 @@ def register(sub: Any) -> None:
         help="flat: the paper's MLP over SoH/SoC of every vehicle; per-vehicle: shared weights, any fleet size",
     )
     tr.add_argument("--data-dir", help="root of the trip data (default: $EVFLEET_DATA or the download cache)")
+    tr.add_argument("--normalize-reward", action="store_true",
+                    help="train on return-normalised rewards (SB3 VecNormalize; not the paper's setup)")
     tr.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     tr.add_argument("--verbose", action="store_true", help="print SB3's rollout statistics")
     tr.set_defaults(func=_train)
@@ -55,7 +57,7 @@ def _train(args: argparse.Namespace) -> int:
     res = train(
         args.scenario, out=args.out, timesteps=args.timesteps, seed=args.seed, n_envs=args.n_envs,
         policy=args.policy, log_dir=args.log_dir, data_dir=args.data_dir, progress_bar=not args.no_progress,
-        verbose=1 if args.verbose else 0, command=command,
+        verbose=1 if args.verbose else 0, normalize_reward=args.normalize_reward, command=command,
     )
     rate = res.env_steps / res.wall_s if res.wall_s > 0 else float("nan")
     print(f"saved {res.model_path} ({res.env_steps} steps in {res.wall_s:.1f} s, {rate:.0f} steps/s)")

@@ -35,7 +35,7 @@ class ModelMetadata:
         scenario: name of the training scenario.
         scenario_hash: stable hash of the resolved training scenario.
         n_vehicles: fleet size of the training scenario.
-        seed, timesteps, n_envs: training settings.
+        seed, timesteps, n_envs, normalize_reward: training settings.
         command: the command line that produced the model.
         wall_s: training wall time, s.
         versions: library versions (evfleet, stable-baselines3, torch, gymnasium, numpy, python).
@@ -51,6 +51,7 @@ class ModelMetadata:
     timesteps: int
     n_envs: int
     command: str
+    normalize_reward: bool = False
     wall_s: float = 0.0
     versions: dict[str, str] = field(default_factory=dict)
 

@@ -38,7 +38,7 @@ import torch as th  # noqa: E402
 from stable_baselines3 import PPO  # noqa: E402
 from stable_baselines3.common.callbacks import BaseCallback  # noqa: E402
 from stable_baselines3.common.logger import configure  # noqa: E402
-from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv, VecMonitor  # noqa: E402
+from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv, VecMonitor, VecNormalize  # noqa: E402
 
 from evfleet.rl.networks import PerVehiclePolicy, deterministic_action  # noqa: E402
 
@@ -150,10 +150,10 @@ class EpisodeLog(BaseCallback):
     def _on_step(self) -> bool:
         infos = self.locals["infos"]
         dones = self.locals["dones"]
-        rewards = self.locals["rewards"]
         for i, info in enumerate(infos):
             a = self._acc[i]
-            a["reward"] += float(rewards[i])
+            # the raw reward (the sum of its terms), also when training sees normalised rewards
+            a["reward"] += info["reward_jobs"] + info["reward_degradation"] + info["reward_grid"]
             for k in ("reward_jobs", "reward_degradation", "reward_grid", "jobs_completed", "capacity_loss_kwh",
                       "grid_excess_kwh", "revenue"):
                 a[k] += float(info.get(k, 0.0))
@@ -218,6 +218,7 @@ def train(
     progress_bar: bool = False,
     verbose: int = 0,
     torch_threads: int = 1,
+    normalize_reward: bool = False,
     ppo_kwargs: dict[str, Any] | None = None,
     command: Sequence[str] | None = None,
 ) -> TrainResult:
@@ -236,6 +237,9 @@ def train(
         progress_bar: show SB3's progress bar.
         verbose: SB3 verbosity (1: print rollout statistics).
         torch_threads: torch intra-op threads (1 keeps runs reproducible and suits small nets).
+        normalize_reward: train on rewards scaled by a running estimate of the return's standard deviation
+            (SB3 VecNormalize, observations untouched, so evaluation needs nothing extra); the logs and the
+            learning curve keep the raw rewards. Off for the paper's setup.
         ppo_kwargs: PPO arguments replacing the defaults (e.g. {"n_steps": 256} for a smoke test).
         command: the command line to record (default: a description of this call).
     """
@@ -251,6 +255,8 @@ def train(
     venv = make_vec_env(ctx, n_envs, encoder=encoder, data_dir=data_dir)
     venv.seed(seed)
     venv = VecMonitor(venv)
+    if normalize_reward:
+        venv = VecNormalize(venv, norm_obs=False, norm_reward=True)
     kwargs: dict[str, Any] = {"n_steps": max(64, ROLLOUT_STEPS // n_envs)}
     if policy == "flat":
         kwargs["policy_kwargs"] = {"net_arch": [64, 64]}
@@ -282,7 +288,7 @@ def train(
     sc = ctx.scenario
     meta = ModelMetadata(
         policy=policy, rl=to_dict(sc.rl), scenario=sc.name, scenario_hash=sc.hash(), n_vehicles=sc.fleet.size,
-        seed=int(seed), timesteps=int(timesteps), n_envs=int(n_envs),
+        seed=int(seed), timesteps=int(timesteps), n_envs=int(n_envs), normalize_reward=bool(normalize_reward),
         command=" ".join(command) if command is not None else (
             f"evfleet.rl.train.train({sc.name!r}, timesteps={timesteps}, seed={seed}, n_envs={n_envs}, "
             f"policy={policy!r}, ppo_kwargs={ppo_kwargs!r})"
