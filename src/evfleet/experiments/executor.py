@@ -17,6 +17,7 @@ import os
 import signal
 import traceback
 from abc import ABC, abstractmethod
+from collections import deque
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
@@ -162,29 +163,35 @@ class LocalPoolExecutor(Executor):
 
     def map_unordered(self, fn: Callable[[T], R], items: Sequence[T]) -> Iterator[Completed[R]]:
         """Run `fn` on every item in the pool; yield results as they finish."""
-        todo = iter(enumerate(items))
+        queue = deque(enumerate(items))
         pending: dict[Future[R], int] = {}
         window = 2 * self._n
         try:
             while True:
                 pool = self._ensure_pool()
-                for pos, item in todo:
-                    pending[pool.submit(fn, item)] = pos
-                    if len(pending) >= window:
-                        break
-                if not pending:
-                    return
-                done, _ = wait(pending, return_when=FIRST_COMPLETED)
                 broken = False
-                for fut in sorted(done, key=pending.__getitem__):
-                    pos = pending.pop(fut)
+                while queue and len(pending) < window:
+                    pos, item = queue[0]
                     try:
-                        yield Completed(pos, fut.result())
-                    except BrokenProcessPool as exc:
+                        fut = pool.submit(fn, item)
+                    except BrokenProcessPool:  # broke since the last wait; this item never started
                         broken = True
-                        yield Completed(pos, None, _died_message(exc))
-                    except Exception:
-                        yield Completed(pos, None, traceback.format_exc())
+                        break
+                    queue.popleft()
+                    pending[fut] = pos
+                if not broken:
+                    if not pending:
+                        return
+                    done, _ = wait(pending, return_when=FIRST_COMPLETED)
+                    for fut in sorted(done, key=pending.__getitem__):
+                        pos = pending.pop(fut)
+                        try:
+                            yield Completed(pos, fut.result())
+                        except BrokenProcessPool:
+                            broken = True
+                            yield Completed(pos, None, _died_message())
+                        except Exception:
+                            yield Completed(pos, None, traceback.format_exc())
                 if broken:
                     # Every task still queued in the broken pool fails the same way; report them and
                     # carry on with a fresh pool (`--resume` reruns the failed runs).
@@ -192,7 +199,7 @@ class LocalPoolExecutor(Executor):
                         if fut.done() and not fut.cancelled() and fut.exception() is None:
                             yield Completed(pos, fut.result())
                         else:
-                            yield Completed(pos, None, _died_message(None))
+                            yield Completed(pos, None, _died_message())
                     pending.clear()
                     self._discard_pool()
         finally:
@@ -222,11 +229,10 @@ class LocalPoolExecutor(Executor):
             pool.shutdown(wait=True)
 
 
-def _died_message(exc: BaseException | None) -> str:
-    why = f" ({exc})" if exc is not None and str(exc) else ""
+def _died_message() -> str:
     return (
-        f"worker process died{why} while this task was running or queued (killed for memory, or a crash "
-        "in compiled code); rerun with --resume"
+        "worker process died while this task was running or queued (killed for memory, or a crash in "
+        "compiled code); rerun with --resume"
     )
 
 
