@@ -27,6 +27,7 @@ from evfleet.experiments.sweep import (
     read_table,
     run_sweep,
     sweep_report_section,
+    sweep_run_dirs,
 )
 
 REPO = Path(__file__).resolve().parents[2]
@@ -406,6 +407,9 @@ def test_pool_results_equal_serial_results(tmp_path: Path, pool: LocalPoolExecut
     assert {i: _no_timing(o.summary) for i, o in pooled.outcomes.items()} == \
         {i: _no_timing(o.summary) for i, o in serial.outcomes.items()}
     assert len({o.worker for o in pooled.outcomes.values()}) <= 2
+    dirs = sweep_run_dirs(tmp_path / "b")
+    assert [d.name for d in dirs] == [r.run_id for r in pooled.runs]
+    assert set(sweep_run_dirs(tmp_path / "b", front_only=True)) <= set(dirs)
 
 
 def test_cli_sweep_reports_failures_and_resumes(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

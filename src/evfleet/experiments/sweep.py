@@ -796,6 +796,34 @@ def sweep_report_section(sweep_dir: str | os.PathLike[str], *, max_rows: int = 5
     return "\n".join(parts)
 
 
+def sweep_run_dirs(sweep_dir: str | os.PathLike[str], *, front_only: bool = False) -> list[Path]:
+    """The finished run directories of a sweep or search, in table order (for `evfleet report`).
+
+    Args:
+        sweep_dir: the sweep or search directory.
+        front_only: only the runs on the Pareto front of the three indicators (a search's own front,
+            plus its reference policies).
+
+    Raises:
+        DataError: not a sweep or search directory.
+    """
+    root = Path(sweep_dir)
+    if (root / "search.json").is_file():
+        rows = read_table(root / "trials.parquet")
+        keep = [r for r in rows if r.get("status") == "complete"
+                and (not front_only or r.get("pareto") or r.get("role") == "reference")]
+    elif (root / SWEEP_FILE).is_file():
+        rows = [r for r in read_table(root / f"{TABLE_STEM}.parquet") if r.get("status") == "complete"]
+        if front_only and rows:
+            front = pareto_mask([[_num(r.get(n)) for n, _ in INDICATORS] for r in rows], [m for _, m in INDICATORS])
+            rows = [r for r, f in zip(rows, front, strict=True) if f]
+        keep = rows
+    else:
+        raise DataError(f"{root}: neither {SWEEP_FILE} nor search.json found; not a sweep or search directory")
+    dirs = list(dict.fromkeys(root / str(r["run_dir"]) for r in keep if r.get("run_dir")))
+    return [d for d in dirs if (d / _SUMMARY).is_file()]
+
+
 def is_sweep_dir(path: str | os.PathLike[str]) -> bool:
     """Whether `path` is a sweep or search directory (for `evfleet report` to pick the section)."""
     p = Path(path)
@@ -806,5 +834,5 @@ __all__ = [
     "CONTEXT_CACHE_SIZE", "INDICATORS", "RunOutcome", "RunStore", "RunTask", "SimulateFn", "SweepResult",
     "atomic_write_bytes", "atomic_write_json", "clear_context_cache", "context_key", "dominated_by",
     "execute_run", "is_sweep_dir", "now_iso", "pareto_mask", "read_table", "run_sweep", "run_tasks",
-    "sweep_report_section", "sweep_rows", "write_table",
+    "sweep_report_section", "sweep_rows", "sweep_run_dirs", "write_table",
 ]
