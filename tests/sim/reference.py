@@ -550,6 +550,33 @@ class ReferenceEngine:
                 self.advance_to(avail[i], float(t))
                 self.depart_pickup(avail[i], j, float(t))
 
+    def release_job(self, j: int, t: float) -> None:
+        """Job j is released mid-tick: the nearest available vehicle (lower index on ties) takes it."""
+        self.released = j + 1
+        b = self.bucket(t)
+        exp = self.tk.expected_duration_s
+        best, best_c = -1, INF
+        for v, veh in enumerate(self.v):
+            if veh.status != S.IDLE or veh.held:
+                continue
+            c = float(exp[b, veh.zone, self.j_pu[j]])
+            if c <= self.max_pickup and c < best_c:
+                best, best_c = v, c
+        if best >= 0:
+            self.advance_to(best, t)
+            self.depart_pickup(best, j, t)
+
+    def take_waiting(self, v: int, t: float) -> None:
+        """Vehicle v became available mid-tick: it takes the oldest waiting job it can reach in time."""
+        b = self.bucket(t)
+        exp = self.tk.expected_duration_s
+        for j in range(self.head, self.released):
+            if self.j_state[j] != JobState.ARRIVED or t - self.j_release[j] > self.patience:
+                continue
+            if float(exp[b, self.v[v].zone, self.j_pu[j]]) <= self.max_pickup:
+                self.depart_pickup(v, j, t)
+                return
+
     def _allocate(self, t0: float, t1: float) -> None:
         charging = [v for v, veh in enumerate(self.v) if veh.status == S.CHARGING]
         for st in self.s:
@@ -608,11 +635,26 @@ class ReferenceEngine:
             if veh.status != S.CHARGING and veh.event < t1:
                 heapq.heappush(self.heap, (veh.event, v))
         self._check_limits()
-        while self.heap:
+        cont = self.dispatch == "nearest-vehicle"
+        nxt = self.released
+        while True:
+            th = self.heap[0][0] if self.heap else INF
+            tr = float(self.j_release[nxt]) if cont and nxt < len(self.j_release) and self.j_release[nxt] < t1 else INF
+            if th == INF and tr == INF:
+                break
+            if tr < th:
+                self.release_job(nxt, tr)
+                v = self.j_vehicle[nxt]
+                nxt += 1
+                if v >= 0 and self.v[v].event < t1:
+                    heapq.heappush(self.heap, (self.v[v].event, v))
+                continue
             te, v = heapq.heappop(self.heap)
             assert te == self.v[v].event, "stale event"
             self.on_event(v, te, float(t1))
             self._check_limits()
+            if cont and self.v[v].status == S.IDLE and not self.v[v].held:
+                self.take_waiting(v, te)
             if self.v[v].event < t1 and self.v[v].status != S.CHARGING:
                 heapq.heappush(self.heap, (self.v[v].event, v))
         self.t = t1

@@ -8,7 +8,8 @@ int64 rows (`VI_*`): status (VehicleStatus), zone (where the vehicle is; origin 
 driving), dest (where the current leg ends), depot, job (-1), station (heading to / queued at / plugged
 into, -1), route_station (destination of the current TO_CHARGER leg, -1), port (-1), pending_station
 (station of a deferred charge order, -1 = nearest at drop-off), plug_seq (plug-in order, the FIFO key),
-trips (completed jobs).
+trips (completed jobs), idle_list / idle_pos (the set of IDLE vehicles: the first n_idle entries of
+idle_list, and each vehicle's position in it or -1; the count is kept by the engine).
 
 bool rows (`VB_*`): strand (the current leg ends in a stranding), charge_active (executing a charge
 order), charge_pending (a charge order deferred until drop-off), held (held by a HOLD order).
@@ -31,8 +32,8 @@ import numpy.typing as npt
 from evfleet.fleet.status import VehicleStatus
 
 VI_STATUS, VI_ZONE, VI_DEST, VI_DEPOT, VI_JOB, VI_STATION, VI_ROUTE, VI_PORT, VI_PSTATION = 0, 1, 2, 3, 4, 5, 6, 7, 8
-VI_PLUGSEQ, VI_TRIPS = 9, 10
-N_VI = 11
+VI_PLUGSEQ, VI_TRIPS, VI_ILIST, VI_IPOS = 9, 10, 11, 12
+N_VI = 13
 VB_STRAND, VB_ACTIVE, VB_PENDING, VB_HELD = 0, 1, 2, 3
 N_VB = 4
 VF_T0, VF_T1, VF_KWH, VF_KM, VF_EVENT, VF_CURSOR, VF_BUSY, VF_RATE, VF_TARGET = 0, 1, 2, 3, 4, 5, 6, 7, 8
@@ -41,7 +42,7 @@ VF_CHARGED_GRID, VF_REVENUE, VF_S_ARRIVE, VF_S_START, VF_S_KWH0, VF_S_GRID0, VF_
 N_VF = 24
 
 _VI_NAMES = ("status", "zone", "dest", "depot", "job", "station", "route_station", "port", "pending_station",
-             "plug_seq", "trips")
+             "plug_seq", "trips", "idle_list", "idle_pos")
 _VB_NAMES = ("strand", "charge_active", "charge_pending", "held")
 _VF_NAMES = ("leg_t0_s", "leg_t1_s", "leg_kwh", "leg_km", "event_s", "cursor_s", "busy_until_s", "rate_kw",
              "target_soc", "power_kw", "ch_e_kwh", "ch_h", "soc", "soh", "odometer_km", "deadhead_km",
@@ -71,6 +72,8 @@ class FleetArrays(NamedTuple):
     pending_station: npt.NDArray[np.int64]
     plug_seq: npt.NDArray[np.int64]
     trips: npt.NDArray[np.int64]
+    idle_list: npt.NDArray[np.int64]
+    idle_pos: npt.NDArray[np.int64]
     strand: npt.NDArray[np.bool_]
     charge_active: npt.NDArray[np.bool_]
     charge_pending: npt.NDArray[np.bool_]
@@ -124,6 +127,8 @@ def new_fleet(
         vi[r] = depot_zone
     vi[VI_PLUGSEQ] = 0
     vi[VI_TRIPS] = 0
+    vi[VI_ILIST] = np.arange(n)
+    vi[VI_IPOS] = np.arange(n)
     vb = np.zeros((N_VB, n), dtype=np.bool_)
     vf = np.zeros((N_VF, n), dtype=np.float64)
     vf[VF_EVENT] = np.inf

@@ -176,6 +176,7 @@ class Simulator:
         self.ctr[K.C_T] = self.start_s
         self.ctr[K.C_LOADED_UNTIL] = self.start_s
         self.ctr[K.C_LAST_DECISION] = -1
+        self.ctr[K.C_NIDLE] = n
         self._pol_off = np.zeros(K.N_POL)
         self._ok = np.zeros(n, np.int8)
         self._oj = np.zeros(n, np.int64)

@@ -86,6 +86,8 @@ from evfleet.fleet.state import (
     VF_TARGET,
     VI_DEPOT,
     VI_DEST,
+    VI_ILIST,
+    VI_IPOS,
     VI_JOB,
     VI_PLUGSEQ,
     VI_PORT,
@@ -133,7 +135,7 @@ POLICY_THRESHOLD, POLICY_UNCONTROLLED = 0, 1
 # Integer counters (ctr) and float accumulators (acc).
 C_T, C_RELEASED, C_HEAD, C_LOADED, C_COMPLETED, C_REJECTED, C_FAILED, C_STRANDINGS = 0, 1, 2, 3, 4, 5, 6, 7
 C_RETIRED, C_NEV, C_NSESS, C_NSTRAND, C_NTS, C_NDAILY, C_PLUGSEQ, C_ABOVE_TICKS = 8, 9, 10, 11, 12, 13, 14, 15
-C_LOADED_UNTIL, C_TICKS, C_TS_TICKS, C_HEAP, C_LAST_DECISION = 16, 17, 18, 19, 20
+C_LOADED_UNTIL, C_TICKS, C_TS_TICKS, C_HEAP, C_LAST_DECISION, C_NIDLE = 16, 17, 18, 19, 20, 21
 N_CTR = 24
 A_REVENUE, A_GRID_KWH, A_BATT_KWH, A_DIST_KM, A_DEADHEAD_KM, A_PEAK_KW, A_STEP_PEAK_KW = 0, 1, 2, 3, 4, 5, 6
 A_EXCESS_KWH, A_RECOVERY_KWH, A_CAP_LOSS_KWH, A_TS_GRID_KWH, A_TS_PEAK_KW, A_GRID_USED_KW = 7, 8, 9, 10, 11, 12
@@ -288,12 +290,41 @@ def _advance_to(vi: I64, vf: F64, sf: F64, acc: F64, bp: BatteryParams, bs: Batt
 
 
 # ----------------------------------------------------------------------------------------------------
+# the set of IDLE vehicles (for dispatch at job releases without scanning the fleet)
+
+
+@nb.njit(cache=True)
+def _idle_add(vi: I64, ctr: I64, v: int) -> None:
+    if vi[VI_IPOS, v] >= 0:
+        return
+    k = ctr[C_NIDLE]
+    vi[VI_ILIST, k] = v
+    vi[VI_IPOS, v] = k
+    ctr[C_NIDLE] = k + 1
+
+
+@nb.njit(cache=True)
+def _idle_remove(vi: I64, ctr: I64, v: int) -> None:
+    p = vi[VI_IPOS, v]
+    if p < 0:
+        return
+    k = ctr[C_NIDLE] - 1
+    w = vi[VI_ILIST, k]
+    vi[VI_ILIST, p] = w
+    vi[VI_IPOS, w] = p
+    vi[VI_IPOS, v] = -1
+    vi[VI_ILIST, k] = -1
+    ctr[C_NIDLE] = k
+
+
+# ----------------------------------------------------------------------------------------------------
 # transitions (each is called with the vehicle's battery already advanced to t)
 
 
 @nb.njit(cache=True)
-def _start_leg(vi: I64, vb: B8, vf: F64, bp: BatteryParams, bs: BatteryState, v: int, t: float, dest: int,
-               status: int, dur_s: float, dist_km: float) -> None:
+def _start_leg(vi: I64, vb: B8, vf: F64, ctr: I64, bp: BatteryParams, bs: BatteryState, v: int, t: float,
+               dest: int, status: int, dur_s: float, dist_km: float) -> None:
+    _idle_remove(vi, ctr, v)
     vi[VI_STATUS, v] = status
     vi[VI_DEST, v] = dest
     vf[VF_T0, v] = t
@@ -321,7 +352,7 @@ def _depart_pickup(vi: I64, vb: B8, vf: F64, ji: I64, ep: F64, ev: F64, ctr: I64
     vb[VB_HELD, v] = False
     b = time_bucket(tk, t, int(ep[EP_WEEKDAY]))
     dur, dist = sample_travel(tk, vi[VI_ZONE, v], ji[JI_PU, j], b, rng)
-    _start_leg(vi, vb, vf, bp, bs, v, t, ji[JI_PU, j], TO_PICKUP, dur, dist)
+    _start_leg(vi, vb, vf, ctr, bp, bs, v, t, ji[JI_PU, j], TO_PICKUP, dur, dist)
     _log(ep, ev, ctr, t, v, EV_DISPATCH, j, vf[VF_SOC, v])
 
 
@@ -338,7 +369,7 @@ def _depart_charger(vi: I64, vb: B8, vf: F64, si: I64, ep: F64, near: I64, ev: F
     vb[VB_PENDING, v] = False
     vi[VI_PSTATION, v] = -1
     dur, dist = sample_travel(tk, vi[VI_ZONE, v], si[SI_ZONE, s], b, rng)
-    _start_leg(vi, vb, vf, bp, bs, v, t, si[SI_ZONE, s], TO_CHARGER, dur, dist)
+    _start_leg(vi, vb, vf, ctr, bp, bs, v, t, si[SI_ZONE, s], TO_CHARGER, dur, dist)
     _log(ep, ev, ctr, t, v, EV_TO_CHARGER, s, vf[VF_SOC, v])
 
 
@@ -359,9 +390,11 @@ def _become_idle(vi: I64, vb: B8, vf: F64, ep: F64, ev: F64, ctr: I64, v: int, t
         vb[VB_PENDING, v] = False
         vb[VB_HELD, v] = False
         ctr[C_RETIRED] += 1
+        _idle_remove(vi, ctr, v)
         _log(ep, ev, ctr, t, v, EV_RETIRE, -1, vf[VF_SOC, v])
     else:
         vi[VI_STATUS, v] = IDLE
+        _idle_add(vi, ctr, v)
 
 
 @nb.njit(cache=True)
@@ -576,7 +609,7 @@ def _on_event(vi: I64, vb: B8, vf: F64, si: I64, sf: F64, pv: I64, qu: I64, ji: 
         if not (dur > 0.0 and dist > 0.0 and np.isfinite(dur) and np.isfinite(dist)):
             b = time_bucket(tk, t, int(ep[EP_WEEKDAY]))
             dur, dist = sample_travel(tk, vi[VI_ZONE, v], ji[JI_DO, j], b, rng)
-        _start_leg(vi, vb, vf, bp, bs, v, t, ji[JI_DO, j], WITH_PASSENGER, dur, dist)
+        _start_leg(vi, vb, vf, ctr, bp, bs, v, t, ji[JI_DO, j], WITH_PASSENGER, dur, dist)
     elif st == WITH_PASSENGER:
         vi[VI_ZONE, v] = vi[VI_DEST, v]
         j = vi[VI_JOB, v]
@@ -731,6 +764,54 @@ def _dispatch(vi: I64, vb: B8, vf: F64, sf: F64, ji: I64, ep: F64, ctr: I64, acc
             v = avail[i]
             _advance_to(vi, vf, sf, acc, bp, bs, v, ft)
             _depart_pickup(vi, vb, vf, ji, ep, ev, ctr, bp, bs, tk, rng, v, jobs[jj], ft)
+
+
+@nb.njit(cache=True)
+def _release_job(vi: I64, vb: B8, vf: F64, sf: F64, ji: I64, ep: F64, ctr: I64, acc: F64, ev: F64,
+                 bp: BatteryParams, bs: BatteryState, tk: TravelKernel, rng: U64, j: int, t: float) -> None:
+    """Job j is released at t (mid-tick): it goes to the nearest available vehicle, if any (ties: lower index)."""
+    ctr[C_RELEASED] = j + 1
+    k = ctr[C_NIDLE]
+    if k == 0:
+        return
+    b = time_bucket(tk, t, int(ep[EP_WEEKDAY]))
+    exp = tk.expected_duration_s
+    pz = ji[JI_PU, j]
+    max_pickup = ep[EP_MAXPICKUP]
+    best = -1
+    best_c = np.inf
+    for i in range(k):
+        v = vi[VI_ILIST, i]
+        if vb[VB_HELD, v]:
+            continue
+        c = exp[b, vi[VI_ZONE, v], pz]
+        if c <= max_pickup and (c < best_c or (c == best_c and v < best)):
+            best = v
+            best_c = c
+    if best >= 0:
+        _advance_to(vi, vf, sf, acc, bp, bs, best, t)
+        _depart_pickup(vi, vb, vf, ji, ep, ev, ctr, bp, bs, tk, rng, best, j, t)
+
+
+@nb.njit(cache=True)
+def _take_waiting(vi: I64, vb: B8, vf: F64, ji: I64, ep: F64, ctr: I64, ev: F64, bp: BatteryParams,
+                  bs: BatteryState, tk: TravelKernel, rng: U64, v: int, t: float) -> None:
+    """Vehicle v became available at t (mid-tick): it takes the oldest waiting job it can reach in time.
+
+    Every waiting job had no reachable available vehicle before, so this is the job-centric
+    nearest-vehicle rule applied at t.
+    """
+    b = time_bucket(tk, t, int(ep[EP_WEEKDAY]))
+    exp = tk.expected_duration_s
+    z = vi[VI_ZONE, v]
+    max_pickup = ep[EP_MAXPICKUP]
+    patience = ep[EP_PATIENCE]
+    for j in range(ctr[C_HEAD], ctr[C_RELEASED]):
+        if ji[JI_STATE, j] != J_ARRIVED or t - ji[JI_RELEASE, j] > patience:
+            continue
+        if exp[b, z, ji[JI_PU, j]] <= max_pickup:
+            _depart_pickup(vi, vb, vf, ji, ep, ev, ctr, bp, bs, tk, rng, v, j, t)
+            return
 
 
 @nb.njit(cache=True)
@@ -896,13 +977,31 @@ def tick(vi: I64, vb: B8, vf: F64, si: I64, sf: F64, pv: I64, qu: I64, ji: I64, 
         if vi[VI_STATUS, v] != CHARGING and vf[VF_EVENT, v] < ft1:
             _heap_push(ht, hv, ctr, vf[VF_EVENT, v], v)
     _check_limits(sf, ep, acc)
-    while ctr[C_HEAP] > 0:
+    cont = ep[EP_DISPATCH] == 0.0  # nearest-vehicle dispatch also acts at true times inside the tick
+    nxt = ctr[C_RELEASED]
+    loaded = ctr[C_LOADED]
+    while True:
+        th = ht[0] if ctr[C_HEAP] > 0 else np.inf
+        tr = np.inf
+        if cont and nxt < loaded and ji[JI_RELEASE, nxt] < t1:
+            tr = float(ji[JI_RELEASE, nxt])
+        if th == np.inf and tr == np.inf:
+            break
+        if tr < th:  # at equal times vehicle events come first
+            _release_job(vi, vb, vf, sf, ji, ep, ctr, acc, ev, bp, bs, tk, rng, nxt, tr)
+            v = ji[JI_VEHICLE, nxt]
+            nxt += 1
+            if v >= 0 and vf[VF_EVENT, v] < ft1:
+                _heap_push(ht, hv, ctr, vf[VF_EVENT, v], v)
+            continue
         te, v = _heap_pop(ht, hv, ctr)
         if te != vf[VF_EVENT, v]:
             raise RuntimeError("engine: stale event in the tick heap")
         _on_event(vi, vb, vf, si, sf, pv, qu, ji, jf, ep, near, ctr, acc, ev, se, sd, ht, hv, bp, bs, tk, rng,
                   v, te, ft1)
         _check_limits(sf, ep, acc)
+        if cont and vi[VI_STATUS, v] == IDLE and not vb[VB_HELD, v]:
+            _take_waiting(vi, vb, vf, ji, ep, ctr, ev, bp, bs, tk, rng, v, te)
         if vf[VF_EVENT, v] < ft1 and vi[VI_STATUS, v] != CHARGING:
             _heap_push(ht, hv, ctr, vf[VF_EVENT, v], v)  # a plug-in pushes its own charging event
     ctr[C_T] = t1
