@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import datetime as dt
 from typing import Any
 
 import numpy as np
@@ -26,10 +25,10 @@ DAMAGE = 0.20 / 513.0  # L_EoL / N_cref per reference cycle (spec section 3.4)
 def one_trip_table(pickup_zone: int, dropoff_zone: int, t_s: int, dist_km: float, dur_s: float,
                    fare: float) -> pa.Table:
     """A canonical trip table holding a single trip on 2024-01-01."""
-    t0 = dt.datetime(2024, 1, 1) + dt.timedelta(seconds=t_s)
+    t0 = 1_704_067_200 + t_s  # 2024-01-01 00:00 (naive local time, as the schema stores it)
     cols: dict[str, Any] = {
-        "pickup_time": pa.array([t0], pa.timestamp("s")),
-        "dropoff_time": pa.array([t0 + dt.timedelta(seconds=dur_s)], pa.timestamp("s")),
+        "pickup_time": pa.array([t0], pa.int64()).cast(pa.timestamp("s")),
+        "dropoff_time": pa.array([t0 + int(dur_s)], pa.int64()).cast(pa.timestamp("s")),
         "pickup_zone": pa.array([pickup_zone], pa.int32()), "dropoff_zone": pa.array([dropoff_zone], pa.int32()),
         "distance_km": [dist_km], "duration_s": [dur_s], "fare": [fare], "total_amount": [fare],
         "source": pa.array(["synthetic"]).dictionary_encode().cast(pa.dictionary(pa.int8(), pa.string())),

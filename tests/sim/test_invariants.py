@@ -80,9 +80,7 @@ def check_tick(sim: Simulator, soh_prev: np.ndarray[Any, Any]) -> None:
        st.floats(5.0, 150.0)), chaos=st.booleans(), seed=st.integers(0, 2**16))
 def test_invariants_every_tick(make_sim: Callable[..., Simulator], over: dict[str, Any], low: float,
                                uncontrolled: bool, limit: float | None, chaos: bool, seed: int) -> None:
-    """Job accounting, ports, queues, station/grid limits, SoC range, monotone SoH and no charging with a
-    passenger hold after every tick of random scenarios, policies and random orders.
-    """
+    """Accounting, ports, queues, limits, SoC range, monotone SoH, no charging with a passenger: every tick."""
     for i, s in enumerate(over["stations"]):
         s["name"] = f"s{i}"
     over = dict(over, **{"clock.horizon_days": 0.25, "seed": seed})
