@@ -251,7 +251,8 @@ class RayExecutor(Executor):
     If Ray is already initialised in this process (e.g. a test's `ray.init(num_cpus=2, ...)`) that
     session is used; otherwise `ray.init(address=address)` connects to the cluster at `address`
     ("auto", "HOST:PORT" or "ray://HOST:PORT") and `close()` disconnects. Every node must have evfleet
-    installed (task functions are referenced by module path) and see the data directory.
+    installed (task functions are referenced by module path), and the sweep directory and the data
+    directory must be on a filesystem every node sees (each run writes its own run directory).
 
     Args:
         address: the cluster address; None = start a local Ray instance when none is initialised.
@@ -271,7 +272,13 @@ class RayExecutor(Executor):
         self._ray = import_ray()
         self._owns = False
         if not self._ray.is_initialized():
-            self._ray.init(address=address, **(init_kwargs or {}))
+            try:
+                self._ray.init(address=address, **(init_kwargs or {}))
+            except (ConnectionError, TimeoutError) as exc:
+                raise ConfigError(
+                    f"--ray-address {address}: cannot connect to a Ray cluster ({exc}); start one with "
+                    "`ray start --head` or give the address of a running head node"
+                ) from None
             self._owns = True
         self._cpus = num_cpus_per_task
         self._remotes: dict[Callable[..., Any], Any] = {}
