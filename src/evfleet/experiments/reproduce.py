@@ -534,13 +534,21 @@ def _soh_year5(run: RunDir) -> tuple[float, bool]:
     return run.summary.soh_median_end, run.summary.horizon_days >= FULL_HORIZON_DAYS
 
 
+def _duty(run: RunDir) -> str:
+    """The run's duty per vehicle-day, the facts a SoH gap follows from (energy, trips, strandings)."""
+    s = run.summary
+    vd = max(s.n_vehicles * s.horizon_days, 1e-9)
+    return (f"{s.energy_charged_battery_kwh / vd:.0f} kWh charged and {s.jobs_completed / vd:.1f} trips per "
+            f"vehicle-day, {s.strandings:,} strandings")
+
+
 def _model_reason(run: RunDir) -> str:
     b = run.scenario.battery
     if b.model == REFERENCE_MODEL:
-        return ("the authors' per-call loss scales with battery calls (trip legs) per day, which follow our demand "
-                "replay and dispatch, not theirs (specs/battery-degradation.md §4.6)")
-    return (f"{b.model} (κ = {b.cycle_aging_scale:g}) ages by energy throughput; the paper's value comes from the "
-            "authors' per-call loss (specs/battery-degradation.md §4.6): see the yuhas2025_reference rows")
+        return (f"{_duty(run)}; the authors' per-call loss scales with battery calls (trip legs) per day "
+                "(spec battery-degradation.md §4.6: ≈ 0.80 at 22 legs/day, 0.89 at 16)")
+    return (f"{_duty(run)}; {b.model} (κ = {b.cycle_aging_scale:g}) ages by energy throughput, the paper by "
+            "per-call loss (spec battery-degradation.md §4.6; see the yuhas2025_reference rows)")
 
 
 #: The paper's fleet size (Table "Experiment parameters").
@@ -586,9 +594,7 @@ def _missing_reason(paper: PaperRuns, role: str) -> str:
 
 def headline_rows(paper: PaperRuns) -> list[HeadlineRow]:
     """Our headline numbers next to the paper's, with a one-line reason for each gap."""
-    chi_demand = paper.get("chicago_baseline_soh")
-    chi_note = (f"Chicago demand replays {Path(chi_demand.scenario.demand.path or '').name} every day"
-                if chi_demand is not None else "")
+    chi_note = _chicago_demand_note(paper)
     rows = [
         _soh_row(paper, "nyc_baseline_soh", "NYC median SoH at year 5, 80-20", 0.75),
         _soh_row(paper, "nyc_learned_soh", "NYC median SoH at year 5, PPO-RL", 0.80),
@@ -603,6 +609,21 @@ def headline_rows(paper: PaperRuns) -> list[HeadlineRow]:
         _chicago_revenue_row(paper),
     ]
     return rows
+
+
+def _chicago_demand_note(paper: PaperRuns, *, soh: bool = True) -> str:
+    """Requests per day in Chicago against NYC (the paper explains Chicago's SoH by lighter demand)."""
+    chi, nyc = paper.get("chicago_baseline_soh"), paper.get("nyc_baseline_soh")
+    if chi is None:
+        return ""
+    per_day = chi.summary.jobs_released / max(chi.summary.horizon_days, 1e-9)
+    text = f"Chicago demand here is {per_day:,.0f} requests/day ({Path(chi.scenario.demand.path or '').name} replayed)"
+    if nyc is not None:
+        nyc_day = nyc.summary.jobs_released / max(nyc.summary.horizon_days, 1e-9)
+        text += f" against {nyc_day:,.0f} in NYC"
+        if soh:
+            text += "; the paper explains Chicago's higher SoH by lighter demand"
+    return text
 
 
 def _peak_row(paper: PaperRuns) -> HeadlineRow:
@@ -640,8 +661,9 @@ def _crossover_row(paper: PaperRuns) -> HeadlineRow:
         return HeadlineRow(q, x, "≈ 4.5", "years", "agrees", ours_text=text)
     return HeadlineRow(
         q, x, "≈ 4.5", "years", "differs",
-        f"revenue follows retirement, i.e. when vehicles cross {RETIRE_SOH:.0%} SoH ({a.summary.vehicles_retired} "
-        f"vs {b.summary.vehicles_retired} retired): see the SoH rows", ours_text=text,
+        f"PPO-RL completes {b.summary.service_rate:.1%} of requests vs {a.summary.service_rate:.1%} for 80-20 "
+        f"({b.summary.strandings:,} vs {a.summary.strandings:,} strandings; {b.summary.vehicles_retired} vs "
+        f"{a.summary.vehicles_retired} vehicles retired below {RETIRE_SOH:.0%} SoH)", ours_text=text,
     )
 
 
@@ -659,8 +681,9 @@ def _chicago_revenue_row(paper: PaperRuns) -> HeadlineRow:
         return HeadlineRow(q, ratio, "yes", "", "agrees", ours_text=text)
     return HeadlineRow(
         q, ratio, "yes", "", "differs",
-        f"80-20 completes {a.summary.service_rate:.1%} of released jobs vs {b.summary.service_rate:.1%} for PPO-RL; "
-        "the paper credits its gain to partly charged vehicles being free when rides are scarce", ours_text=text)
+        f"PPO-RL completes {b.summary.service_rate:.1%} of requests vs {a.summary.service_rate:.1%} for 80-20 "
+        f"({b.summary.strandings:,} vs {a.summary.strandings:,} strandings); "
+        f"{_chicago_demand_note(paper, soh=False) or 'Chicago demand differs from the paper'}", ours_text=text)
 
 
 def sensitivity_table(paper: PaperRuns) -> Table:
