@@ -181,7 +181,6 @@ def _simulate(
                 next_day = (sim.t_s // SECONDS_PER_DAY + 1) * SECONDS_PER_DAY
             if next_ck is not None and sim.t_s >= next_ck and not sim.done:
                 assert out_dir is not None
-                sim.recorder.rechain()
                 write_checkpoint(out_dir, sim, meta)
                 next_ck = ((sim.t_s - sim.start_s) // ck_s + 1) * ck_s + sim.start_s
     finally:

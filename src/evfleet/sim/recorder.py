@@ -60,10 +60,16 @@ class Recorder:
 
     @property
     def event_log_sha256(self) -> str | None:
-        """sha256 of the event log rows so far (None when events are not recorded)."""
+        """sha256 of the event-log rows (float64, C order) so far; None when events are not recorded.
+
+        With `keep_events` the digest is computed over the kept rows, so it survives a checkpoint and
+        resume; otherwise it is accumulated as the buffers drain.
+        """
         if not self._sim.record_events:
             return None
         self.drain()
+        if self.keep_events:
+            return hashlib.sha256(self._rows("ev", K.EV_COLS).tobytes()).hexdigest()
         return self._hash.hexdigest()
 
     def _rows(self, key: str, cols: int) -> npt.NDArray[np.float64]:
@@ -194,27 +200,11 @@ class Recorder:
         for key, cols in (("ev", K.EV_COLS), ("se", K.SE_COLS), ("sd", K.SD_COLS), ("dy", K.DY_COLS)):
             out[f"rec.{key}"] = self._rows(key, cols)
         out["rec.ts"] = self._rows("ts", K.TS_FIXED + len(self._sim.scenario.stations))
-        out["rec.hash"] = np.frombuffer(self._hash.hexdigest().encode(), dtype=np.uint8).copy()
-        out["rec.n_events"] = np.array([self.n_events], dtype=np.int64)
         return out
 
     def load_state_arrays(self, arrays: dict[str, npt.NDArray[Any]]) -> None:
-        """Restore rows written by `state_arrays`.
-
-        The event-log hash cannot be resumed from a digest, so after a resume the hash covers a chained
-        value: sha256(previous digest || later rows). A resumed and an uninterrupted run with checkpoints
-        at the same days give the same value.
-        """
+        """Restore rows written by `state_arrays`."""
         for key in ("ev", "se", "sd", "ts", "dy"):
             a = arrays[f"rec.{key}"]
             self.chunks[key] = [a.copy()] if a.shape[0] else []
-        self._hash = hashlib.sha256()
-        self._hash.update(bytes(arrays["rec.hash"].tobytes()))
-        self.n_events = int(arrays["rec.n_events"][0])
-
-    def rechain(self) -> None:
-        """Chain the event hash at a checkpoint (see `load_state_arrays`)."""
-        self.drain()
-        d = self._hash.hexdigest().encode()
-        self._hash = hashlib.sha256()
-        self._hash.update(d)
+        self.n_events = int(self.chunks["ev"][0].shape[0]) if self.chunks["ev"] else 0
