@@ -99,4 +99,21 @@ def _run(args: argparse.Namespace) -> int:
     print(format_summary(summary))
     if out is not None:
         print(f"run directory: {out}")
+        _write_run_report(out, sc.name)
     return 0
+
+
+def _write_run_report(out: Path, name: str) -> None:
+    """Issue 7: a run ends with its self-contained HTML report (evfleet.experiments.report, reports owner).
+
+    The run directory is already complete, so a report problem is a warning, never a failed run.
+    """
+    from evfleet.errors import EvfleetError
+    from evfleet.experiments.report import write_report
+
+    try:
+        path = write_report([out], out / "report.html", title=f"evfleet run: {name}")
+    except EvfleetError as exc:
+        print(f"evfleet: warning: report not written: {exc}", file=sys.stderr)
+        return
+    print(f"report: {path}")

@@ -498,7 +498,7 @@ def plot_week_power(series: Sequence[Series], png: Path, data: Path, *, title: s
     ax.set_xlim(0, 168)
     ax.set_title(title or "Total fleet charging power over a typical week")
     ax.grid(True, alpha=0.3)
-    ax.legend(loc="upper right", fontsize="small")
+    ax.legend(loc="best", fontsize="small")
     _save(fig, png)
     return FigureFiles(
         "week_power", png, data,
