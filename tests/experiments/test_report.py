@@ -196,3 +196,12 @@ def html_unescape(text: str) -> str:
     import html
 
     return html.unescape(text)
+
+
+def test_demo_run_ends_with_its_report(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """`evfleet run --scenario demo --out DIR` writes DIR/report.html with the run's figures and prints its path."""
+    out = tmp_path / "demo"
+    assert main(["run", "--scenario", "demo", "--days", "2", "--out", str(out), "--no-progress"]) == 0
+    page = (out / "report.html").read_text(encoding="utf-8")
+    assert len(_imgs(page)) == 4 and "evfleet run: demo" in page
+    assert f"report: {out / 'report.html'}" in capsys.readouterr().out
