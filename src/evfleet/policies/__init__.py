@@ -25,9 +25,9 @@ PrefixFactory = Callable[[str, PolicyConfig, Any], Policy]
 _PREFIXES: dict[str, PrefixFactory] = {}
 
 BUILTIN_POLICIES: dict[str, Callable[[PolicyConfig], Policy]] = {
-    "eighty-twenty": lambda cfg: EightyTwentyPolicy(),
-    "threshold": lambda cfg: ThresholdPolicy.from_config(cfg),
-    "uncontrolled": lambda cfg: UncontrolledPolicy(cfg.high_soc, cfg.low_soc),
+    "eighty-twenty": EightyTwentyPolicy.from_config,
+    "threshold": ThresholdPolicy.from_config,
+    "uncontrolled": UncontrolledPolicy.from_config,
 }
 
 
@@ -77,7 +77,7 @@ def make_policy(cfg: PolicyConfig, scenario: Any = None) -> Policy:
                 )
             return pol
     raise ConfigError(
-        f"policy.name = {name!r} is unknown: choose one of {', '.join(sorted(BUILTIN_POLICIES))}, "
+        f"policy.name = {name!r} is unknown: choose one of {', '.join(map(repr, sorted(BUILTIN_POLICIES)))}, "
         f"'module:Class', or a registered prefix ({', '.join(registered_prefixes()) or 'none registered'})"
     )
 

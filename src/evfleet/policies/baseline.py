@@ -63,9 +63,9 @@ class ThresholdPolicy:
         self.name = name
 
     @classmethod
-    def from_config(cls, cfg: PolicyConfig, name: str = "threshold") -> ThresholdPolicy:
-        """Build from the scenario's [policy] section."""
-        return cls(cfg.low_soc, cfg.high_soc, cfg.rate_kw, cfg.window_start_h, cfg.window_end_h, name)
+    def from_config(cls, cfg: PolicyConfig, scenario: object = None) -> ThresholdPolicy:
+        """Build from the scenario's [policy] section (the `module:Class` contract of make_policy)."""
+        return cls(cfg.low_soc, cfg.high_soc, cfg.rate_kw, cfg.window_start_h, cfg.window_end_h)
 
     def reset(self, view: SimView, seed: int) -> None:
         """Stateless: nothing to reset."""
@@ -105,6 +105,11 @@ class EightyTwentyPolicy(ThresholdPolicy):
     def __init__(self, name: str = "eighty-twenty") -> None:
         super().__init__(0.2, 0.8, None, None, None, name)
 
+    @classmethod
+    def from_config(cls, cfg: PolicyConfig, scenario: object = None) -> EightyTwentyPolicy:
+        """The fixed paper rule (the config's thresholds do not apply)."""
+        return cls()
+
 
 class UncontrolledPolicy(ThresholdPolicy):
     """Charge to full at maximum rate whenever a vehicle is IDLE below `level_soc`.
@@ -120,6 +125,11 @@ class UncontrolledPolicy(ThresholdPolicy):
     def __init__(self, level_soc: float = 0.8, low_soc: float = 0.2, name: str = "uncontrolled") -> None:
         super().__init__(low_soc, 1.0, None, None, None, name)
         self.level_soc = float(level_soc)
+
+    @classmethod
+    def from_config(cls, cfg: PolicyConfig, scenario: object = None) -> UncontrolledPolicy:
+        """Level = the config's high_soc, low = its low_soc."""
+        return cls(cfg.high_soc, cfg.low_soc)
 
     def native_spec(self) -> NativePolicySpec | None:
         """The compiled fast path of these rules (see NativePolicySpec)."""
