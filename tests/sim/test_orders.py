@@ -78,7 +78,8 @@ def test_serve_rules(make_sim: Callable[..., Simulator]) -> None:
     o = Orders.keep(3)
     o.kind[busy] = OrderKind.SERVE
     o.job[busy] = waiting[0]
-    with pytest.raises(SimulationError, match=f"vehicle {busy}: serve job .* the vehicle is (TO_PICKUP|WITH_PASSENGER)"):
+    rule = f"vehicle {busy}: serve job .* the vehicle is (TO_PICKUP|WITH_PASSENGER)"
+    with pytest.raises(SimulationError, match=rule):
         sim.apply_orders(o)
 
 
