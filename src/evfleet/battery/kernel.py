@@ -69,7 +69,7 @@ def stage_of(p: BatteryParams, soh: float) -> int:
 
 @nb.njit(cache=True, error_model="numpy", inline="always")
 def stage_value(table: tuple[float, ...], k: int) -> float:
-    """table[k] for a 3-stage tuple, read at constant indices (a runtime tuple index would block pruning)."""
+    """table[k] of a 3-stage tuple, read at constant indices (a runtime tuple index compiles to a switch)."""
     if k == 0:
         return table[0]
     if k == 1:

@@ -17,6 +17,8 @@ class BatteryConfig:
 
     Attributes:
         model: degradation model name; "paper_printed" is refused (spec section 2.3).
+            "yuhas2025_reference" is the authors' per-call formula as coded: it ignores temp_mode and the
+            C-rate/temperature clamps, and is valid only with 1-h ticks and their calling pattern.
         n_cref: reference cycles to end of life (Wan et al. 2024 via the authors' code), cycles.
         l_eol: fraction of nameplate capacity lost at end of life.
         cycle_aging_scale: multiplier kappa on cycle damage (2.4 reproduces the paper's ~75 %).
