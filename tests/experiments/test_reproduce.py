@@ -22,6 +22,7 @@ from evfleet.experiments.reproduce import (  # noqa: E402
     headline_rows,
     load_paper_runs,
     paper_plan,
+    paper_series,
     write_paper_outputs,
 )
 
@@ -173,8 +174,8 @@ def test_failed_run_is_noted_and_its_rows_say_so(tmp_path: Path) -> None:
     rows = {h.quantity: h for h in headline_rows(paper)}
     xo = rows["NYC revenue crossover (PPO-RL overtakes 80-20), with retirement"]
     assert xo.status == "n/a" and "did not finish" in xo.reason
-    write_paper_outputs(paper)
-    assert {r["series"] for r in _rows(root / "figures" / "revenue.csv")} == {"80-20"}
+    series, _ = paper_series(paper, "revenue")
+    assert [x.label for x in series] == ["80-20"]
 
 
 def test_cli_plot_and_report_on_a_reproduction(full: Path, tmp_path: Path) -> None:
