@@ -95,13 +95,15 @@ def main() -> int:
                 startup = statistics.mean(o.task_s - o.run_s - o.prepare_s for o in cold)
                 mean_run = statistics.mean(o.run_s for o in outs)
                 results[n].append(wall)
+                cpu_share = sum(o.cpu_s for o in outs) / (wall * n)
                 if n == 1:
                     # Same sweep, same load: wall time not spent inside run_scenario, per run.
                     overheads.append((wall - sum(o.run_s for o in outs)) / args.runs)
                 print(f"[{rep}] sweep, {n} worker(s): {wall:.2f} s = {args.runs / wall:.3f} runs/s; contexts "
                       f"prepared {len(cold)} (mean {statistics.mean(o.prepare_s for o in cold):.2f} s), reused "
                       f"{len(outs) - len(cold)}; mean in-worker run {mean_run:.2f} s; first task per worker spends "
-                      f"{startup:.2f} s on imports; load average {os.getloadavg()[0]:.2f}")
+                      f"{startup:.2f} s on imports; workers busy on CPU {100 * cpu_share:.0f} % of {n} core(s) x wall; "
+                      f"load average {os.getloadavg()[0]:.2f}")
         best1, bestn = min(results[1]), min(results[args.workers])
         ratio = best1 / bestn
         print(f"best of {args.repeat}: 1 worker {best1:.2f} s, {args.workers} workers {bestn:.2f} s")

@@ -109,6 +109,8 @@ class RunOutcome:
         context_reused: whether the worker reused a cached RunContext.
         worker: "host:pid" of the worker process.
         reused: True when the run was found complete on disk (resume) and not executed again.
+        cpu_s: CPU time of the worker process during the task, s (wall time above it means the
+            worker waited for a core, e.g. on a machine shared with other work).
     """
 
     index: int
@@ -124,6 +126,7 @@ class RunOutcome:
     context_reused: bool = False
     worker: str = ""
     reused: bool = False
+    cpu_s: float = 0.0
 
     def to_record(self, overrides: Mapping[str, Any]) -> dict[str, Any]:
         """The JSON record stored in records/<run_id>.json."""
@@ -131,7 +134,7 @@ class RunOutcome:
             "index": self.index, "run_id": self.run_id, "scenario_hash": self.scenario_hash,
             "status": self.status, "error": self.error, "traceback": self.traceback,
             "task_s": self.task_s, "prepare_s": self.prepare_s, "run_s": self.run_s,
-            "context_reused": self.context_reused, "worker": self.worker,
+            "context_reused": self.context_reused, "worker": self.worker, "cpu_s": self.cpu_s,
             "finished_at": now_iso(), "overrides": dict(overrides), "summary": self.summary,
         }
 
@@ -188,6 +191,7 @@ def execute_run(task: RunTask) -> RunOutcome:
     This is the task function every executor runs (top-level, so it pickles by reference).
     """
     t0 = time.perf_counter()
+    c0 = time.process_time()
     worker = f"{socket.gethostname()}:{os.getpid()}"
     prepare_s = 0.0
     reused = False
@@ -208,11 +212,11 @@ def execute_run(task: RunTask) -> RunOutcome:
     except Exception as exc:
         return RunOutcome(
             task.index, task.run_id, task.scenario_hash, "failed", None, _one_line(exc), traceback.format_exc(),
-            time.perf_counter() - t0, prepare_s, run_s, reused, worker,
+            time.perf_counter() - t0, prepare_s, run_s, reused, worker, cpu_s=time.process_time() - c0,
         )
     return RunOutcome(
         task.index, task.run_id, task.scenario_hash, "complete", summary, None, None,
-        time.perf_counter() - t0, prepare_s, run_s, reused, worker,
+        time.perf_counter() - t0, prepare_s, run_s, reused, worker, cpu_s=time.process_time() - c0,
     )
 
 
