@@ -289,7 +289,8 @@ def apply_segment(p: BatteryParams, st: BatteryState, v: int, de_kwh: float, dur
                 keep_soc = x
         else:
             de = min(max(de_kwh, -e), q0 - e)
-            soc_mean = (e + 0.5 * de) / q0
+            if p.calendar:
+                soc_mean = (e + 0.5 * de) / q0
             if de != 0.0:
                 qc += _wan_cycle_loss(p, q0, e, rf, rf_len, rf_tail, v, de, dur_h, temp_c)
                 e += de
