@@ -79,6 +79,7 @@ def main() -> int:
         # machine slows some repeats down, never speeds them up.
         results: dict[int, list[float]] = {1: [], args.workers: []}
         overheads: list[float] = []
+        cpu_total: dict[int, list[float]] = {1: [], args.workers: []}
         for rep in range(args.repeat):
             for n in (1, args.workers):
                 out = tmp / f"sweep-{n}-{rep}"
@@ -96,6 +97,7 @@ def main() -> int:
                 mean_run = statistics.mean(o.run_s for o in outs)
                 results[n].append(wall)
                 cpu_share = sum(o.cpu_s for o in outs) / (wall * n)
+                cpu_total[n].append(sum(o.cpu_s for o in outs))
                 if n == 1:
                     # Same sweep, same load: wall time not spent inside run_scenario, per run.
                     overheads.append((wall - sum(o.run_s for o in outs)) / args.runs)
@@ -109,6 +111,11 @@ def main() -> int:
         print(f"best of {args.repeat}: 1 worker {best1:.2f} s, {args.workers} workers {bestn:.2f} s")
         print(f"throughput ratio {args.workers} workers / 1 worker: {ratio:.2f}x (ideal {args.workers}x; "
               f"{available_cpus()} cores, shared with anything else running)")
+        # Runs per worker-CPU-second: how much work a worker does per core it actually gets.
+        eff1 = args.runs / min(cpu_total[1])
+        effn = args.runs / min(cpu_total[args.workers])
+        print(f"projection for idle cores (runs per worker-CPU-second, {args.workers} workers vs 1, times "
+              f"{args.workers}): {args.workers * effn / eff1:.2f}x; a projection, not a measurement")
         print(f"per-run overhead, 1-worker sweep (wall - time inside run_scenario) / runs: min {min(overheads):.2f} s, "
               f"max {max(overheads):.2f} s (target < 2 s; pool start-up, imports, prepare, records and table "
               f"included); in-process baseline vs best 1-worker sweep: {(best1 - base_wall) / args.runs:+.2f} s/run")
