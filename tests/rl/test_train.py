@@ -129,3 +129,17 @@ def test_model_file_errors(tmp_path: Path, flat_model: Path) -> None:
         PPOPolicy(bare)
     with pytest.raises(Exception, match="names no model file"):
         make_policy(PolicyConfig(name="ppo:"))
+
+
+def test_training_is_reproducible_for_a_seed(short_context: SimContext, tmp_path: Path) -> None:
+    """Two trainings with the same seed give bit-identical weights; another seed gives different ones."""
+    import torch
+
+    def weights(seed: int, name: str) -> list[torch.Tensor]:
+        res = train(short_context.scenario, context=short_context, out=tmp_path / name, timesteps=128, seed=seed,
+                    ppo_kwargs={"n_steps": 64, "batch_size": 32, "n_epochs": 2})
+        return [p.detach().clone() for p in PPOPolicy(res.model_path).model.policy.parameters()]
+
+    a, b, c = weights(4, "a.zip"), weights(4, "b.zip"), weights(5, "c.zip")
+    assert all(torch.equal(x, y) for x, y in zip(a, b, strict=True))
+    assert not all(torch.equal(x, y) for x, y in zip(a, c, strict=True))
