@@ -49,6 +49,7 @@ from dataclasses import dataclass
 from enum import IntEnum
 from typing import NamedTuple, Protocol, runtime_checkable
 
+import numba as nb
 import numpy as np
 import numpy.typing as npt
 
@@ -160,6 +161,11 @@ class Orders:
             if not isinstance(a, np.ndarray) or a.shape != (n_vehicles,):
                 shape = getattr(a, "shape", None)
                 raise SimulationError(f"orders.{name} must be an array of shape ({n_vehicles},), got {shape}")
+        if _all_valid(
+            np.asarray(self.kind, np.int64), np.asarray(self.job, np.int64), np.asarray(self.station, np.int64),
+            np.asarray(self.rate_kw, np.float64), np.asarray(self.target_soc, np.float64), n_stations,
+        ):
+            return  # the common case, checked in compiled code; the messages below find the culprit
         bad = (self.kind < 0) | (self.kind > 3)
         if bad.any():
             v = int(np.flatnonzero(bad)[0])
@@ -197,6 +203,41 @@ class Orders:
         if bad.any():
             v = int(np.flatnonzero(bad)[0])
             raise SimulationError(f"vehicle {v}: serve job = {int(self.job[v])} must be a job id or -1")
+
+
+@nb.njit(cache=True)
+def _all_valid(kind: npt.NDArray[np.int64], job: npt.NDArray[np.int64], station: npt.NDArray[np.int64],
+               rate_kw: npt.NDArray[np.float64], target_soc: npt.NDArray[np.float64], n_stations: int) -> bool:
+    """Whether orders pass every range rule of `Orders.validate` (no two serve orders share a job)."""
+    n = kind.shape[0]
+    k_jobs = 0
+    for v in range(n):
+        k = kind[v]
+        if k < 0 or k > 3:
+            return False
+        if k == 2:
+            if station[v] < -1 or station[v] >= n_stations or not rate_kw[v] >= 0.0:
+                return False
+            t = target_soc[v]
+            if not np.isnan(t) and (t < 0.0 or t > 1.0):
+                return False
+        if k == 1:
+            if job[v] < -1:
+                return False
+            if job[v] >= 0:
+                k_jobs += 1
+    if k_jobs > 1:
+        jobs = np.empty(k_jobs, np.int64)
+        i = 0
+        for v in range(n):
+            if kind[v] == 1 and job[v] >= 0:
+                jobs[i] = job[v]
+                i += 1
+        jobs.sort()
+        for i in range(1, k_jobs):
+            if jobs[i] == jobs[i - 1]:
+                return False
+    return True
 
 
 class NativePolicySpec(NamedTuple):

@@ -262,10 +262,10 @@ class Simulator:
         kind = np.asarray(orders.kind, dtype=np.int8)
         if not kind.any():
             return
-        explicit = (kind == OrderKind.SERVE) & (orders.job >= 0)
-        if explicit.any():
-            vs = np.flatnonzero(explicit)
-            jobs = orders.job[vs]
+        job = np.asarray(orders.job, dtype=np.int64)
+        if job.max() >= 0:
+            vs = np.flatnonzero((kind == OrderKind.SERVE) & (job >= 0))
+            jobs = job[vs]
             fr = int(self.ctr[K.C_RELEASED])
             for v, j in zip(vs.tolist(), jobs.tolist(), strict=True):
                 status = VehicleStatus(int(self.F.status[v]))
@@ -287,7 +287,7 @@ class Simulator:
         K.apply_orders(
             w[0], w[1], w[2], w[3], w[4], w[5], w[6], w[7], w[9], w[12], w[13], w[14], w[15], w[16], w[21], w[22],
             self.bp, self.bs, self.tk, self.rng,
-            kind, np.asarray(orders.job, dtype=np.int64), np.asarray(orders.station, dtype=np.int64),
+            kind, job, np.asarray(orders.station, dtype=np.int64),
             np.asarray(orders.rate_kw, dtype=np.float64), np.asarray(orders.target_soc, dtype=np.float64),
         )
 
