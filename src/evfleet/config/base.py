@@ -233,29 +233,49 @@ def stable_hash(obj: Any) -> str:
     return hashlib.sha256(text.encode()).hexdigest()
 
 
-def replace_path(obj: T, dotted: str, value: Any) -> T:
-    """Return a copy of config `obj` with the field at `dotted` (e.g. "stations[0].ports") replaced.
+def set_path(data: dict[str, Any], dotted: str, value: Any) -> None:
+    """Set the field at `dotted` (e.g. "stations[0].ports") inside plain config data, in place.
 
-    The new value is converted and validated like TOML input; a bad path raises ConfigError.
+    Missing intermediate tables are created; a bad index or a non-table step raises ConfigError.
+    Nothing is validated here: build the config with `from_dict` afterwards.
     """
-    data = to_dict(obj)
+    parts = split_path(dotted)
     node: Any = data
-    parts = _split_path(dotted)
-    for i, part in enumerate(parts[:-1]):
-        node = _step(node, part, dotted, parts[: i + 1])
+    for part in parts[:-1]:
+        node = _step(node, part, dotted)
     last = parts[-1]
     if isinstance(last, int):
         if not isinstance(node, list) or not -len(node) <= last < len(node):
             raise ConfigError(f"{dotted}: index {last} out of range")
-        node[last] = value
-    else:
-        if not isinstance(node, dict):
-            raise ConfigError(f"{dotted}: {last!r} is not a table key")
-        node[last] = value
+    elif not isinstance(node, dict):
+        raise ConfigError(f"{dotted}: {last!r} is not a table key")
+    node[last] = value
+
+
+def replace_paths(obj: T, overrides: Mapping[str, Any]) -> T:
+    """Return a copy of config `obj` with every dotted-path override set at once, then validated once.
+
+    Intermediate states are never validated, so {"policy.low_soc": 0.85, "policy.high_soc": 0.95}
+    works on a base whose high_soc is 0.8. Values are converted and checked like TOML input; a bad
+    path or value raises ConfigError naming the field.
+    """
+    data = to_dict(obj)
+    for dotted, value in overrides.items():
+        set_path(data, dotted, value)
     return from_dict(type(obj), data)
 
 
-def _split_path(dotted: str) -> list[str | int]:
+def replace_path(obj: T, dotted: str, value: Any) -> T:
+    """Return a copy of config `obj` with the field at `dotted` (e.g. "stations[0].ports") replaced."""
+    return replace_paths(obj, {dotted: value})
+
+
+def split_path(dotted: str) -> list[str | int]:
+    """Split a dotted config path into keys and list indices.
+
+    >>> split_path("stations[1].ports")
+    ['stations', 1, 'ports']
+    """
     parts: list[str | int] = []
     for piece in dotted.split("."):
         if not piece:
@@ -273,7 +293,7 @@ def _split_path(dotted: str) -> list[str | int]:
     return parts
 
 
-def _step(node: Any, part: str | int, dotted: str, done: list[str | int]) -> Any:
+def _step(node: Any, part: str | int, dotted: str) -> Any:
     if isinstance(part, int):
         if not isinstance(node, list) or not -len(node) <= part < len(node):
             raise ConfigError(f"{dotted}: index {part} out of range")
@@ -286,5 +306,6 @@ def _step(node: Any, part: str | int, dotted: str, done: list[str | int]) -> Any
 
 
 __all__ = [
-    "check_choice", "check_range", "dump_toml", "from_dict", "replace_path", "stable_hash", "to_dict",
+    "check_choice", "check_range", "dump_toml", "from_dict", "replace_path", "replace_paths", "set_path",
+    "split_path", "stable_hash", "to_dict",
 ]

@@ -9,7 +9,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from evfleet.config.base import check_range, dump_toml, from_dict, replace_path, stable_hash, to_dict
+from evfleet.config.base import check_range, dump_toml, from_dict, replace_paths, stable_hash, to_dict
 from evfleet.config.battery import BatteryConfig
 from evfleet.config.charging import GridConfig, StationConfig
 from evfleet.config.demand import DemandConfig
@@ -76,11 +76,8 @@ class Scenario:
         return stable_hash(self)
 
     def with_overrides(self, overrides: dict[str, Any]) -> Scenario:
-        """Return a copy with fields replaced by dotted path, e.g. {"grid.limit_kw": 300}."""
-        out = self
-        for path, value in overrides.items():
-            out = replace_path(out, path, value)
-        return out
+        """Return a copy with fields replaced by dotted path, e.g. {"grid.limit_kw": 300}, validated once."""
+        return replace_paths(self, overrides)
 
 
 def scenario_from_dict(data: dict[str, Any], source: str = "<dict>") -> Scenario:

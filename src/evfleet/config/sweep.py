@@ -41,7 +41,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
 
-from evfleet.config.base import _split_path, _step, check_range, from_dict, to_dict
+from evfleet.config.base import check_range, from_dict, set_path, split_path, to_dict
 from evfleet.config.scenario import Scenario, load_scenario, scenario_from_dict
 from evfleet.errors import ConfigError
 
@@ -81,28 +81,12 @@ def apply_overrides(scenario: Scenario, overrides: Mapping[str, Any], where: str
     data = to_dict(scenario)
     for path, value in overrides.items():
         try:
-            _set_path(data, path, value)
+            set_path(data, path, value)
         except ConfigError as exc:
             raise ConfigError(f"{where}: {exc}" if where else str(exc)) from None
     if not where:
         return from_dict(Scenario, data)
     return scenario_from_dict(data, where)
-
-
-def _set_path(data: dict[str, Any], dotted: str, value: Any) -> None:
-    parts = _split_path(dotted)
-    if not parts:
-        raise ConfigError(f"bad config path {dotted!r}")
-    node: Any = data
-    for i, part in enumerate(parts[:-1]):
-        node = _step(node, part, dotted, parts[: i + 1])
-    last = parts[-1]
-    if isinstance(last, int):
-        if not isinstance(node, list) or not -len(node) <= last < len(node):
-            raise ConfigError(f"{dotted}: index {last} out of range")
-    elif not isinstance(node, dict):
-        raise ConfigError(f"{dotted}: {last!r} is not a table key")
-    node[last] = value
 
 
 def flatten_table(table: Mapping[str, Any], *, section: str, lists: bool, prefix: str = "") -> Overrides:
@@ -238,7 +222,7 @@ class SweepConfig:
         seen: dict[str, str] = {}
 
         def claim(path: str, section: str) -> None:
-            _split_path(path)
+            split_path(path)
             if path in seen and seen[path] != section:
                 raise ConfigError(
                     f"{self.source}: {_quote(path)} appears in both [{seen[path]}] and [{section}]; "
@@ -380,7 +364,7 @@ class ParamSpec:
     choices: tuple[str | float | int | bool, ...] = ()
 
     def __post_init__(self) -> None:
-        _split_path(self.path)
+        split_path(self.path)
         if self.kind == "categorical":
             if not self.choices:
                 raise ConfigError(f"{self.path}: a categorical parameter needs choices")
