@@ -118,7 +118,7 @@ def test_checkpoint_resume_identical(tiny_ctx: tuple[Any, RunContext], tmp_path:
     full, cut = tmp_path / "full", tmp_path / "cut"
     a = run_scenario(sc, full, context=ctx)
     with pytest.raises(KeyboardInterrupt):
-        run_scenario(sc, cut, context=ctx, policy=_Interrupt(0.9 * 86_400))
+        run_scenario(sc, cut, context=ctx, policy=_Interrupt(1.3 * 86_400))  # after the second day's jobs load
     assert not (cut / "summary.json").exists() and (cut / "checkpoint" / "state.npz").exists()
     b = resume_run(cut, context=ctx, policy=_Interrupt(None))
     assert _strip(a) == _strip(b)
@@ -126,6 +126,7 @@ def test_checkpoint_resume_identical(tiny_ctx: tuple[Any, RunContext], tmp_path:
         ta, tb = pq.read_table(full / f"{name}.parquet"), pq.read_table(cut / f"{name}.parquet")
         assert ta.equals(tb), name
     assert json.loads((cut / "manifest.json").read_text())["resumed"] is True
+    assert not (cut / "checkpoint").exists(), "a finished run removes its checkpoint"
 
 
 def test_demo_end_to_end(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:

@@ -13,6 +13,7 @@ from __future__ import annotations
 import datetime as dt
 import json
 import os
+import shutil
 import sys
 import time
 from dataclasses import dataclass, field
@@ -256,6 +257,7 @@ def _finish(
             "data_dir": meta.get("data_dir"),
         }
         write_outputs(out_dir, scenario, sim, ctx.demand, summary, manifest)
+        shutil.rmtree(out_dir / CHECKPOINT_DIR, ignore_errors=True)  # finished: nothing left to resume
     return summary
 
 

@@ -409,6 +409,7 @@ class Simulator:
         self.recorder.drain()
         n = int(arrays["ctr"][K.C_LOADED])
         self.ji, self.jf = _empty_jobs(max(1024, n + 1024))
+        np.copyto(self.ctr, arrays["ctr"])  # first: the job slices below use its job count
         for name, arr in self._state_items():
             if name in ("ji", "jf"):
                 arr[:, :n] = arrays[name]
