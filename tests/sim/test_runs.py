@@ -150,3 +150,31 @@ def test_demo_end_to_end(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys
     assert int(np.sum(daily.column("trips").to_numpy())) == summary["jobs_completed"]
     hist = pq.read_table(out / "power_hist.parquet")
     assert int(np.sum(hist.column("seconds").to_numpy())) == 2 * 86_400
+
+
+@pytest.mark.parametrize("name", ["threshold", "uncontrolled"])
+def test_native_fast_path_other_policies(tiny_ctx: tuple[Any, RunContext], name: str) -> None:
+    """The compiled fast path of the threshold (with a daily window) and uncontrolled policies equals Python."""
+    from evfleet.policies import make_policy
+
+    sc, ctx = tiny_ctx
+    sc = sc.with_overrides({"policy.name": name, "policy.low_soc": 0.4, "policy.high_soc": 0.7,
+                            "policy.window_start_h": 20.0, "policy.window_end_h": 8.0, "policy.rate_kw": 25.0})
+    fast = make_policy(sc.policy)
+    assert fast.native_spec() is not None  # type: ignore[attr-defined]
+
+    class Slow:
+        """The same rules driven from Python (no native_spec)."""
+
+        name = "slow"
+
+        def reset(self, view: SimView, seed: int) -> None:
+            """Nothing to reset."""
+
+        def decide(self, view: SimView) -> Orders:
+            """Delegate to the fast policy's Python rules."""
+            return fast.decide(view)
+
+    a = run_scenario(sc, None, context=ctx)
+    b = run_scenario(sc, None, context=ctx, policy=Slow())
+    assert _strip(a) == _strip(b)

@@ -74,7 +74,7 @@ def time_features(t_s: int, start_weekday: int) -> npt.NDArray[np.float64]:
     return np.array([np.sin(day), np.cos(day), np.sin(week), np.cos(week)])
 
 
-def status_one_hot(status: npt.NDArray[np.int8]) -> npt.NDArray[np.float64]:
+def status_one_hot(status: npt.NDArray[np.int64] | npt.NDArray[np.int8]) -> npt.NDArray[np.float64]:
     """One-hot vehicle statuses, shape (n_vehicles, 8) in {0, 1}.
 
     >>> status_one_hot(np.array([0, 5], np.int8)).argmax(axis=1).tolist()

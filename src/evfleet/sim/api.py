@@ -86,14 +86,14 @@ class Orders:
     Attributes:
         kind: OrderKind values, int8.
         job: job id to serve for SERVE (-1: leave it to the dispatcher), int64.
-        station: station index for CHARGE (-1: already assigned station, else nearest), int32.
+        station: station index for CHARGE (-1: already assigned station, else nearest), int64.
         rate_kw: requested grid-side charging power for CHARGE, kW (`inf`: the maximum possible).
         target_soc: stop charging at this SoC for CHARGE (NaN: until told), fraction.
     """
 
     kind: npt.NDArray[np.int8]
     job: npt.NDArray[np.int64]
-    station: npt.NDArray[np.int32]
+    station: npt.NDArray[np.int64]
     rate_kw: npt.NDArray[np.float64]
     target_soc: npt.NDArray[np.float64]
 
@@ -112,7 +112,7 @@ class Orders:
         return cls(
             kind=np.zeros(n_vehicles, np.int8),
             job=np.full(n_vehicles, -1, np.int64),
-            station=np.full(n_vehicles, -1, np.int32),
+            station=np.full(n_vehicles, -1, np.int64),
             rate_kw=np.full(n_vehicles, np.inf),
             target_soc=np.full(n_vehicles, np.nan),
         )
@@ -145,7 +145,7 @@ class Orders:
         return cls(
             kind=kind,
             job=np.full(n, -1, np.int64),
-            station=np.broadcast_to(np.asarray(station, dtype=np.int32), (n,)).copy(),
+            station=np.broadcast_to(np.asarray(station, dtype=np.int64), (n,)).copy(),
             rate_kw=np.broadcast_to(np.asarray(rate_kw, dtype=np.float64), (n,)).copy(),
             target_soc=np.broadcast_to(np.asarray(target_soc, dtype=np.float64), (n,)).copy(),
         )
@@ -330,17 +330,19 @@ class SimView:
         time_bucket: traffic-model time bucket of t_s.
 
     Attributes (vehicles):
-        status: VehicleStatus values, int8.
-        zone: zone index where the vehicle is (the origin of its current leg while driving), int32.
-        dest_zone: zone index where its current leg ends (= zone when not driving), int32.
-        depot: depot zone index, int32.
+        status: VehicleStatus values, int64.
+        zone: zone index where the vehicle is (the origin of its current leg while driving), int64.
+        dest_zone: zone index where its current leg ends (= zone when not driving), int64.
+        depot: depot zone index, int64.
         soc: state of charge, fraction of current capacity.
         soh: state of health, fraction of nameplate capacity.
-        energy_kwh, capacity_kwh: stored energy and current capacity, kWh.
+        energy_kwh, capacity_kwh: stored energy and current capacity, kWh (soc is energy / capacity;
+            batteries are advanced at decision times, so both are current when a policy decides).
         odometer_km: distance driven since t = 0, km.
-        busy_until_s: end of the current leg, charging-to-target estimate or recovery, s (t_s if idle).
+        busy_until_s: end of the current leg, charging-to-target estimate or recovery, s (for an IDLE
+            vehicle: when it became idle).
         job: job being served (-1 none), int64.
-        station: station heading to, queued at or plugged into (-1 none), int32.
+        station: station heading to, queued at or plugged into (-1 none), int64.
         charge_rate_kw: requested grid-side charging power of the active or pending charge order, kW.
         charge_target_soc: target SoC of that order (NaN: until told).
         charge_pending: a charge order deferred until drop-off, bool.
@@ -350,14 +352,14 @@ class SimView:
         vehicle_max_charge_kw: battery-side maximum charging power of the vehicle, kW (scalar).
 
     Attributes (stations and grid):
-        station_zone: zone index, int32.
-        station_ports: number of ports, int32.
+        station_zone: zone index, int64.
+        station_ports: number of ports, int64.
         station_port_max_kw: port maximum (grid side), kW.
         station_max_kw: nominal station limit, kW.
         station_limit_kw: station limit now (nominal times the grid-headroom factor), kW.
         station_efficiency: grid-to-battery efficiency.
-        station_ports_busy: occupied ports, int32.
-        station_queue_len: vehicles waiting, int32.
+        station_ports_busy: occupied ports, int64.
+        station_queue_len: vehicles waiting, int64.
         station_power_kw: grid power drawn now, kW.
         grid_limit_kw: fleet-wide limit, kW (inf if none).
         delta_kw: the grid-stress threshold of the indicators (grid limit, else `rl.reward_delta_kw`), kW.
@@ -379,10 +381,10 @@ class SimView:
         "vehicle_max_charge_kw", "grid_limit_kw", "delta_kw",
     )
 
-    status: npt.NDArray[np.int8]
-    zone: npt.NDArray[np.int32]
-    dest_zone: npt.NDArray[np.int32]
-    depot: npt.NDArray[np.int32]
+    status: npt.NDArray[np.int64]
+    zone: npt.NDArray[np.int64]
+    dest_zone: npt.NDArray[np.int64]
+    depot: npt.NDArray[np.int64]
     soc: npt.NDArray[np.float64]
     soh: npt.NDArray[np.float64]
     energy_kwh: npt.NDArray[np.float64]
@@ -390,20 +392,20 @@ class SimView:
     odometer_km: npt.NDArray[np.float64]
     busy_until_s: npt.NDArray[np.float64]
     job: npt.NDArray[np.int64]
-    station: npt.NDArray[np.int32]
+    station: npt.NDArray[np.int64]
     charge_rate_kw: npt.NDArray[np.float64]
     charge_target_soc: npt.NDArray[np.float64]
     charge_pending: npt.NDArray[np.bool_]
     held: npt.NDArray[np.bool_]
     power_kw: npt.NDArray[np.float64]
-    station_zone: npt.NDArray[np.int32]
-    station_ports: npt.NDArray[np.int32]
+    station_zone: npt.NDArray[np.int64]
+    station_ports: npt.NDArray[np.int64]
     station_port_max_kw: npt.NDArray[np.float64]
     station_max_kw: npt.NDArray[np.float64]
     station_limit_kw: npt.NDArray[np.float64]
     station_efficiency: npt.NDArray[np.float64]
-    station_ports_busy: npt.NDArray[np.int32]
-    station_queue_len: npt.NDArray[np.int32]
+    station_ports_busy: npt.NDArray[np.int64]
+    station_queue_len: npt.NDArray[np.int64]
     station_power_kw: npt.NDArray[np.float64]
     zone_ids: npt.NDArray[np.int32]
     tick_s: int
@@ -486,7 +488,7 @@ class SimView:
         """Expected travel time between zone indices, s, shape (n_zones, n_zones) (default: current bucket)."""
         return self._src.view_expected_duration_s(bucket)
 
-    def nearest_station(self, zone: npt.ArrayLike | None = None) -> npt.NDArray[np.int32]:
+    def nearest_station(self, zone: npt.ArrayLike | None = None) -> npt.NDArray[np.int64]:
         """Nearest station (expected travel time, current bucket) of zone indices (default: vehicle zones)."""
         return self._src.view_nearest_station(zone)
 
@@ -516,7 +518,7 @@ class _ViewSource(Protocol):
 
     def view_expected_duration_s(self, bucket: int | None) -> npt.NDArray[np.float64]: ...
 
-    def view_nearest_station(self, zone: npt.ArrayLike | None) -> npt.NDArray[np.int32]: ...
+    def view_nearest_station(self, zone: npt.ArrayLike | None) -> npt.NDArray[np.int64]: ...
 
 
 @runtime_checkable

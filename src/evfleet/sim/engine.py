@@ -486,7 +486,7 @@ class Simulator:
         out.flags.writeable = False
         return out
 
-    def view_nearest_station(self, zone: npt.ArrayLike | None) -> npt.NDArray[np.int32]:
+    def view_nearest_station(self, zone: npt.ArrayLike | None) -> npt.NDArray[np.int64]:
         """Nearest station of zone indices in the current bucket."""
         b = int(self.view_dynamic("time_bucket"))
         z = self.F.zone if zone is None else np.asarray(zone, dtype=np.int64)
