@@ -30,6 +30,8 @@ def register(sub: Any) -> None:
         help="flat: the paper's MLP over SoH/SoC of every vehicle; per-vehicle: shared weights, any fleet size",
     )
     tr.add_argument("--data-dir", help="root of the trip data (default: $EVFLEET_DATA or the download cache)")
+    tr.add_argument("--set", action="append", default=[], metavar="PATH=VALUE",
+                    help="override a scenario field, e.g. --set rl.dual_ascent_lr=0.5 (TOML value syntax)")
     tr.add_argument("--normalize-reward", action="store_true",
                     help="train on return-normalised rewards (SB3 VecNormalize; not the paper's setup)")
     tr.add_argument("--no-progress", action="store_true", help="hide the progress bar")
@@ -50,12 +52,33 @@ def register(sub: Any) -> None:
     info.set_defaults(func=_info)
 
 
+def _overrides(pairs: list[str]) -> dict[str, Any]:
+    import tomllib
+
+    from evfleet.errors import ConfigError
+
+    out: dict[str, Any] = {}
+    for item in pairs:
+        path, sep, text = item.partition("=")
+        if not sep or not path:
+            raise ConfigError(f"--set {item!r}: expected PATH=VALUE, e.g. rl.reward_mu=2.0")
+        try:
+            out[path.strip()] = tomllib.loads(f"v = {text}")["v"]
+        except tomllib.TOMLDecodeError:
+            out[path.strip()] = text
+    return out
+
+
 def _train(args: argparse.Namespace) -> int:
+    from evfleet.config import load_scenario
     from evfleet.rl.train import train
 
+    scenario = load_scenario(args.scenario)
+    if args.set:
+        scenario = scenario.with_overrides(_overrides(args.set))
     command = ["evfleet", "rl", "train", *sys.argv[3:]] if sys.argv[1:3] == ["rl", "train"] else None
     res = train(
-        args.scenario, out=args.out, timesteps=args.timesteps, seed=args.seed, n_envs=args.n_envs,
+        scenario, out=args.out, timesteps=args.timesteps, seed=args.seed, n_envs=args.n_envs,
         policy=args.policy, log_dir=args.log_dir, data_dir=args.data_dir, progress_bar=not args.no_progress,
         verbose=1 if args.verbose else 0, normalize_reward=args.normalize_reward, command=command,
     )
