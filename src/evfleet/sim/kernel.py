@@ -101,6 +101,47 @@ from evfleet.fleet.state import (
 from evfleet.sim.dispatch import FORBIDDEN_COST, linear_sum_assignment, nearest_vehicle
 from evfleet.traffic.kernel import TravelKernel, sample_travel, time_bucket
 
+
+def _drop_stale_cache() -> None:
+    """Drop this module's numba cache when a module it compiles in changed since the cache was written.
+
+    Numba keys its on-disk cache on this file alone, but these kernels inline compiled code of other
+    modules (battery, traffic, charging, fleet layout); in a development checkout a change there would
+    otherwise leave a stale (or, after a layout change, crashing) cache.
+    """
+    import hashlib
+    from pathlib import Path
+
+    if getattr(nb.config, "CACHE_DIR", ""):
+        return  # a user-chosen cache layout: leave it alone
+    here = Path(__file__).resolve()
+    pkg = here.parents[1]
+    deps = ("battery/kernel.py", "battery/state.py", "traffic/kernel.py", "charging/power.py",
+            "charging/stations.py", "fleet/state.py", "sim/dispatch.py", "rng.py")
+    digest = hashlib.sha256()
+    for rel in deps:
+        try:
+            digest.update((pkg / rel).read_bytes())
+        except OSError:
+            digest.update(rel.encode())
+    cache = here.parent / "__pycache__"
+    stamp = cache / "kernel.deps-sha256"
+    try:
+        if stamp.read_text() == digest.hexdigest():
+            return
+    except OSError:
+        pass
+    try:
+        for f in cache.glob("kernel.*.nb[ic]"):
+            f.unlink(missing_ok=True)
+        cache.mkdir(exist_ok=True)
+        stamp.write_text(digest.hexdigest())
+    except OSError:
+        pass  # read-only install: the cache cannot be stale there
+
+
+_drop_stale_cache()
+
 I64 = npt.NDArray[np.int64]
 F64 = npt.NDArray[np.float64]
 B8 = npt.NDArray[np.bool_]
