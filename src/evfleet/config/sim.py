@@ -44,13 +44,17 @@ class PolicyConfig:
 
     Attributes:
         name: "eighty-twenty", "threshold", "uncontrolled", "ppo:PATH.zip", or "module:Class".
-        dispatch: "nearest-vehicle" (paper) or "batch" (min-cost matching each tick).
+        dispatch: "nearest-vehicle" (paper: each job in release order to the closest available vehicle by
+            expected travel time, applied at true times: when a job is released and when a vehicle frees
+            up) or "batch" (min-cost matching of waiting jobs to available vehicles at each tick boundary).
         low_soc: threshold policy: go to charge below this SoC.
         high_soc: threshold policy: charge until this SoC.
         rate_kw: requested charging power, kW (grid side); None = the maximum possible.
         window_start_h, window_end_h: optional daily window in which charging is allowed (hours);
             None = always.
         max_pickup_s: dispatch ignores vehicles farther than this from a pickup (expected time), s.
+        rate_kw, low_soc, high_soc and the window are read by the threshold and uncontrolled policies
+        (uncontrolled: idle vehicles below high_soc charge to full; busy ones below low_soc after drop-off).
     """
 
     name: str = "eighty-twenty"
