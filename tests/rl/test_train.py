@@ -69,6 +69,10 @@ def test_train_saves_model_metadata_and_logs(flat_model: Path) -> None:
         total = float(r["reward_jobs"]) + float(r["reward_degradation"]) + float(r["reward_grid"])
         assert float(r["reward"]) == pytest.approx(total, rel=1e-6, abs=1e-6)
     assert (logs / "progress.csv").is_file()
+    with open(logs / "learning_curve.csv", newline="") as f:
+        curve = list(csv.DictReader(f))
+    assert [int(float(r["timesteps"])) for r in curve] == [128, 256]
+    assert sum(int(float(r["episodes"])) for r in curve) == len(rows)
 
 
 def test_ppo_prefix_loads_and_runs_deterministically(flat_model: Path, short_context: SimContext) -> None:

@@ -119,17 +119,26 @@ EPISODE_COLUMNS = (
 )
 
 
+CURVE_COLUMNS = (
+    "timesteps", "episodes", "reward", "reward_jobs", "reward_degradation", "reward_grid", "mu",
+    "jobs_completed", "grid_excess_kwh", "revenue", "wall_s",
+)
+
+
 class EpisodeLog(BaseCallback):
     """Sums each env's reward terms over its episodes; writes one CSV row per finished episode.
 
-    The rows (columns `EPISODE_COLUMNS`) are the learning curve; the per-rollout means also go to the
-    SB3 logger as `episode/*` (progress.csv, TensorBoard).
+    `episodes.csv` (columns `EPISODE_COLUMNS`) has every finished episode; `learning_curve.csv` (columns
+    `CURVE_COLUMNS`, written at the end) the means of the episodes finished in each PPO rollout. The
+    rollout means also go to the SB3 logger as `episode/*` (progress.csv, TensorBoard).
     """
 
     def __init__(self, path: Path | None) -> None:
         super().__init__()
         self.path = path
         self.rows: list[dict[str, float]] = []
+        self.curve: list[dict[str, float]] = []
+        self._mark = 0
         self._acc: list[dict[str, float]] = []
         self._count: list[int] = []
         self._t0 = time.perf_counter()
@@ -170,15 +179,27 @@ class EpisodeLog(BaseCallback):
         return True
 
     def _on_rollout_end(self) -> None:
-        recent = self.rows[-max(1, self.training_env.num_envs) :]
-        if recent:
-            for k in ("reward", "reward_jobs", "reward_degradation", "reward_grid", "mu"):
-                self.logger.record(f"episode/{k}", float(np.mean([r[k] for r in recent])))
+        recent = self.rows[self._mark :]
+        self._mark = len(self.rows)
+        if not recent:
+            return
+        row = {"timesteps": float(self.num_timesteps), "episodes": float(len(recent)),
+               "wall_s": time.perf_counter() - self._t0}
+        for k in CURVE_COLUMNS[2:-1]:
+            row[k] = float(np.mean([r[k] for r in recent]))
+        self.curve.append(row)
+        for k in ("reward", "reward_jobs", "reward_degradation", "reward_grid", "mu"):
+            self.logger.record(f"episode/{k}", row[k])
 
     def _on_training_end(self) -> None:
         if self._file is not None:
             self._file.close()
             self._file = None
+        if self.path is not None:
+            with open(self.path.with_name("learning_curve.csv"), "w", newline="", encoding="utf-8") as f:
+                w = csv.DictWriter(f, fieldnames=CURVE_COLUMNS)
+                w.writeheader()
+                w.writerows(self.curve)
 
 
 def _zero_terms() -> dict[str, float]:
