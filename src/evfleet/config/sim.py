@@ -42,19 +42,21 @@ class ClockConfig:
 class PolicyConfig:
     """Charging policy and dispatcher selection.
 
+    Dispatch "nearest-vehicle" gives each job, in release order, to the closest available vehicle by
+    expected travel time, at true times (when a job is released and when a vehicle frees up); "batch" is
+    a min-cost matching of waiting jobs to available vehicles at each tick boundary. The threshold and
+    uncontrolled policies read rate_kw, low_soc, high_soc and the window (uncontrolled: idle vehicles
+    below high_soc charge to full; busy ones below low_soc after drop-off).
+
     Attributes:
         name: "eighty-twenty", "threshold", "uncontrolled", "ppo:PATH.zip", or "module:Class".
-        dispatch: "nearest-vehicle" (paper: each job in release order to the closest available vehicle by
-            expected travel time, applied at true times: when a job is released and when a vehicle frees
-            up) or "batch" (min-cost matching of waiting jobs to available vehicles at each tick boundary).
+        dispatch: "nearest-vehicle" (paper; applied when a job is released or a vehicle frees up) or "batch".
         low_soc: threshold policy: go to charge below this SoC.
         high_soc: threshold policy: charge until this SoC.
         rate_kw: requested charging power, kW (grid side); None = the maximum possible.
         window_start_h, window_end_h: optional daily window in which charging is allowed (hours);
             None = always.
         max_pickup_s: dispatch ignores vehicles farther than this from a pickup (expected time), s.
-        rate_kw, low_soc, high_soc and the window are read by the threshold and uncontrolled policies
-        (uncontrolled: idle vehicles below high_soc charge to full; busy ones below low_soc after drop-off).
     """
 
     name: str = "eighty-twenty"
