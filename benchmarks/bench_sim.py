@@ -119,26 +119,37 @@ def bench_reference(hours: float) -> None:
         warnings.simplefilter("ignore")
         model, _ = fit_travel_model(trips, zone_ids)
     pol = EightyTwentyPolicy()
-    times = {}
-    for kind in ("fast", "reference"):
+    end = int(hours * 3600)
+
+    def run_fast(native: bool) -> float:
         sim = Simulator(sc, TripReplay(trips, sc.demand, sc.seed), model, keep_events=True)
-        if kind == "fast":  # one untimed pass loads the compiled kernels from the cache
+        t0 = time.perf_counter()
+        if native:
+            sim.advance_until(end, native=pol.native_spec())
+        else:
             while not sim.done:
                 sim.apply_orders(pol.decide(sim.view))
                 sim.advance_until(sim.next_decision_s)
-            sim = Simulator(sc, TripReplay(trips, sc.demand, sc.seed), model, keep_events=True)
-        eng: Simulator | ReferenceEngine = sim if kind == "fast" else ReferenceEngine(sim)
-        t0 = time.perf_counter()
-        t = 0
-        end = int(hours * 3600)
-        while t < end:
-            view = sim.view if kind == "fast" else _RefView(eng)
-            eng.apply_orders(pol.decide(view))  # type: ignore[arg-type]
-            t = min(end, t + 3600)
-            eng.advance_until(t)
-        times[kind] = time.perf_counter() - t0
-    print(f"reference ratio: {hours:g} h of the tiny city, 30 vehicles, 80-20: fast {times['fast'] * 1e3:.1f} ms, "
-          f"reference (plain Python) {times['reference']:.2f} s: {times['reference'] / times['fast']:,.0f}x faster")
+        return time.perf_counter() - t0
+
+    run_fast(False)  # untimed: loads the compiled kernels from the cache
+    run_fast(True)
+    fast_py, fast_native = run_fast(False), run_fast(True)
+    sim = Simulator(sc, TripReplay(trips, sc.demand, sc.seed), model, keep_events=True)
+    ref = ReferenceEngine(sim)
+    ref.apply_orders(pol.decide(_RefView(ref)))  # type: ignore[arg-type]
+    ref.advance_until(3600)  # untimed warm-up of the primitives it calls
+    ref = ReferenceEngine(Simulator(sc, TripReplay(trips, sc.demand, sc.seed), model, keep_events=True))
+    t0 = time.perf_counter()
+    t = 0
+    while t < end:
+        ref.apply_orders(pol.decide(_RefView(ref)))  # type: ignore[arg-type]
+        t = min(end, t + 3600)
+        ref.advance_until(t)
+    t_ref = time.perf_counter() - t0
+    print(f"reference ratio: {hours:g} h of the tiny city, 30 vehicles, 80-20: reference (plain Python) {t_ref:.2f} s; "
+          f"fast engine with the Python policy {fast_py * 1e3:.1f} ms ({t_ref / fast_py:,.0f}x), "
+          f"with the compiled policy {fast_native * 1e3:.1f} ms ({t_ref / fast_native:,.0f}x)")
 
 
 class _RefView:
@@ -163,7 +174,7 @@ def main() -> int:
     ap.add_argument("--scale-days", type=float, default=30.0)
     args = ap.parse_args()
     print(f"evfleet engine benchmark on {os.cpu_count()} CPUs (shared machine: wall times are noisy; cpu shown too)")
-    bench_reference(0.5 if args.quick else 6.0)
+    bench_reference(2.0 if args.quick else 24.0)
     if not args.skip_5y:
         bench_paper_nyc(args.data_dir, 0.1 if args.quick else 5.0)
     bench_scale(args.data_dir, [int(x) for x in args.sizes.split(",")], 2.0 if args.quick else args.scale_days)

@@ -138,3 +138,20 @@ def test_view_is_read_only_and_live(make_sim: Callable[..., Simulator]) -> None:
     assert (w.expires_s - w.release_s == 1800).all() and w.job.size == view.n_waiting
     assert view.expected_duration_s().shape == (9, 9)
     assert view.nearest_station().shape == (8,)
+
+
+def test_small_buffers_flush_and_grow_without_changing_results(make_sim: Callable[..., Simulator]) -> None:
+    """Tiny recorder buffers are drained or enlarged between ticks; the run and its records are unchanged."""
+    sc = base_scenario(**{"fleet.size": 2, "clock.tick_s": 3600, "clock.horizon_days": 1.0})
+    ref = make_sim(sc, keep_events=True)
+    ref.advance_until(ref.end_s)
+    sim = make_sim(sc, keep_events=True)
+    sim.ev = np.zeros((8, K.EV_COLS))  # smaller than one tick's rejections
+    sim.se = np.zeros((3 * 2 + 9, K.SE_COLS))
+    sim.ts = np.zeros((2, sim.ts.shape[1]))
+    sim.advance_until(sim.end_s)
+    assert sim.ev.shape[0] > 8
+    assert sim.state_hash() == ref.state_hash()
+    np.testing.assert_array_equal(sim.recorder.event_rows(), ref.recorder.event_rows())
+    assert sim.recorder.timeseries()["grid_kw"].tolist() == ref.recorder.timeseries()["grid_kw"].tolist()
+    assert sim.totals()["jobs_rejected"] > 10

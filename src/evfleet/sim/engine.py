@@ -331,6 +331,8 @@ class Simulator:
             )
             if code == K.NEED_FLUSH:
                 self.recorder.drain()
+            elif code == K.NEED_GROW:  # a tick may log more events than the buffer holds: enlarge it
+                self.ev = np.zeros((2 * self.ev.shape[0], K.EV_COLS))
         return StepStats(
             t0_s=t0,
             t1_s=self.t_s,

@@ -195,7 +195,7 @@ DY_COLS = 11  # day, vehicle, soh, soc, odometer_km, charged_kwh_cum, trips_cum,
 SOC_EPS = 1e-9
 
 #: Return codes of `advance`.
-DONE, NEED_FLUSH = 0, 1
+DONE, NEED_FLUSH, NEED_GROW = 0, 1, 2
 
 
 # ----------------------------------------------------------------------------------------------------
@@ -921,7 +921,7 @@ def sync_all(vi: I64, vf: F64, sf: F64, acc: F64, bp: BatteryParams, bs: Battery
 
 @nb.njit(cache=True)
 def _record_tick(vi: I64, vf: F64, sf: F64, ji: I64, ep: F64, ctr: I64, acc: F64, ts: F64, dy: F64, hist: I64,
-                 scr: F64, bp: BatteryParams, bs: BatteryState, grid_kwh: float, t1: int) -> None:
+                 scr: F64, grid_kwh: float, t1: int) -> None:
     tick_s = int(ep[EP_TICK])
     dt = float(tick_s)
     p = grid_kwh * 3600.0 / dt
@@ -942,9 +942,6 @@ def _record_tick(vi: I64, vf: F64, sf: F64, ji: I64, ep: F64, ctr: I64, acc: F64
         hist[min(i, nbins - 1)] += tick_s
     ctr[C_TICKS] += 1
     ctr[C_TS_TICKS] += 1
-    if t1 % 3600 == 0:
-        # hourly sync point of the lazily advanced batteries (independent of what is recorded)
-        sync_all(vi, vf, sf, acc, bp, bs, float(t1))
     if ep[EP_RECORD] == 0.0:
         return
     n = vi.shape[1]
@@ -1012,7 +1009,8 @@ def tick(vi: I64, vb: B8, vf: F64, si: I64, sf: F64, pv: I64, qu: I64, ji: I64, 
     n = vi.shape[1]
     ctr[C_HEAP] = 0
     g0 = acc[A_GRID_KWH]
-    _dispatch(vi, vb, vf, sf, ji, ep, ctr, acc, ev, bp, bs, tk, rng, t0)
+    if ctr[C_NIDLE] > 0 and ctr[C_HEAD] < ctr[C_RELEASED]:  # else nothing to match (skip the call)
+        _dispatch(vi, vb, vf, sf, ji, ep, ctr, acc, ev, bp, bs, tk, rng, t0)
     _allocate(vi, vf, sf, ep, ht, hv, ctr, acc, bp, bs, ft0, ft1)
     for v in range(n):
         if vi[VI_STATUS, v] != CHARGING and vf[VF_EVENT, v] < ft1:
@@ -1046,7 +1044,10 @@ def tick(vi: I64, vb: B8, vf: F64, si: I64, sf: F64, pv: I64, qu: I64, ji: I64, 
         if vf[VF_EVENT, v] < ft1 and vi[VI_STATUS, v] != CHARGING:
             _heap_push(ht, hv, ctr, vf[VF_EVENT, v], v)  # a plug-in pushes its own charging event
     ctr[C_T] = t1
-    _record_tick(vi, vf, sf, ji, ep, ctr, acc, ts, dy, hist, scr, bp, bs, acc[A_GRID_KWH] - g0, t1)
+    if t1 % 3600 == 0:
+        # hourly sync point of the lazily advanced batteries (independent of what is recorded)
+        sync_all(vi, vf, sf, acc, bp, bs, float(t1))
+    _record_tick(vi, vf, sf, ji, ep, ctr, acc, ts, dy, hist, scr, acc[A_GRID_KWH] - g0, t1)
     _prepare_boundary(sf, ji, ep, hh, hf, ctr, ev, t1)
 
 
@@ -1070,8 +1071,13 @@ def advance(vi: I64, vb: B8, vf: F64, si: I64, sf: F64, pv: I64, qu: I64, ji: I6
     interval = int(pol[POL_INTERVAL]) if native else 1
     start = int(pol[POL_START]) if native else 0
     while ctr[C_T] < t_end:
-        if rec_ev and ev.shape[0] - ctr[C_NEV] < 14 * n + 64:
-            return NEED_FLUSH
+        if rec_ev:
+            # room for the tick's vehicle events and for rejecting every job visible at its end
+            t1 = ctr[C_T] + tick_s
+            visible = np.searchsorted(ji[JI_RELEASE, : ctr[C_LOADED]], t1, side="right")
+            need = 14 * n + 64 + (visible - ctr[C_HEAD])
+            if ev.shape[0] - ctr[C_NEV] < need:
+                return NEED_GROW if ctr[C_NEV] == 0 else NEED_FLUSH
         if rec and (se.shape[0] - ctr[C_NSESS] < 3 * n + 8 or sd.shape[0] - ctr[C_NSTRAND] < n + 8
                     or ts.shape[0] - ctr[C_NTS] < 2 or dy.shape[0] - ctr[C_NDAILY] < n):
             return NEED_FLUSH
