@@ -155,3 +155,20 @@ def test_small_buffers_flush_and_grow_without_changing_results(make_sim: Callabl
     np.testing.assert_array_equal(sim.recorder.event_rows(), ref.recorder.event_rows())
     assert sim.recorder.timeseries()["grid_kw"].tolist() == ref.recorder.timeseries()["grid_kw"].tolist()
     assert sim.totals()["jobs_rejected"] > 10
+
+
+def test_batch_assignment_matches_scipy_exactly() -> None:
+    """The compiled min-cost assignment returns scipy's assignment, ties included, on random rectangular costs."""
+    import scipy.optimize
+
+    from evfleet.sim.dispatch import linear_sum_assignment
+
+    rng = np.random.default_rng(11)
+    for _ in range(300):
+        nr, nc = (int(x) for x in rng.integers(1, 12, 2))
+        c = np.round(rng.random((nr, nc)) * rng.choice([3, 1000]))  # many ties when coarse
+        mine = linear_sum_assignment(c)
+        rows, cols = scipy.optimize.linear_sum_assignment(c)
+        theirs = np.full(nr, -1)
+        theirs[rows] = cols
+        np.testing.assert_array_equal(mine, theirs)
