@@ -181,7 +181,7 @@ class Recorder:
         }
 
     def grid_quantile_kw(self, q: float) -> float:
-        """Quantile q of the tick-mean fleet grid power over all ticks so far (0.1-kW resolution), kW."""
+        """Quantile q of the tick-mean fleet grid power over all ticks so far, kW (within 0.1 kW below)."""
         sim = self._sim
         h = sim.hist.astype(np.float64)
         tot = h.sum()
@@ -191,7 +191,7 @@ class Recorder:
         i = int(np.searchsorted(c, q, side="left"))
         if i == 0:
             return 0.0
-        return float((i - 0.5) * sim.ep[K.EP_HISTBIN])
+        return float((i - 1) * sim.ep[K.EP_HISTBIN])  # lower edge of its bin: never above the true value
 
     def state_arrays(self) -> dict[str, npt.NDArray[Any]]:
         """Recorded rows so far (for checkpoints)."""
