@@ -134,6 +134,7 @@ def summarize(scenario: Scenario, sim: Simulator, wall_time_s: float) -> dict[st
         "distance_km": tot["distance_km"],
         "deadhead_km": tot["deadhead_km"],
         "capacity_loss_kwh": tot["capacity_loss_kwh"],
+        "limit_excess_kw_max": max(tot["max_station_excess_kw"], tot["max_grid_excess_kw"]),
         "event_log_sha256": sim.recorder.event_log_sha256,
         "wall_time_s": float(wall_time_s),
     }

@@ -333,6 +333,12 @@ class Simulator:
                 self.recorder.drain()
             elif code == K.NEED_GROW:  # a tick may log more events than the buffer holds: enlarge it
                 self.ev = np.zeros((2 * self.ev.shape[0], K.EV_COLS))
+        excess = max(self.acc[K.A_MAX_STATION_EXCESS_KW], self.acc[K.A_MAX_GRID_EXCESS_KW])
+        if excess > self.scenario.grid.tolerance_kw:
+            raise SimulationError(
+                f"a station or grid limit was exceeded by {excess:.3g} kW, more than grid.tolerance_kw = "
+                f"{self.scenario.grid.tolerance_kw:g} (an engine bug: allocations must respect the limits)"
+            )
         return StepStats(
             t0_s=t0,
             t1_s=self.t_s,
