@@ -139,6 +139,7 @@ class ReferenceEngine:
         self.j_dist = [float(x) for x in sim.jf[K.JF_DIST, :n]]
         self.j_dur = [float(x) for x in sim.jf[K.JF_DUR, :n]]
         self.j_fare = [float(x) for x in sim.jf[K.JF_FARE, :n]]
+        self.j_need = [float(x) for x in sim.jf[K.JF_NEED_KWH, :n]]
         self.j_state = [int(JobState.ARRIVED)] * n
         self.j_vehicle = [-1] * n
         self.j_pickup = [-1.0] * n
@@ -512,6 +513,11 @@ class ReferenceEngine:
         for st in self.s:
             st.limit_kw = st.max_kw * f
 
+    def has_range(self, v: int, j: int, b: int) -> bool:
+        """Range check: v's energy covers the pickup drive plus the job's trip and drive to a station."""
+        pickup_km = float(self.tk.expected_distance_km[b, self.v[v].zone, self.j_pu[j]])
+        return float(self.bs.energy_kwh[v]) >= self.j_need[j] + pickup_km * self.bp.consumption_kwh_per_km
+
     def _dispatch(self, t: int) -> None:
         avail = [v for v, veh in enumerate(self.v) if veh.status == S.IDLE and not veh.held]
         jobs = [j for j in range(self.head, self.released) if self.j_state[j] == JobState.ARRIVED]
@@ -526,7 +532,7 @@ class ReferenceEngine:
                 best, best_c = -1, INF
                 for i, v in enumerate(avail):
                     c = float(exp[b, self.v[v].zone, self.j_pu[j]])
-                    if not taken[i] and c <= self.max_pickup and c < best_c:
+                    if not taken[i] and c <= self.max_pickup and c < best_c and self.has_range(v, j, b):
                         best, best_c = i, c
                 if best < 0:
                     continue
@@ -541,7 +547,7 @@ class ReferenceEngine:
         for a, j in enumerate(jobs):
             for i, v in enumerate(avail):
                 c = float(exp[b, self.v[v].zone, self.j_pu[j]])
-                cost[a, i] = c if c <= self.max_pickup else FORBIDDEN
+                cost[a, i] = c if c <= self.max_pickup and self.has_range(v, j, b) else FORBIDDEN
         rows, cols = scipy.optimize.linear_sum_assignment(cost)
         pairs = dict(zip(rows.tolist(), cols.tolist(), strict=True))
         for a, j in enumerate(jobs):
@@ -560,7 +566,7 @@ class ReferenceEngine:
             if veh.status != S.IDLE or veh.held:
                 continue
             c = float(exp[b, veh.zone, self.j_pu[j]])
-            if c <= self.max_pickup and c < best_c:
+            if c <= self.max_pickup and c < best_c and self.has_range(v, j, b):
                 best, best_c = v, c
         if best >= 0:
             self.advance_to(best, t)
@@ -573,7 +579,7 @@ class ReferenceEngine:
         for j in range(self.head, self.released):
             if self.j_state[j] != JobState.ARRIVED or t - self.j_release[j] > self.patience:
                 continue
-            if float(exp[b, self.v[v].zone, self.j_pu[j]]) <= self.max_pickup:
+            if float(exp[b, self.v[v].zone, self.j_pu[j]]) <= self.max_pickup and self.has_range(v, j, b):
                 self.depart_pickup(v, j, t)
                 return
 

@@ -65,7 +65,8 @@ def test_parity_eighty_twenty(make_sim: Callable[..., Simulator]) -> None:
 
 def test_parity_strandings(make_sim: Callable[..., Simulator]) -> None:
     """Vehicles that never charge strand, fail their jobs and recover identically in both engines."""
-    sc = base_scenario(**{"fleet.initial_soc": 0.08, "fleet.recovery_s": 5400, "clock.horizon_days": 0.5})
+    sc = base_scenario(**{"fleet.initial_soc": 0.08, "fleet.recovery_s": 5400, "clock.horizon_days": 0.5,
+                          "policy.range_check": False})
     sim, ref = run_both(make_sim, sc, ThresholdPolicy(0.0, 0.0))
     assert sim.totals()["strandings"] >= 3 and sim.totals()["jobs_failed"] >= 1
     assert_same(sim, ref)
@@ -128,3 +129,13 @@ def test_parity_explicit_orders(make_sim: Callable[..., Simulator]) -> None:
     sc = base_scenario(**{"fleet.initial_soc": 0.5, "clock.decision_interval_s": 1800})
     sim, ref = run_both(make_sim, sc, EightyTwentyPolicy(), extra)
     assert_same(sim, ref)
+
+
+def test_parity_range_check(make_sim: Callable[..., Simulator]) -> None:
+    """With the dispatch range check, low vehicles are passed over identically and no job fails for lack of energy."""
+    sc = base_scenario(**{"fleet.initial_soc": 0.08, "fleet.recovery_s": 5400, "clock.horizon_days": 0.5,
+                          "policy.reserve_kwh": 1.0})
+    sim, ref = run_both(make_sim, sc, ThresholdPolicy(0.0, 0.0))
+    assert_same(sim, ref)
+    assert sim.totals()["jobs_failed"] == 0
+    assert sim.totals()["jobs_completed"] >= 1

@@ -57,6 +57,11 @@ class PolicyConfig:
         window_start_h, window_end_h: optional daily window in which charging is allowed (hours);
             None = always.
         max_pickup_s: dispatch ignores vehicles farther than this from a pickup (expected time), s.
+        range_check: dispatch offers a job only to vehicles whose stored energy covers the expected
+            pickup drive, the trip's recorded distance and the drive from the drop-off to its nearest
+            station, plus `reserve_kwh` (an operator's range check); False = the paper's literal rule
+            (any IDLE vehicle may take any job and strand on the way).
+        reserve_kwh: extra energy a vehicle must keep after that, kWh (with range_check).
     """
 
     name: str = "eighty-twenty"
@@ -67,6 +72,8 @@ class PolicyConfig:
     window_start_h: float | None = None
     window_end_h: float | None = None
     max_pickup_s: float = 3600.0
+    range_check: bool = True
+    reserve_kwh: float = 3.0
 
     def __post_init__(self) -> None:
         if not self.name:
@@ -79,6 +86,7 @@ class PolicyConfig:
         if (self.window_start_h is None) != (self.window_end_h is None):
             raise ConfigError("window_start_h and window_end_h must be given together")
         check_range("max_pickup_s", self.max_pickup_s, 0.0, None, lo_open=True)
+        check_range("reserve_kwh", self.reserve_kwh, 0.0, None)
 
 
 @dataclass(frozen=True, kw_only=True)

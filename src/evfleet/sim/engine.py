@@ -131,6 +131,14 @@ class Simulator:
         self.zone_ids = np.asarray(travel.zone_ids, dtype=np.int32)
         exp = self.tk.expected_duration_s
         self.nearest = np.ascontiguousarray(np.argmin(exp[:, :, self.S.zone], axis=2), dtype=np.int64)
+        # range check of dispatch (policy.range_check): energy a job needs beyond the pickup drive = its trip
+        # plus the drive from its drop-off to the nearest station (longest over time buckets), plus the reserve
+        pol = scenario.policy
+        bi = np.arange(exp.shape[0])[:, None]
+        zi = np.arange(exp.shape[1])[None, :]
+        self._dropoff_reserve_km = self.tk.expected_distance_km[bi, zi, self.S.zone[self.nearest]].max(axis=0)
+        self._range_check = bool(pol.range_check)
+        self._reserve_kwh = float(pol.reserve_kwh)
         grid = scenario.grid
         limit = np.inf if grid.limit_kw is None else float(grid.limit_kw)
         self.delta_kw = limit if grid.limit_kw is not None else float(scenario.rl.reward_delta_kw)
@@ -244,6 +252,11 @@ class Simulator:
             jf[K.JF_DIST, sl] = jt.distance_km
             jf[K.JF_DUR, sl] = jt.duration_s
             jf[K.JF_FARE, sl] = jt.fare
+            if self._range_check:
+                km = jt.distance_km + self._dropoff_reserve_km[ji[K.JI_DO, sl]]
+                jf[K.JF_NEED_KWH, sl] = km * self.bp.consumption_kwh_per_km + self._reserve_kwh
+            else:
+                jf[K.JF_NEED_KWH, sl] = -np.inf
             jf[K.JF_PICKUP, sl] = -1.0
             jf[K.JF_DROPOFF, sl] = -1.0
         self.ctr[K.C_LOADED] = n0 + k

@@ -160,8 +160,8 @@ EV_UNPLUG, EV_FULL, EV_STRAND, EV_RECOVERED, EV_REJECT, EV_RETIRE, EV_IDLE_AT_ST
 # Job blocks: ji int64 rows, jf float64 rows (index = global job id of the run, release order).
 JI_RELEASE, JI_PU, JI_DO, JI_STATE, JI_VEHICLE = 0, 1, 2, 3, 4
 N_JI = 5
-JF_DIST, JF_DUR, JF_FARE, JF_PICKUP, JF_DROPOFF = 0, 1, 2, 3, 4
-N_JF = 5
+JF_DIST, JF_DUR, JF_FARE, JF_PICKUP, JF_DROPOFF, JF_NEED_KWH = 0, 1, 2, 3, 4, 5
+N_JF = 6
 
 # Engine parameters (ep, float64).
 EP_TICK, EP_TSINT, EP_PATIENCE, EP_RECOVERY, EP_GRID_LIMIT, EP_DELTA, EP_SHARING, EP_DISPATCH = 0, 1, 2, 3, 4, 5, 6, 7
@@ -739,7 +739,7 @@ def _prepare_boundary(sf: F64, ji: I64, ep: F64, hh: F64, hf: F64, ctr: I64, ev:
 
 
 @nb.njit(cache=True)
-def _dispatch(vi: I64, vb: B8, vf: F64, sf: F64, ji: I64, ep: F64, ctr: I64, acc: F64, ev: F64,
+def _dispatch(vi: I64, vb: B8, vf: F64, sf: F64, ji: I64, jf: F64, ep: F64, ctr: I64, acc: F64, ev: F64,
               bp: BatteryParams, bs: BatteryState, tk: TravelKernel, rng: U64, t: int) -> None:
     n = vi.shape[1]
     na = 0
@@ -780,7 +780,8 @@ def _dispatch(vi: I64, vb: B8, vf: F64, sf: F64, ji: I64, ep: F64, ctr: I64, acc
             j = jobs[jj]
             pz = ji[JI_PU, j]
             for i in range(na):
-                row[i] = exp[b, vi[VI_ZONE, avail[i]], pz]
+                z = vi[VI_ZONE, avail[i]]
+                row[i] = exp[b, z, pz] if _has_range(bs, bp, tk, jf, b, z, pz, avail[i], j) else np.inf
             i = nearest_vehicle(row, avail, taken, max_pickup)
             if i < 0:
                 continue
@@ -796,8 +797,10 @@ def _dispatch(vi: I64, vb: B8, vf: F64, sf: F64, ji: I64, ep: F64, ctr: I64, acc
     for jj in range(nj):
         pz = ji[JI_PU, jobs[jj]]
         for i in range(na):
-            c = exp[b, vi[VI_ZONE, avail[i]], pz]
-            cost[jj, i] = c if c <= max_pickup else FORBIDDEN_COST
+            z = vi[VI_ZONE, avail[i]]
+            c = exp[b, z, pz]
+            ok = c <= max_pickup and _has_range(bs, bp, tk, jf, b, z, pz, avail[i], jobs[jj])
+            cost[jj, i] = c if ok else FORBIDDEN_COST
     col = linear_sum_assignment(cost)
     for jj in range(nj):
         i = col[jj]
@@ -807,8 +810,16 @@ def _dispatch(vi: I64, vb: B8, vf: F64, sf: F64, ji: I64, ep: F64, ctr: I64, acc
             _depart_pickup(vi, vb, vf, ji, ep, ev, ctr, bp, bs, tk, rng, v, jobs[jj], ft)
 
 
+@nb.njit(cache=True, inline="always")
+def _has_range(bs: BatteryState, bp: BatteryParams, tk: TravelKernel, jf: F64, b: int, z: int, pz: int,
+               v: int, j: int) -> bool:
+    """Range check of dispatch: v's energy covers the pickup drive plus what job j needs (JF_NEED_KWH)."""
+    need = jf[JF_NEED_KWH, j] + tk.expected_distance_km[b, z, pz] * bp.consumption_kwh_per_km
+    return bs.energy_kwh[v] >= need
+
+
 @nb.njit(cache=True)
-def _release_job(vi: I64, vb: B8, vf: F64, sf: F64, ji: I64, ep: F64, ctr: I64, acc: F64, ev: F64,
+def _release_job(vi: I64, vb: B8, vf: F64, sf: F64, ji: I64, jf: F64, ep: F64, ctr: I64, acc: F64, ev: F64,
                  bp: BatteryParams, bs: BatteryState, tk: TravelKernel, rng: U64, j: int, t: float) -> None:
     """Job j is released at t (mid-tick): it goes to the nearest available vehicle, if any (ties: lower index)."""
     ctr[C_RELEASED] = j + 1
@@ -825,8 +836,10 @@ def _release_job(vi: I64, vb: B8, vf: F64, sf: F64, ji: I64, ep: F64, ctr: I64, 
         v = vi[VI_ILIST, i]
         if vb[VB_HELD, v]:
             continue
-        c = exp[b, vi[VI_ZONE, v], pz]
-        if c <= max_pickup and (c < best_c or (c == best_c and v < best)):
+        z = vi[VI_ZONE, v]
+        c = exp[b, z, pz]
+        better = c < best_c or (c == best_c and v < best)
+        if c <= max_pickup and better and _has_range(bs, bp, tk, jf, b, z, pz, v, j):
             best = v
             best_c = c
     if best >= 0:
@@ -835,7 +848,7 @@ def _release_job(vi: I64, vb: B8, vf: F64, sf: F64, ji: I64, ep: F64, ctr: I64, 
 
 
 @nb.njit(cache=True)
-def _take_waiting(vi: I64, vb: B8, vf: F64, ji: I64, ep: F64, ctr: I64, ev: F64, bp: BatteryParams,
+def _take_waiting(vi: I64, vb: B8, vf: F64, ji: I64, jf: F64, ep: F64, ctr: I64, ev: F64, bp: BatteryParams,
                   bs: BatteryState, tk: TravelKernel, rng: U64, v: int, t: float) -> None:
     """Vehicle v became available at t (mid-tick): it takes the oldest waiting job it can reach in time.
 
@@ -850,7 +863,7 @@ def _take_waiting(vi: I64, vb: B8, vf: F64, ji: I64, ep: F64, ctr: I64, ev: F64,
     for j in range(ctr[C_HEAD], ctr[C_RELEASED]):
         if ji[JI_STATE, j] != J_ARRIVED or t - ji[JI_RELEASE, j] > patience:
             continue
-        if exp[b, z, ji[JI_PU, j]] <= max_pickup:
+        if exp[b, z, ji[JI_PU, j]] <= max_pickup and _has_range(bs, bp, tk, jf, b, z, ji[JI_PU, j], v, j):
             _depart_pickup(vi, vb, vf, ji, ep, ev, ctr, bp, bs, tk, rng, v, j, t)
             return
 
@@ -1010,7 +1023,7 @@ def tick(vi: I64, vb: B8, vf: F64, si: I64, sf: F64, pv: I64, qu: I64, ji: I64, 
     ctr[C_HEAP] = 0
     g0 = acc[A_GRID_KWH]
     if ctr[C_NIDLE] > 0 and ctr[C_HEAD] < ctr[C_RELEASED]:  # else nothing to match (skip the call)
-        _dispatch(vi, vb, vf, sf, ji, ep, ctr, acc, ev, bp, bs, tk, rng, t0)
+        _dispatch(vi, vb, vf, sf, ji, jf, ep, ctr, acc, ev, bp, bs, tk, rng, t0)
     _allocate(vi, vf, sf, ep, ht, hv, ctr, acc, bp, bs, ft0, ft1)
     for v in range(n):
         if vi[VI_STATUS, v] != CHARGING and vf[VF_EVENT, v] < ft1:
@@ -1027,7 +1040,7 @@ def tick(vi: I64, vb: B8, vf: F64, si: I64, sf: F64, pv: I64, qu: I64, ji: I64, 
         if th == np.inf and tr == np.inf:
             break
         if tr < th:  # at equal times vehicle events come first
-            _release_job(vi, vb, vf, sf, ji, ep, ctr, acc, ev, bp, bs, tk, rng, nxt, tr)
+            _release_job(vi, vb, vf, sf, ji, jf, ep, ctr, acc, ev, bp, bs, tk, rng, nxt, tr)
             v = ji[JI_VEHICLE, nxt]
             nxt += 1
             if v >= 0 and vf[VF_EVENT, v] < ft1:
@@ -1040,7 +1053,7 @@ def tick(vi: I64, vb: B8, vf: F64, si: I64, sf: F64, pv: I64, qu: I64, ji: I64, 
                   v, te, ft1)
         _check_limits(sf, ep, acc)
         if cont and vi[VI_STATUS, v] == IDLE and not vb[VB_HELD, v]:
-            _take_waiting(vi, vb, vf, ji, ep, ctr, ev, bp, bs, tk, rng, v, te)
+            _take_waiting(vi, vb, vf, ji, jf, ep, ctr, ev, bp, bs, tk, rng, v, te)
         if vf[VF_EVENT, v] < ft1 and vi[VI_STATUS, v] != CHARGING:
             _heap_push(ht, hv, ctr, vf[VF_EVENT, v], v)  # a plug-in pushes its own charging event
     ctr[C_T] = t1
