@@ -39,6 +39,7 @@ class ModelMetadata:
         command: the command line that produced the model.
         wall_s: training wall time, s.
         versions: library versions (evfleet, stable-baselines3, torch, gymnasium, numpy, python).
+        git_rev: revision of the evfleet checkout that trained the model (None outside a git checkout).
     """
 
     format: str = METADATA_FORMAT
@@ -54,6 +55,7 @@ class ModelMetadata:
     normalize_reward: bool = False
     wall_s: float = 0.0
     versions: dict[str, str] = field(default_factory=dict)
+    git_rev: str | None = None
 
     @property
     def rl_config(self) -> RLConfig:
@@ -76,6 +78,46 @@ def library_versions() -> dict[str, str]:
         "numpy": numpy.__version__,
         "python": platform.python_version(),
     }
+
+
+#: Trained models shipped inside the package (see models/README.md).
+MODELS_DIR = Path(__file__).resolve().parent / "models"
+
+
+def shipped_models() -> list[str]:
+    """Names of the models shipped in `evfleet/rl/models/` (usable as "ppo:NAME")."""
+    return sorted(p.stem for p in MODELS_DIR.glob("*.zip"))
+
+
+def resolve_model_path(ref: str | os.PathLike[str]) -> Path:
+    """A model file path as given, or the shipped model of that name ("paper-nyc-per-vehicle").
+
+    Raises:
+        ModelFileError: neither a file nor a shipped model name.
+    """
+    p = Path(ref).expanduser()
+    if p.is_file():
+        return p
+    shipped = MODELS_DIR / f"{ref}.zip"
+    if p.suffix != ".zip" and shipped.is_file():
+        return shipped
+    names = ", ".join(shipped_models()) or "none"
+    raise ModelFileError(f"{p}: model file not found (shipped models, usable as ppo:NAME: {names})")
+
+
+def git_revision() -> str | None:
+    """The commit of the evfleet source checkout (with "+dirty" if it has local changes), or None."""
+    import subprocess
+
+    root = Path(__file__).resolve().parents[3]
+    try:
+        rev = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True,
+                             timeout=10, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
+                               capture_output=True, text=True, timeout=10, check=True).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return f"{rev}+dirty" if dirty else rev
 
 
 def write_metadata(model_path: str | os.PathLike[str], meta: ModelMetadata) -> None:

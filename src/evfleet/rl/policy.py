@@ -10,10 +10,10 @@ policy's deterministic (mean) output, so a run is reproducible for a seed; the m
 from __future__ import annotations
 
 import os
-from pathlib import Path
 
 from evfleet.errors import ModelFileError
 from evfleet.rl.encoders import ObservationEncoder, action_orders, decode_action, make_encoder
+from evfleet.rl.modelfile import resolve_model_path
 from evfleet.rl.train import ModelMetadata, encoder_of, load_model
 from evfleet.sim.api import Orders, SimView
 
@@ -25,7 +25,7 @@ class PPOPolicy:
     """A trained PPO model (flat or per-vehicle) as a `evfleet.sim.api.Policy`.
 
     Args:
-        model_path: MODEL.zip written by `evfleet rl train`.
+        model_path: MODEL.zip written by `evfleet rl train`, or the name of a shipped model.
 
     Raises:
         ModelFileError: unreadable model, missing metadata, or (at `reset`) a flat model on a fleet of
@@ -33,9 +33,9 @@ class PPOPolicy:
     """
 
     def __init__(self, model_path: str | os.PathLike[str]) -> None:
-        self.path = Path(model_path)
+        self.path = resolve_model_path(model_path)
         self.model, self.meta = load_model(self.path)
-        self.name = f"{PREFIX}:{self.path}"
+        self.name = f"{PREFIX}:{model_path}"
         self.encoder: ObservationEncoder = make_encoder(encoder_of(self.meta.policy), self.meta.rl_config)
         from evfleet.rl.networks import deterministic_action
 
@@ -69,7 +69,7 @@ class PPOPolicy:
 
 
 def make_ppo_policy(spec: str) -> PPOPolicy:
-    """Build the policy of a registry name "ppo:PATH.zip" (or of the bare PATH after the prefix).
+    """Build the policy of a registry name "ppo:PATH.zip" or "ppo:NAME" of a shipped model (`shipped_models`).
 
     >>> make_ppo_policy("ppo:")  # doctest: +IGNORE_EXCEPTION_DETAIL
     Traceback (most recent call last):
@@ -80,4 +80,4 @@ def make_ppo_policy(spec: str) -> PPOPolicy:
     path = spec[len(PREFIX) + 1 :] if spec.startswith(f"{PREFIX}:") else spec
     if not path:
         raise ConfigError(f"policy {spec!r} names no model file; use ppo:PATH.zip")
-    return PPOPolicy(Path(path).expanduser())
+    return PPOPolicy(path)

@@ -29,7 +29,14 @@ from evfleet.rl import require
 from evfleet.rl.context import SimContext, load_context, resolve_scenario
 from evfleet.rl.encoders import PerVehicleEncoder
 from evfleet.rl.env import EnvFactory, FleetChargingEnv
-from evfleet.rl.modelfile import POLICIES, ModelMetadata, library_versions, read_metadata, write_metadata
+from evfleet.rl.modelfile import (
+    POLICIES,
+    ModelMetadata,
+    git_revision,
+    library_versions,
+    read_metadata,
+    write_metadata,
+)
 
 require("stable_baselines3", "stable-baselines3")
 require("torch")
@@ -314,7 +321,7 @@ def train(
             f"evfleet.rl.train.train({sc.name!r}, timesteps={timesteps}, seed={seed}, n_envs={n_envs}, "
             f"policy={policy!r}, ppo_kwargs={ppo_kwargs!r})"
         ),
-        wall_s=round(wall, 3), versions=library_versions(),
+        wall_s=round(wall, 3), versions=library_versions(), git_rev=git_revision(),
     )
     write_metadata(out_path, meta)
     return TrainResult(out_path, meta, wall, int(model.num_timesteps), log.rows)
