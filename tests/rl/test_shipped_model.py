@@ -1,0 +1,50 @@
+"""The model shipped in evfleet/rl/models: loads by name, matches its recorded command, drives any fleet."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+pytest.importorskip("stable_baselines3")
+
+from evfleet.config import PolicyConfig  # noqa: E402
+from evfleet.policies import make_policy  # noqa: E402
+from evfleet.rl.context import SimContext  # noqa: E402
+from evfleet.rl.modelfile import MODELS_DIR, read_metadata, shipped_models  # noqa: E402
+from evfleet.rl.policy import PPOPolicy  # noqa: E402
+from evfleet.sim.engine import Simulator  # noqa: E402
+
+NAME = "paper-nyc-per-vehicle"
+
+
+def test_shipped_model_is_listed_small_and_documented() -> None:
+    """The shipped model is listed, under 1 MB, and its JSON records the archive's command, seed and steps."""
+    assert NAME in shipped_models()
+    path = MODELS_DIR / f"{NAME}.zip"
+    assert path.stat().st_size < 1_000_000
+    meta = read_metadata(path)
+    side = json.loads((MODELS_DIR / f"{NAME}.json").read_text(encoding="utf-8"))
+    assert side["training"]["command"] == meta.command
+    assert (side["training"]["seed"], side["training"]["timesteps"]) == (meta.seed, meta.timesteps)
+    assert meta.command.startswith("evfleet rl train --scenario paper-nyc --policy per-vehicle")
+    assert (meta.policy, meta.scenario, meta.n_vehicles) == ("per-vehicle", "paper-nyc", 50)
+    assert (MODELS_DIR / "README.md").is_file()
+
+
+def test_shipped_model_runs_by_name_on_another_fleet(tiny_context: SimContext) -> None:
+    """'ppo:paper-nyc-per-vehicle' resolves to the shipped file and drives a 4-vehicle synthetic fleet."""
+    policy = make_policy(PolicyConfig(name=f"ppo:{NAME}"))
+    assert isinstance(policy, PPOPolicy) and policy.path == MODELS_DIR / f"{NAME}.zip"
+    ctx = tiny_context
+    sim = Simulator(ctx.scenario, ctx.replay, ctx.travel, seed=0, horizon_s=6 * 3600, record=False)
+    policy.reset(sim.view, 0)
+    kinds = []
+    while not sim.done:
+        orders = policy.decide(sim.view)
+        kinds.append(orders.kind.copy())
+        sim.apply_orders(orders)
+        sim.advance_until(sim.next_decision_s)
+    assert np.concatenate(kinds).shape == (6 * 4,)
+    assert sim.totals()["jobs_completed"] > 0
