@@ -66,8 +66,8 @@ def time_features(t_s: int, start_weekday: int) -> npt.NDArray[np.float64]:
         t_s: sim time, s since midnight of day 0.
         start_weekday: weekday of day 0 (0 = Monday).
 
-    >>> time_features(6 * 3600, 0).round(6).tolist()
-    [1.0, 0.0, 0.22252, 0.974928]
+    >>> (time_features(6 * 3600, 0).round(6) + 0.0).tolist()
+    [1.0, 0.0, 0.222521, 0.974928]
     """
     day = 2.0 * np.pi * (t_s % SECONDS_PER_DAY) / SECONDS_PER_DAY
     week = 2.0 * np.pi * ((t_s + start_weekday * SECONDS_PER_DAY) % SECONDS_PER_WEEK) / SECONDS_PER_WEEK
