@@ -17,7 +17,7 @@ SoH is drawn from runs without retirement (a retired pack stops aging, which wou
 the scenario's seed, so both policies see the same demand.
 
 The learned policy is, in this order: `--policy PATH.zip`; the model bundled with the package
-(`evfleet/rl/models/paper-nyc.zip`, if any); or one trained here as the paper did (PPO, flat MLP 64x64 over
+(`evfleet/rl/models/paper-nyc-per-vehicle.zip`, if any); or one trained here as the paper did (PPO, flat MLP 64x64 over
 SoH and SoC, 10,000 steps of 1-h decisions on the NYC scenario, seed 0), saved under `policy/` and reused on
 a rerun. Chicago runs use that same NYC-trained model. When there is none (`--no-train`, the `rl` extra
 missing, or training failed) the learned runs are left out and the report says so: no learned curve is ever
@@ -76,7 +76,7 @@ PAPER_TRAIN_STEPS = 10_000
 QUICK_TRAIN_STEPS = 512
 QUICK_ROLLOUT_STEPS = 256
 #: Bundled learned policy looked for when `--policy` is not given (shipped by the RL package, if any).
-BUNDLED_POLICY = "paper-nyc.zip"
+BUNDLED_POLICY = "paper-nyc-per-vehicle.zip"
 
 Log = Callable[[str], None]
 
@@ -143,7 +143,7 @@ class PaperRuns:
 
 
 def bundled_policy() -> Path | None:
-    """The learned NYC policy shipped inside the package (`evfleet/rl/models/paper-nyc.zip`), if any."""
+    """The learned NYC policy shipped inside the package (`evfleet/rl/models/paper-nyc-per-vehicle.zip`), if any."""
     try:
         f = resources.files("evfleet.rl") / "models" / BUNDLED_POLICY
     except ModuleNotFoundError:
