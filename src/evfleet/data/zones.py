@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 import numpy as np
@@ -188,3 +189,27 @@ def ring_centroid(xy: npt.NDArray[np.float64]) -> tuple[float, float, float]:
     cx = float(((x[:-1] + x[1:]) * cross).sum() / (6.0 * area)) + float(x0)
     cy = float(((y[:-1] + y[1:]) * cross).sum() / (6.0 * area)) + float(y0)
     return area, cx, cy
+
+
+def zone_lonlat_array(
+    city: str, zone_ids: npt.ArrayLike, data_dir: str | os.PathLike[str] | None = None
+) -> npt.NDArray[np.float64] | None:
+    """Centroids (lon, lat), shape (len(zone_ids), 2), aligned with `zone_ids`; None without zone files.
+
+    NaN rows mark zones without geometry. Used as the traffic fit's stand-in geography (and so as part of
+    its cache key) by both `evfleet run` and the RL environment, so both simulate with the same model.
+    """
+    try:
+        zt = load_zones(city, data_dir)
+    except (DataError, OSError):
+        return None
+    z = np.asarray(zt.column("zone").to_numpy(), dtype=np.int64)
+    lon = np.asarray(zt.column("lon").to_numpy(zero_copy_only=False), dtype=np.float64)
+    lat = np.asarray(zt.column("lat").to_numpy(zero_copy_only=False), dtype=np.float64)
+    ids = np.asarray(zone_ids).tolist()
+    out = np.full((len(ids), 2), np.nan)
+    pos = {int(v): i for i, v in enumerate(z)}
+    for i, zid in enumerate(ids):
+        if zid in pos:
+            out[i] = (lon[pos[zid]], lat[pos[zid]])
+    return out if np.isfinite(out).any() else None

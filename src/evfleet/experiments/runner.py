@@ -20,12 +20,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from evfleet import __version__
 from evfleet.config import Scenario, load_scenario_text, stable_hash
+from evfleet.data.zones import zone_lonlat_array
 from evfleet.demand import DemandData, TripReplay, load_demand
-from evfleet.errors import ConfigError, DataError
+from evfleet.errors import ConfigError
 from evfleet.experiments.run_outputs import (
     CHECKPOINT_DIR,
     git_revision,
@@ -70,29 +69,6 @@ class RunContext:
         return self._replays[key]
 
 
-def _zone_lonlat(
-    scenario: Scenario, zone_ids: np.ndarray[Any, Any], data_dir: str | None
-) -> np.ndarray[Any, Any] | None:
-    """Zone centroids for the traffic fit when the zone files are available (else None)."""
-    if scenario.demand.source != "file":
-        return None
-    try:
-        from evfleet.data.zones import load_zones
-
-        zt = load_zones(scenario.demand.city, data_dir or scenario.data_dir)
-    except (DataError, OSError):
-        return None
-    z = np.asarray(zt.column("zone").to_numpy(), dtype=np.int64)
-    lon = np.asarray(zt.column("lon").to_numpy(zero_copy_only=False), dtype=np.float64)
-    lat = np.asarray(zt.column("lat").to_numpy(zero_copy_only=False), dtype=np.float64)
-    out = np.full((len(zone_ids), 2), np.nan)
-    pos = {int(v): i for i, v in enumerate(z)}
-    for i, zid in enumerate(np.asarray(zone_ids).tolist()):
-        if zid in pos:
-            out[i] = (lon[pos[zid]], lat[pos[zid]])
-    return out if np.isfinite(out).any() else None
-
-
 def prepare(scenario: Scenario, data_dir: str | os.PathLike[str] | None = None) -> RunContext:
     """Load the scenario's demand and travel model once (reusable by runs sharing demand and traffic).
 
@@ -101,7 +77,9 @@ def prepare(scenario: Scenario, data_dir: str | os.PathLike[str] | None = None) 
     """
     dd = None if data_dir is None else str(data_dir)
     demand = load_demand(scenario, dd)
-    lonlat = _zone_lonlat(scenario, demand.zone_ids, dd)
+    lonlat = None
+    if scenario.demand.source == "file":
+        lonlat = zone_lonlat_array(scenario.demand.city, demand.zone_ids, dd or scenario.data_dir)
     travel = load_or_fit(demand.trips, demand.zone_ids, scenario.traffic, demand.data_hash, zone_lonlat=lonlat)
     hashes = {demand.source: demand.data_hash}
     if scenario.traffic.model_path:

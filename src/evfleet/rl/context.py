@@ -4,14 +4,12 @@ from __future__ import annotations
 
 import os
 import warnings
-from typing import Any, NamedTuple
-
-import numpy as np
+from typing import NamedTuple
 
 from evfleet.config.scenario import Scenario, load_scenario
+from evfleet.data.zones import zone_lonlat_array
 from evfleet.demand.replay import TripReplay
 from evfleet.demand.source import load_demand
-from evfleet.errors import DataError
 from evfleet.traffic.cache import load_or_fit
 from evfleet.traffic.protocol import TravelModel
 
@@ -57,7 +55,9 @@ def load_context(
     dd = None if data_dir is None else str(data_dir)
     demand = load_demand(sc, dd)
     replay = TripReplay(demand.trips, sc.demand, sc.seed)
-    lonlat = zone_lonlat(sc, demand.zone_ids, dd)
+    lonlat = None
+    if sc.demand.source == "file":
+        lonlat = zone_lonlat_array(sc.demand.city, demand.zone_ids, dd or sc.data_dir)
     with warnings.catch_warnings():
         if quiet:
             warnings.simplefilter("ignore", UserWarning)
@@ -65,29 +65,3 @@ def load_context(
     return SimContext(sc, replay, travel)
 
 
-def zone_lonlat(
-    scenario: Scenario, zone_ids: np.ndarray[Any, Any], data_dir: str | None
-) -> np.ndarray[Any, Any] | None:
-    """Zone centroids for the traffic fit when the zone files are available, else None.
-
-    The same inputs as `evfleet.experiments.runner.prepare` gives `load_or_fit` (the centroids are part of
-    the travel model's cache key), so the env and `evfleet run` simulate with the same travel model;
-    tests/rl/test_context.py checks that the two agree.
-    """
-    if scenario.demand.source != "file":
-        return None
-    try:
-        from evfleet.data.zones import load_zones
-
-        zt = load_zones(scenario.demand.city, data_dir or scenario.data_dir)
-    except (DataError, OSError):
-        return None
-    z = np.asarray(zt.column("zone").to_numpy(), dtype=np.int64)
-    lon = np.asarray(zt.column("lon").to_numpy(zero_copy_only=False), dtype=np.float64)
-    lat = np.asarray(zt.column("lat").to_numpy(zero_copy_only=False), dtype=np.float64)
-    out = np.full((len(zone_ids), 2), np.nan)
-    pos = {int(v): i for i, v in enumerate(z)}
-    for i, zid in enumerate(np.asarray(zone_ids).tolist()):
-        if zid in pos:
-            out[i] = (lon[pos[zid]], lat[pos[zid]])
-    return out if np.isfinite(out).any() else None
