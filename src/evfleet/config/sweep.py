@@ -329,14 +329,20 @@ def sweep_from_dict(data: Mapping[str, Any], source: str = "<sweep>", base_dir: 
     )
 
 
-def load_sweep(path: str | os.PathLike[str]) -> SweepConfig:
-    """Read and check a SWEEP.toml (the runs are validated by `SweepConfig.expand`)."""
+def _load_file(path: str | os.PathLike[str], parse: Any) -> Any:
+    """Read a TOML file and parse it with `parse(data, source, base_dir)`; errors are prefixed with the path."""
     p = Path(path)
     try:
-        return sweep_from_dict(_read_toml(p), str(p), str(p.resolve().parent))
+        return parse(_read_toml(p), str(p), str(p.resolve().parent))
     except ConfigError as exc:
         msg = str(exc)
         raise ConfigError(msg if msg.startswith(str(p)) else f"{p}: {msg}") from None
+
+
+def load_sweep(path: str | os.PathLike[str]) -> SweepConfig:
+    """Read and check a SWEEP.toml (the runs are validated by `SweepConfig.expand`)."""
+    result: SweepConfig = _load_file(path, sweep_from_dict)
+    return result
 
 
 # --------------------------------------------------------------------------------------------- search
@@ -604,12 +610,8 @@ def _not_table(source: str, what: str) -> Any:
 
 def load_search(path: str | os.PathLike[str]) -> SearchConfig:
     """Read and check a SEARCH.toml (tuned paths are checked against the base by `SearchConfig.validate`)."""
-    p = Path(path)
-    try:
-        return search_from_dict(_read_toml(p), str(p), str(p.resolve().parent))
-    except ConfigError as exc:
-        msg = str(exc)
-        raise ConfigError(msg if msg.startswith(str(p)) else f"{p}: {msg}") from None
+    result: SearchConfig = _load_file(path, search_from_dict)
+    return result
 
 
 __all__ = [
