@@ -341,6 +341,17 @@ EV_QUEUE, EV_PLUG, EV_UNPLUG, EV_FULL = int(_EK.QUEUE), int(_EK.PLUG), int(_EK.U
 EV_STRAND, EV_RECOVERED, EV_REJECT = int(_EK.STRAND), int(_EK.RECOVERED), int(_EK.REJECT)
 EV_RETIRE, EV_IDLE_AT_STATION = int(_EK.RETIRE), int(_EK.IDLE_AT_STATION)
 
+#: The kernel's functions that never allocate are compiled without numba's reference-counting runtime
+#: (`_nrt=False`, a long-standing CPU target option; the battery kernel does the same): every function
+#: entry and every read of a KernelState group would otherwise update the reference counts of each array
+#: in it, which the compiler cannot prune across calls; measured as ~25 % of a run's time in those updates
+#: (perf). Functions that allocate (`_dispatch`, `_allocate`, `np.median` in `_record_timeseries_row`) and
+#: the entry points called from Python keep it. A function compiled this way must not create an array.
+_no_rc = nb.njit(cache=True, _nrt=False)
+#: An explicit `_nrt=True` for the functions that allocate: a callee that does not set the option inherits
+#: its caller's, so without it a function called from a `_no_rc` one would lose the runtime it needs.
+_rc = nb.njit(cache=True, _nrt=True)
+
 #: SoC within this of a target counts as reached (avoids endless sub-second top-ups from rounding).
 SOC_EPS = 1e-9
 
@@ -351,7 +362,7 @@ DONE, NEED_FLUSH, NEED_GROW = 0, 1, 2
 # small helpers
 
 
-@nb.njit(cache=True)
+@_no_rc
 def _log(ks: KernelState, t: float, v: int, kind: int, a: int, x: float) -> None:
     """Append an event-log row (when the event log is on)."""
     if ks.params.ep[EP_REC_EVENTS] == 0.0:
@@ -367,7 +378,7 @@ def _log(ks: KernelState, t: float, v: int, kind: int, a: int, x: float) -> None
     ctr[C_NEV] = i + 1
 
 
-@nb.njit(cache=True)
+@_no_rc
 def _heap_push(ht: F64, hv: I64, ctr: I64, t: float, v: int) -> None:
     i = ctr[C_HEAP]
     ctr[C_HEAP] = i + 1
@@ -382,7 +393,7 @@ def _heap_push(ht: F64, hv: I64, ctr: I64, t: float, v: int) -> None:
         i = p
 
 
-@nb.njit(cache=True)
+@_no_rc
 def _heap_pop(ht: F64, hv: I64, ctr: I64) -> tuple[float, int]:
     t = ht[0]
     v = hv[0]
@@ -407,26 +418,26 @@ def _heap_pop(ht: F64, hv: I64, ctr: I64) -> tuple[float, int]:
     return t, v
 
 
-@nb.njit(cache=True)
+@_no_rc
 def _push_event(ks: KernelState, v: int) -> None:
     """Put vehicle v's next event on the tick heap."""
     _heap_push(ks.work.heap_t, ks.work.heap_v, ks.counters.ctr, ks.fleet.vf[VF_EVENT, v], v)
 
 
-@nb.njit(cache=True)
+@_no_rc
 def _sync(vf: F64, bp: BatteryParams, bs: BatteryState, v: int) -> None:
     q = bs.capacity_kwh[v]
     vf[VF_SOC, v] = bs.energy_kwh[v] / q if q > 0.0 else 0.0
     vf[VF_SOH, v] = q / bp.capacity_nom_kwh
 
 
-@nb.njit(cache=True)
+@_no_rc
 def _target(vf: F64, v: int) -> float:
     t = vf[VF_TARGET, v]
     return 1.0 if np.isnan(t) else t
 
 
-@nb.njit(cache=True)
+@_no_rc
 def _request_kw(vi: I64, vb: B8, vf: F64, sf: F64, bp: BatteryParams, v: int) -> float:
     """Grid-side power vehicle v's port could deliver alone: min(rate, port max, taper / efficiency).
 
@@ -449,7 +460,7 @@ def _request_kw(vi: I64, vb: B8, vf: F64, sf: F64, bp: BatteryParams, v: int) ->
 # battery advance
 
 
-@nb.njit(cache=True)
+@_no_rc
 def _advance_to(vi: I64, vf: F64, sf: F64, acc: F64, bp: BatteryParams, bs: BatteryState, v: int,
                 t: float) -> None:
     """Advance vehicle v's battery (and odometer, energy counters) from its cursor to t."""
@@ -497,7 +508,7 @@ def _advance_to(vi: I64, vf: F64, sf: F64, acc: F64, bp: BatteryParams, bs: Batt
     _sync(vf, bp, bs, v)
 
 
-@nb.njit(cache=True)
+@_no_rc
 def _advance_vehicle(ks: KernelState, v: int, t: float) -> None:
     """`_advance_to` on the state."""
     _advance_to(ks.fleet.vi, ks.fleet.vf, ks.stations.sf, ks.counters.acc, ks.bp, ks.bs, v, t)
@@ -507,7 +518,7 @@ def _advance_vehicle(ks: KernelState, v: int, t: float) -> None:
 # the set of IDLE vehicles (for dispatch at job releases without scanning the fleet)
 
 
-@nb.njit(cache=True)
+@_no_rc
 def _idle_add(vi: I64, ctr: I64, v: int) -> None:
     if vi[VI_IPOS, v] >= 0:
         return
@@ -517,7 +528,7 @@ def _idle_add(vi: I64, ctr: I64, v: int) -> None:
     ctr[C_NIDLE] = k + 1
 
 
-@nb.njit(cache=True)
+@_no_rc
 def _idle_remove(vi: I64, ctr: I64, v: int) -> None:
     p = vi[VI_IPOS, v]
     if p < 0:
@@ -535,7 +546,7 @@ def _idle_remove(vi: I64, ctr: I64, v: int) -> None:
 # transitions (each is called with the vehicle's battery already advanced to t)
 
 
-@nb.njit(cache=True)
+@_no_rc
 def _start_leg(ks: KernelState, v: int, t: float, dest: int, status: int, dur_s: float, dist_km: float) -> None:
     vi, vb, vf = ks.fleet
     bs = ks.bs
@@ -558,7 +569,7 @@ def _start_leg(ks: KernelState, v: int, t: float, dest: int, status: int, dur_s:
     vf[VF_BUSY, v] = vf[VF_EVENT, v]
 
 
-@nb.njit(cache=True)
+@_no_rc
 def _depart_pickup(ks: KernelState, v: int, j: int, t: float) -> None:
     vi, vb, vf = ks.fleet
     ji = ks.jobs.ji
@@ -572,7 +583,7 @@ def _depart_pickup(ks: KernelState, v: int, j: int, t: float) -> None:
     _log(ks, t, v, EV_DISPATCH, j, vf[VF_SOC, v])
 
 
-@nb.njit(cache=True)
+@_no_rc
 def _depart_charger(ks: KernelState, v: int, s: int, t: float) -> None:
     vi, vb, vf = ks.fleet
     si = ks.stations.si
@@ -590,7 +601,7 @@ def _depart_charger(ks: KernelState, v: int, s: int, t: float) -> None:
     _log(ks, t, v, EV_TO_CHARGER, s, vf[VF_SOC, v])
 
 
-@nb.njit(cache=True)
+@_no_rc
 def _become_idle(ks: KernelState, v: int, t: float) -> None:
     vi, vb, vf = ks.fleet
     ep = ks.params.ep
@@ -617,7 +628,7 @@ def _become_idle(ks: KernelState, v: int, t: float) -> None:
         _idle_add(vi, ctr, v)
 
 
-@nb.njit(cache=True)
+@_no_rc
 def _charge_plan(vi: I64, vf: F64, sf: F64, acc: F64, bp: BatteryParams, bs: BatteryState, v: int, t: float,
                  t_end: float) -> None:
     """Plan vehicle v's charging over [t, t_end) at its allocated power; sets its event.
@@ -660,7 +671,7 @@ def _charge_plan(vi: I64, vf: F64, sf: F64, acc: F64, bp: BatteryParams, bs: Bat
         vf[VF_BUSY, v] = t_end + max(0.0, left) / pb * SECONDS_PER_HOUR
 
 
-@nb.njit(cache=True)
+@_no_rc
 def _discharge_plan(vi: I64, vf: F64, sf: F64, acc: F64, bs: BatteryState, v: int, t: float, t_end: float) -> None:
     """Plan vehicle v's discharge over [t, t_end) at its allocated (negative) power, down to its floor SoC.
 
@@ -699,7 +710,7 @@ def _discharge_plan(vi: I64, vf: F64, sf: F64, acc: F64, bs: BatteryState, v: in
         vf[VF_BUSY, v] = t_end + max(0.0, e0 - e - floor * q) / pb * SECONDS_PER_HOUR
 
 
-@nb.njit(cache=True)
+@_no_rc
 def _plan(ks: KernelState, v: int, t: float, t_end: float) -> None:
     """Plan v's charging or discharging over [t, t_end)."""
     vi, vb, vf = ks.fleet
@@ -709,7 +720,7 @@ def _plan(ks: KernelState, v: int, t: float, t_end: float) -> None:
         _charge_plan(vi, vf, ks.stations.sf, ks.counters.acc, ks.bp, ks.bs, v, t, t_end)
 
 
-@nb.njit(cache=True)
+@_no_rc
 def _plug(ks: KernelState, v: int, s: int, p: int, t: float, in_tick: bool, t_end: float) -> None:
     vi, _, vf = ks.fleet
     si, sf, pv, _ = ks.stations
@@ -746,7 +757,7 @@ def _plug(ks: KernelState, v: int, s: int, p: int, t: float, in_tick: bool, t_en
             _push_event(ks, v)
 
 
-@nb.njit(cache=True)
+@_no_rc
 def _free_port(si: I64, pv: I64, s: int) -> int:
     for p in range(si[SI_PORTS, s]):
         if pv[s, p] < 0:
@@ -754,7 +765,7 @@ def _free_port(si: I64, pv: I64, s: int) -> int:
     return -1
 
 
-@nb.njit(cache=True)
+@_no_rc
 def _dequeue(si: I64, qu: I64, s: int, v: int) -> None:
     n = si[SI_QLEN, s]
     k = 0
@@ -768,7 +779,7 @@ def _dequeue(si: I64, qu: I64, s: int, v: int) -> None:
         qu[s, i] = -1
 
 
-@nb.njit(cache=True)
+@_no_rc
 def _unplug(ks: KernelState, v: int, t: float, in_tick: bool, t_end: float) -> None:
     """End v's session at t (its battery already advanced to t); give the port to the queue head."""
     vi, _, vf = ks.fleet
@@ -807,7 +818,7 @@ def _unplug(ks: KernelState, v: int, t: float, in_tick: bool, t_end: float) -> N
         _plug(ks, head, s, p, t, in_tick, t_end)
 
 
-@nb.njit(cache=True)
+@_no_rc
 def _strand(ks: KernelState, v: int, t: float) -> None:
     """Vehicle v's battery reaches 0 kWh at t mid-leg: the rest of its energy is spent, it enters RECOVERY."""
     vi, vb, vf = ks.fleet
@@ -861,7 +872,7 @@ def _strand(ks: KernelState, v: int, t: float) -> None:
     vf[VF_BUSY, v] = vf[VF_EVENT, v]
 
 
-@nb.njit(cache=True)
+@_no_rc
 def _recover(ks: KernelState, v: int, t: float) -> None:
     vi, _, vf = ks.fleet
     acc = ks.counters.acc
@@ -878,7 +889,7 @@ def _recover(ks: KernelState, v: int, t: float) -> None:
     _become_idle(ks, v, t)
 
 
-@nb.njit(cache=True)
+@_no_rc
 def _on_event(ks: KernelState, v: int, t: float, t_end: float) -> None:
     vi, vb, vf = ks.fleet
     si, sf, pv, qu = ks.stations
@@ -965,7 +976,7 @@ def _on_event(ks: KernelState, v: int, t: float, t_end: float) -> None:
 # boundary preparation, dispatch, allocation
 
 
-@nb.njit(cache=True)
+@_no_rc
 def _prepare_boundary(ks: KernelState, t: int) -> None:
     """Make the state consistent for tick boundary t: visible jobs, rejections, station limits."""
     sf = ks.stations.sf
@@ -1009,7 +1020,7 @@ def _prepare_boundary(ks: KernelState, t: int) -> None:
                 sf[SF_LIMIT, s] = min(sf[SF_LIMIT, s], g.station_cap_kw[i, s])
 
 
-@nb.njit(cache=True)
+@_no_rc
 def _any_up(si: I64) -> bool:
     for s in range(si.shape[1]):
         if si[SI_DOWN, s] == 0:
@@ -1017,7 +1028,7 @@ def _any_up(si: I64) -> bool:
     return False
 
 
-@nb.njit(cache=True)
+@_no_rc
 def _nearest_up(ks: KernelState, s: int, z: int, b: int) -> int:
     """Station s if it is up, else the nearest station that is up (expected time, ties lower index), else s."""
     si = ks.stations.si
@@ -1033,7 +1044,7 @@ def _nearest_up(ks: KernelState, s: int, z: int, b: int) -> int:
     return best
 
 
-@nb.njit(cache=True)
+@_no_rc
 def _apply_downtime(ks: KernelState, t: int) -> None:
     """At a tick start, vehicles at a down station leave for the nearest one up; one back up fills its ports.
 
@@ -1071,7 +1082,7 @@ def _apply_downtime(ks: KernelState, t: int) -> None:
                 _plug(ks, w, s, p, ft, False, ft)
 
 
-@nb.njit(cache=True)
+@_rc
 def _dispatch(ks: KernelState, t: int) -> None:
     vi, vb, _ = ks.fleet
     ji, jf = ks.jobs
@@ -1155,7 +1166,7 @@ def _has_range(bs: BatteryState, bp: BatteryParams, tk: TravelKernel, jf: F64, b
     return bs.energy_kwh[v] >= need
 
 
-@nb.njit(cache=True)
+@_no_rc
 def _release_job(ks: KernelState, j: int, t: float) -> None:
     """Job j is released at t (mid-tick): it goes to the nearest available vehicle, if any (ties: lower index)."""
     vi, vb, _ = ks.fleet
@@ -1188,7 +1199,7 @@ def _release_job(ks: KernelState, j: int, t: float) -> None:
         _depart_pickup(ks, best, j, t)
 
 
-@nb.njit(cache=True)
+@_no_rc
 def _take_waiting(ks: KernelState, v: int, t: float) -> None:
     """Vehicle v became available at t (mid-tick): it takes the oldest waiting job it can reach in time.
 
@@ -1213,7 +1224,7 @@ def _take_waiting(ks: KernelState, v: int, t: float) -> None:
             return
 
 
-@nb.njit(cache=True)
+@_rc
 def _allocate(ks: KernelState, t0: float, t1: float) -> None:
     vi, _, vf = ks.fleet
     sf = ks.stations.sf
@@ -1275,7 +1286,7 @@ def _allocate(ks: KernelState, t0: float, t1: float) -> None:
     acc[A_GRID_USED_KW] = tot
 
 
-@nb.njit(cache=True)
+@_no_rc
 def _check_limits(sf: F64, ep: F64, acc: F64) -> None:
     for s in range(sf.shape[1]):
         ex = max(sf[SF_USED, s], sf[SF_XUSED, s]) - sf[SF_LIMIT, s]  # limits hold both ways
@@ -1290,7 +1301,7 @@ def _check_limits(sf: F64, ep: F64, acc: F64) -> None:
 # recording
 
 
-@nb.njit(cache=True)
+@_no_rc
 def sync_all(ks: KernelState, t: float) -> None:
     """Advance every battery to t (before a decision or a recorded snapshot)."""
     vi, _, vf = ks.fleet
@@ -1300,7 +1311,7 @@ def sync_all(ks: KernelState, t: float) -> None:
         _advance_to(vi, vf, sf, acc, ks.bp, ks.bs, v, t)
 
 
-@nb.njit(cache=True)
+@_no_rc
 def _record_power(ks: KernelState, grid_kwh: float) -> None:
     """Peaks, time above delta, excess energy and the power histogram of the tick that just ended."""
     ep = ks.params.ep
@@ -1327,7 +1338,7 @@ def _record_power(ks: KernelState, grid_kwh: float) -> None:
     ctr[C_TS_TICKS] += 1
 
 
-@nb.njit(cache=True)
+@_rc
 def _record_timeseries_row(ks: KernelState, t1: int) -> None:
     """A fleet time-series row for the interval ending at t1 (means over its ticks)."""
     vi, _, vf = ks.fleet
@@ -1367,7 +1378,7 @@ def _record_timeseries_row(ks: KernelState, t1: int) -> None:
     ctr[C_NTS] = r + 1
 
 
-@nb.njit(cache=True)
+@_no_rc
 def _record_daily_rows(ks: KernelState, t1: int) -> None:
     """One row per vehicle for the day ending at t1."""
     vi, _, vf = ks.fleet
@@ -1391,7 +1402,7 @@ def _record_daily_rows(ks: KernelState, t1: int) -> None:
     ctr[C_NDAILY] = r + n
 
 
-@nb.njit(cache=True)
+@_no_rc
 def _record_tick(ks: KernelState, grid_kwh: float, t1: int) -> None:
     ep = ks.params.ep
     _record_power(ks, grid_kwh)
@@ -1407,7 +1418,7 @@ def _record_tick(ks: KernelState, grid_kwh: float, t1: int) -> None:
 # public kernels
 
 
-@nb.njit(cache=True)
+@_no_rc
 def tick(ks: KernelState) -> None:
     """Simulate one tick [t0, t0 + tick_s) from a prepared boundary t0 = ctr[C_T] (see the module docstring)."""
     vi, vb, vf = ks.fleet
@@ -1466,7 +1477,7 @@ def tick(ks: KernelState) -> None:
     _prepare_boundary(ks, t1)
 
 
-@nb.njit(cache=True)
+@_no_rc
 def _buffers_code(ks: KernelState) -> int:
     """DONE when every record buffer has room for the next tick, else NEED_FLUSH or NEED_GROW.
 
@@ -1524,7 +1535,7 @@ def advance(ks: KernelState, t_end: int, pol: F64, orders: OrderArrays) -> int:
     return DONE
 
 
-@nb.njit(cache=True)
+@_no_rc
 def _native_decide(fleet: FleetBlocks, pol: F64, t: int, orders: OrderArrays) -> None:
     """The threshold / uncontrolled rules of evfleet.policies.baseline, compiled (identical orders)."""
     vi, vb, vf = fleet
@@ -1570,7 +1581,7 @@ def apply_orders(ks: KernelState, orders: OrderArrays) -> None:
     _apply_orders(ks, orders)
 
 
-@nb.njit(cache=True)
+@_no_rc
 def _apply_orders(ks: KernelState, orders: OrderArrays) -> None:
     vi, vb, vf = ks.fleet
     si, _, _, qu = ks.stations
