@@ -19,7 +19,7 @@ def _members(zx: object, z: int) -> list[int]:
 
 @pytest.mark.parametrize("n", [1, 63, 64, 65, 4097, 9000])
 def test_zone_index_is_a_set_per_zone(n: int) -> None:
-    """After any sequence of adds and removes, each zone's members (ascending) and count are those of a set."""
+    """After any adds (moving a vehicle between zones) and removes, each zone holds exactly its vehicles, ascending."""
     rng = np.random.default_rng(n)
     zx = new_zone_index(4, n)
     sets: list[set[int]] = [set() for _ in range(4)]
@@ -27,12 +27,14 @@ def test_zone_index_is_a_set_per_zone(n: int) -> None:
     for _ in range(3000):
         z = int(rng.integers(4))
         v = int(rng.choice(edge)) if rng.random() < 0.3 else int(rng.integers(n))
+        for other in sets:
+            other.discard(v)
         if rng.random() < 0.55:
             zone_add(zx, z, v)
             sets[z].add(v)
         else:
-            zone_remove(zx, z, v)
-            sets[z].discard(v)
+            zone_remove(zx, v)
+        assert zx.zone_of[v] == (z if v in sets[z] else -1)
         if rng.random() < 0.05:
             for zz in range(4):
                 assert _members(zx, zz) == sorted(sets[zz])
@@ -86,5 +88,5 @@ def test_zone_search_equals_scanning_every_vehicle(seed: int) -> None:
         got = nearest_in_zones(zx, order[b, pz], cost, d, need, kwh_per_km, energy, held, max_cost)
         assert got == want
         if got >= 0:  # the vehicle is taken, as dispatch does
-            zone_remove(zx, int(zone[got]), got)
+            zone_remove(zx, got)
             avail[got] = False

@@ -109,48 +109,24 @@ def linear_sum_assignment(cost: npt.NDArray[np.float64]) -> npt.NDArray[np.int64
 
 
 
-@nb.njit(cache=True)
-def nearest_vehicle(
-    cost_row: npt.NDArray[np.float64], avail: npt.NDArray[np.int64], taken: npt.NDArray[np.bool_], max_cost: float
-) -> int:
-    """Position in `avail` of the cheapest untaken vehicle with cost <= max_cost (-1 if none).
-
-    Ties go to the earlier position (vehicles are listed in index order, so the lower index wins).
-
-    Args:
-        cost_row: cost of each listed vehicle, shape (k,).
-        avail: vehicle indices, shape (k,) (only used for the shape).
-        taken: already matched, shape (k,).
-        max_cost: the bound, e.g. the maximum pickup time, s.
-    """
-    best = -1
-    best_c = np.inf
-    for i in range(avail.shape[0]):
-        if taken[i]:
-            continue
-        ci = cost_row[i]
-        if ci <= max_cost and ci < best_c:
-            best_c = ci
-            best = i
-    return best
-
-
 # ----------------------------------------------------------------------------------------------------
 # zone index of available vehicles
 
 
 class ZoneIndex(NamedTuple):
-    """Per-zone sets of vehicle indices as bitsets (int64 words, all 64 bits used).
+    """Per-zone sets of vehicle indices as bitsets (int64 words, all 64 bits used); a vehicle is in one set at most.
 
     Attributes:
         words: int64[n_zones, n_words], bit v % 64 of word v // 64 set = vehicle v is in the zone's set.
         summary: int64[n_zones, n_summary], bit w % 64 of word w // 64 set = words[z, w] is non-zero.
         n_in_zone: int64[n_zones], members per zone.
+        zone_of: int64[n_vehicles], the zone whose set holds each vehicle (-1: none).
     """
 
     words: npt.NDArray[np.int64]
     summary: npt.NDArray[np.int64]
     n_in_zone: npt.NDArray[np.int64]
+    zone_of: npt.NDArray[np.int64]
 
 
 def new_zone_index(n_zones: int, n_vehicles: int) -> ZoneIndex:
@@ -158,7 +134,7 @@ def new_zone_index(n_zones: int, n_vehicles: int) -> ZoneIndex:
     n_words = max(1, -(-n_vehicles // 64))
     n_summary = max(1, -(-n_words // 64))
     return ZoneIndex(np.zeros((n_zones, n_words), np.int64), np.zeros((n_zones, n_summary), np.int64),
-                     np.zeros(n_zones, np.int64))
+                     np.zeros(n_zones, np.int64), np.full(n_vehicles, -1, np.int64))
 
 
 def _debruijn_table() -> tuple[int, npt.NDArray[np.int64]]:
@@ -180,31 +156,31 @@ def _lowest_bit(x: int) -> int:
 
 
 @nb.njit(cache=True)
-def zone_add(zx: ZoneIndex, z: int, v: int) -> None:
-    """Put vehicle v into zone z's set (no-op if it is there)."""
-    w = v >> 6
-    bit = np.int64(1) << (v & 63)
-    old = zx.words[z, w]
-    if old & bit:
+def zone_remove(zx: ZoneIndex, v: int) -> None:
+    """Take vehicle v out of the index (no-op if it is not in it)."""
+    z = zx.zone_of[v]
+    if z < 0:
         return
-    zx.words[z, w] = old | bit
-    zx.summary[z, w >> 6] |= np.int64(1) << (w & 63)
-    zx.n_in_zone[z] += 1
-
-
-@nb.njit(cache=True)
-def zone_remove(zx: ZoneIndex, z: int, v: int) -> None:
-    """Take vehicle v out of zone z's set (no-op if it is not there)."""
     w = v >> 6
-    bit = np.int64(1) << (v & 63)
-    old = zx.words[z, w]
-    if not old & bit:
-        return
-    new = old & ~bit
+    new = zx.words[z, w] & ~(np.int64(1) << (v & 63))
     zx.words[z, w] = new
     if new == 0:
         zx.summary[z, w >> 6] &= ~(np.int64(1) << (w & 63))
     zx.n_in_zone[z] -= 1
+    zx.zone_of[v] = -1
+
+
+@nb.njit(cache=True)
+def zone_add(zx: ZoneIndex, z: int, v: int) -> None:
+    """Put vehicle v into zone z's set (out of any other zone's)."""
+    if zx.zone_of[v] == z:
+        return
+    zone_remove(zx, v)
+    w = v >> 6
+    zx.words[z, w] |= np.int64(1) << (v & 63)
+    zx.summary[z, w >> 6] |= np.int64(1) << (w & 63)
+    zx.n_in_zone[z] += 1
+    zx.zone_of[v] = z
 
 
 @nb.njit(cache=True)

@@ -37,6 +37,7 @@ from evfleet.sim.api import (
     StepStats,
     WaitingJobs,
 )
+from evfleet.sim.dispatch import new_zone_index, visit_order
 from evfleet.sim.grid_events import resolve_grid_events
 from evfleet.sim.recorder import Recorder
 from evfleet.traffic.kernel import TravelKernel, time_bucket
@@ -107,6 +108,11 @@ class Simulator:
         record_events: bool | None = None,
         keep_events: bool = False,
     ) -> None:
+        if not scenario.stations:
+            raise ConfigError(
+                "the scenario's [station_network] is not placed yet: resolve it with "
+                "evfleet.experiments.runner.resolve_stations (evfleet run and sweeps do)"
+            )
         self.scenario = scenario
         self.replay = replay
         self.travel = travel
@@ -145,6 +151,7 @@ class Simulator:
         self.record = bool(record)
         self.record_events = rec_events or keep_events
         self.state: KS.KernelState = self._new_state()
+        K.index_idle(self.state)
         self._pol_off = np.zeros(KS.N_POL)
         self._native_orders = KS.new_order_arrays(n)
         self.recorder = Recorder(self, keep_events=keep_events)
@@ -212,6 +219,7 @@ class Simulator:
             headroom_hours=np.asarray(grid.headroom_hours, dtype=np.float64),
             headroom_factors=np.asarray(grid.headroom_factors, dtype=np.float64),
             nearest=self.nearest,
+            visit=visit_order(self.tk.expected_duration_s),
         )
         pmax = float(min(self.grid_limit_kw, self.S.max_kw.sum()))
         return KS.KernelState(
@@ -222,6 +230,7 @@ class Simulator:
             counters=KS.new_counters(self.start_s, n, 3 + int(np.ceil(pmax / HIST_BIN_KW))),
             records=KS.new_records(n, self.n_stations, self.record, self.record_events),
             work=KS.new_work(n),
+            idle_zones=new_zone_index(self.tk.n_zones, n),
             bp=self.bp,
             bs=self.bs,
             tk=self.tk,
@@ -528,6 +537,7 @@ class Simulator:
             t = self.t_s
             self.ep[KS.EP_GRID_LIMIT] = min([self.grid_limit_kw] + [iv.cap_kw for iv in self.grid_caps
                                                                      if iv.station < 0 and iv.start_s <= t < iv.end_s])
+        K.index_idle(self.state)
 
     # ------------------------------------------------------------------ SimView source
     def view_arrays(self) -> dict[str, npt.NDArray[np.generic]]:

@@ -10,7 +10,8 @@ limits are nominal x the grid-headroom factor at t0. A decision time applies the
 
 1. dispatch waiting jobs to available vehicles (IDLE, not held): nearest-vehicle (jobs in release order,
    each to the closest vehicle by expected travel time at t0, ties to the lower index, bounded by
-   `max_pickup_s`) or batch (min-cost assignment); departures sample their leg now, in job order;
+   `max_pickup_s`; found through the zone index of IDLE vehicles, `evfleet.sim.dispatch`, with exactly
+   a full scan's result) or batch (min-cost assignment); departures sample their leg now, in job order;
 2. allocate charging power to every plugged vehicle (`evfleet.charging.allocate_kw`; request =
    min(rate, port max, taper limit / efficiency), shared under the station and grid limits);
 3. process vehicle events in (time, vehicle index) order at their true times: a leg ends (pickup,
@@ -143,7 +144,7 @@ from evfleet.fleet.state import (
 )
 from evfleet.fleet.status import VehicleStatus
 from evfleet.sim.api import OrderKind
-from evfleet.sim.dispatch import FORBIDDEN_COST, linear_sum_assignment, nearest_vehicle
+from evfleet.sim.dispatch import FORBIDDEN_COST, linear_sum_assignment, nearest_in_zones, zone_add, zone_remove
 from evfleet.sim.events import EventKind
 from evfleet.sim.state import (
     A_BATT_KWH,
@@ -345,7 +346,7 @@ EV_RETIRE, EV_IDLE_AT_STATION = int(_EK.RETIRE), int(_EK.IDLE_AT_STATION)
 #: (`_nrt=False`, a long-standing CPU target option; the battery kernel does the same): every function
 #: entry and every read of a KernelState group would otherwise update the reference counts of each array
 #: in it, which the compiler cannot prune across calls; measured as ~25 % of a run's time in those updates
-#: (perf). Functions that allocate (`_dispatch`, `_allocate`, `np.median` in `_record_timeseries_row`) and
+#: (perf). Functions that allocate (`_dispatch_batch`, `_allocate`, `np.median` in `_record_timeseries_row`) and
 #: the entry points called from Python keep it. A function compiled this way must not create an array.
 _no_rc = nb.njit(cache=True, _nrt=False)
 #: An explicit `_nrt=True` for the functions that allocate: a callee that does not set the option inherits
@@ -519,7 +520,10 @@ def _advance_vehicle(ks: KernelState, v: int, t: float) -> None:
 
 
 @_no_rc
-def _idle_add(vi: I64, ctr: I64, v: int) -> None:
+def _idle_add(ks: KernelState, v: int) -> None:
+    """Vehicle v becomes IDLE: into the idle list and its zone's set of the dispatch index (the only place)."""
+    vi, ctr = ks.fleet.vi, ks.counters.ctr
+    zone_add(ks.idle_zones, vi[VI_ZONE, v], v)
     if vi[VI_IPOS, v] >= 0:
         return
     k = ctr[C_NIDLE]
@@ -529,7 +533,10 @@ def _idle_add(vi: I64, ctr: I64, v: int) -> None:
 
 
 @_no_rc
-def _idle_remove(vi: I64, ctr: I64, v: int) -> None:
+def _idle_remove(ks: KernelState, v: int) -> None:
+    """Vehicle v leaves IDLE: out of the idle list and the dispatch index."""
+    vi, ctr = ks.fleet.vi, ks.counters.ctr
+    zone_remove(ks.idle_zones, v)
     p = vi[VI_IPOS, v]
     if p < 0:
         return
@@ -542,6 +549,20 @@ def _idle_remove(vi: I64, ctr: I64, v: int) -> None:
     ctr[C_NIDLE] = k
 
 
+@nb.njit(cache=True)
+def index_idle(ks: KernelState) -> None:
+    """Rebuild the dispatch index from the idle list (at the start and after a checkpoint is loaded)."""
+    vi = ks.fleet.vi
+    zx = ks.idle_zones
+    zx.words[:] = 0
+    zx.summary[:] = 0
+    zx.n_in_zone[:] = 0
+    zx.zone_of[:] = -1
+    for k in range(ks.counters.ctr[C_NIDLE]):
+        v = vi[VI_ILIST, k]
+        zone_add(zx, vi[VI_ZONE, v], v)
+
+
 # ----------------------------------------------------------------------------------------------------
 # transitions (each is called with the vehicle's battery already advanced to t)
 
@@ -550,7 +571,7 @@ def _idle_remove(vi: I64, ctr: I64, v: int) -> None:
 def _start_leg(ks: KernelState, v: int, t: float, dest: int, status: int, dur_s: float, dist_km: float) -> None:
     vi, vb, vf = ks.fleet
     bs = ks.bs
-    _idle_remove(vi, ks.counters.ctr, v)
+    _idle_remove(ks, v)
     vi[VI_STATUS, v] = status
     vi[VI_DEST, v] = dest
     vf[VF_T0, v] = t
@@ -621,11 +642,11 @@ def _become_idle(ks: KernelState, v: int, t: float) -> None:
         vb[VB_PENDING, v] = False
         vb[VB_HELD, v] = False
         ctr[C_RETIRED] += 1
-        _idle_remove(vi, ctr, v)
+        _idle_remove(ks, v)
         _log(ks, t, v, EV_RETIRE, -1, vf[VF_SOC, v])
     else:
         vi[VI_STATUS, v] = IDLE
-        _idle_add(vi, ctr, v)
+        _idle_add(ks, v)
 
 
 @_no_rc
@@ -981,7 +1002,7 @@ def _prepare_boundary(ks: KernelState, t: int) -> None:
     """Make the state consistent for tick boundary t: visible jobs, rejections, station limits."""
     sf = ks.stations.sf
     ji = ks.jobs.ji
-    ep, hh, hf, _ = ks.params
+    ep, hh, hf = ks.params.ep, ks.params.headroom_hours, ks.params.headroom_factors
     ctr = ks.counters.ctr
     fr = ctr[C_RELEASED]
     loaded = ctr[C_LOADED]
@@ -1082,8 +1103,45 @@ def _apply_downtime(ks: KernelState, t: int) -> None:
                 _plug(ks, w, s, p, ft, False, ft)
 
 
-@_rc
+@_no_rc
 def _dispatch(ks: KernelState, t: int) -> None:
+    """Dispatch at a tick boundary: nearest-vehicle (jobs in release order) or the batch matching."""
+    if ks.params.ep[EP_DISPATCH] == 0.0:
+        ji = ks.jobs.ji
+        ctr = ks.counters.ctr
+        ft = float(t)
+        b = time_bucket(ks.tk, ft, int(ks.params.ep[EP_WEEKDAY]))
+        for j in range(ctr[C_HEAD], ctr[C_RELEASED]):
+            if ji[JI_STATE, j] != J_ARRIVED:
+                continue
+            v = _nearest_idle(ks, j, b)
+            if v >= 0:
+                _advance_vehicle(ks, v, ft)
+                _depart_pickup(ks, v, j, ft)
+                if ctr[C_NIDLE] == 0:
+                    break
+        return
+    _dispatch_batch(ks, t)
+
+
+@_no_rc
+def _nearest_idle(ks: KernelState, j: int, b: int) -> int:
+    """The available (IDLE, not held) vehicle nearest to job j's pickup in bucket b, or -1 (evfleet.sim.dispatch).
+
+    The least expected travel time within `max_pickup_s` among vehicles passing the range check, ties to
+    the lower vehicle index: what a scan of every available vehicle returns.
+    """
+    ji, jf = ks.jobs
+    tk = ks.tk
+    pz = ji[JI_PU, j]
+    return nearest_in_zones(ks.idle_zones, ks.params.visit[b, pz], tk.expected_duration_s[b, :, pz],
+                            tk.expected_distance_km[b, :, pz], jf[JF_NEED_KWH, j], ks.bp.consumption_kwh_per_km,
+                            ks.bs.energy_kwh, ks.fleet.vb[VB_HELD], ks.params.ep[EP_MAXPICKUP])
+
+
+@_rc
+def _dispatch_batch(ks: KernelState, t: int) -> None:
+    """Min-cost assignment of the waiting jobs to the available vehicles (forbidden: too far or short of range)."""
     vi, vb, _ = ks.fleet
     ji, jf = ks.jobs
     ep = ks.params.ep
@@ -1120,27 +1178,6 @@ def _dispatch(ks: KernelState, t: int) -> None:
     b = time_bucket(tk, ft, int(ep[EP_WEEKDAY]))
     exp = tk.expected_duration_s
     max_pickup = ep[EP_MAXPICKUP]
-    if ep[EP_DISPATCH] == 0.0:
-        taken = np.zeros(na, np.bool_)
-        row = np.empty(na)
-        left = na
-        for jj in range(nj):
-            j = jobs[jj]
-            pz = ji[JI_PU, j]
-            for i in range(na):
-                z = vi[VI_ZONE, avail[i]]
-                row[i] = exp[b, z, pz] if _has_range(bs, bp, tk, jf, b, z, pz, avail[i], j) else np.inf
-            i = nearest_vehicle(row, avail, taken, max_pickup)
-            if i < 0:
-                continue
-            taken[i] = True
-            v = avail[i]
-            _advance_vehicle(ks, v, ft)
-            _depart_pickup(ks, v, j, ft)
-            left -= 1
-            if left == 0:
-                break
-        return
     cost = np.empty((nj, na))
     for jj in range(nj):
         pz = ji[JI_PU, jobs[jj]]
@@ -1169,34 +1206,14 @@ def _has_range(bs: BatteryState, bp: BatteryParams, tk: TravelKernel, jf: F64, b
 @_no_rc
 def _release_job(ks: KernelState, j: int, t: float) -> None:
     """Job j is released at t (mid-tick): it goes to the nearest available vehicle, if any (ties: lower index)."""
-    vi, vb, _ = ks.fleet
-    ji, jf = ks.jobs
-    ep = ks.params.ep
     ctr = ks.counters.ctr
-    bp, bs, tk = ks.bp, ks.bs, ks.tk
     ctr[C_RELEASED] = j + 1
-    k = ctr[C_NIDLE]
-    if k == 0:
+    if ctr[C_NIDLE] == 0:
         return
-    b = time_bucket(tk, t, int(ep[EP_WEEKDAY]))
-    exp = tk.expected_duration_s
-    pz = ji[JI_PU, j]
-    max_pickup = ep[EP_MAXPICKUP]
-    best = -1
-    best_c = np.inf
-    for i in range(k):
-        v = vi[VI_ILIST, i]
-        if vb[VB_HELD, v]:
-            continue
-        z = vi[VI_ZONE, v]
-        c = exp[b, z, pz]
-        better = c < best_c or (c == best_c and v < best)
-        if c <= max_pickup and better and _has_range(bs, bp, tk, jf, b, z, pz, v, j):
-            best = v
-            best_c = c
-    if best >= 0:
-        _advance_vehicle(ks, best, t)
-        _depart_pickup(ks, best, j, t)
+    v = _nearest_idle(ks, j, time_bucket(ks.tk, t, int(ks.params.ep[EP_WEEKDAY])))
+    if v >= 0:
+        _advance_vehicle(ks, v, t)
+        _depart_pickup(ks, v, j, t)
 
 
 @_no_rc

@@ -7,11 +7,13 @@ group when one of its arrays is reallocated (jobs grow, the event buffer grows).
 - `stations` (`StationBlocks`, rows `SI_*`/`SF_*` of `evfleet.charging.stations`): ports, queues, power;
 - `jobs` (`Jobs`, rows `JI_*`/`JF_*`): every loaded job, index = job id (release order);
 - `params` (`Params`): constants of the run (engine parameters `EP_*`, grid headroom profile, nearest
-  station of each zone per time bucket);
+  station of each zone per time bucket, dispatch's zone visiting order);
 - `counters` (`Counters`): integer counters `C_*`, float accumulators `A_*`, the power histogram;
 - `records` (`Records`): the row buffers the recorder drains; column constants below (`LOG_*`, `SE_*`,
   `SD_*`, `TS_*`, `DY_*`) are shared by the writer (kernel) and the reader (`evfleet.sim.recorder`);
 - `work` (`Work`): per-tick scratch (the event heap, a per-vehicle float scratch row);
+- `idle_zones` (`evfleet.sim.dispatch.ZoneIndex`): the IDLE vehicles by zone (derived from the fleet:
+  kept by the kernel where a vehicle enters or leaves IDLE, rebuilt after a checkpoint is loaded);
 - `bp`, `bs`, `tk`, `rng`: battery parameters and state, the travel kernel, the traffic RNG state.
 
 Adding a row to a block is one place: append its constant (and bump `N_*`) here, or in the fleet/station
@@ -30,6 +32,7 @@ from evfleet.battery.state import BatteryParams, BatteryState
 from evfleet.charging.schedule import GridSchedule
 from evfleet.charging.stations import StationBlocks
 from evfleet.fleet.state import FleetBlocks
+from evfleet.sim.dispatch import ZoneIndex
 from evfleet.traffic.kernel import TravelKernel
 
 I64 = npt.NDArray[np.int64]
@@ -113,15 +116,18 @@ class Jobs(NamedTuple):
 
 
 class Params(NamedTuple):
-    """Constants of a run: ep float64 (N_EP,), the headroom profile (hours, factors), nearest station.
+    """Constants of a run: ep float64 (N_EP,), the headroom profile (hours, factors), nearest station, visit order.
 
     nearest: int64 (n_buckets, n_zones), the station with the least expected travel time from each zone.
+    visit: int32 (n_buckets, n_zones, n_zones), per bucket and pickup zone the origin zones in increasing
+    expected travel time to it (`evfleet.sim.dispatch.visit_order`).
     """
 
     ep: F64
     headroom_hours: F64
     headroom_factors: F64
     nearest: I64
+    visit: npt.NDArray[np.int32]
 
 
 class Counters(NamedTuple):
@@ -174,6 +180,7 @@ class KernelState(NamedTuple):
     counters: Counters
     records: Records
     work: Work
+    idle_zones: ZoneIndex
     bp: BatteryParams
     bs: BatteryState
     tk: TravelKernel
