@@ -64,16 +64,55 @@ def test_csv_missing_required_columns(tmp_path: Path) -> None:
     assert "lacks required column(s)" in msg and "pulocationid" in msg and "dolocationid" in msg
 
 
-def test_csv_wrong_type_names_the_column(tmp_path: Path) -> None:
-    """A non-numeric distance in a CSV is a wrong-type error naming the column."""
+def test_csv_all_rows_unparseable_names_the_column(tmp_path: Path) -> None:
+    """A CSV whose every distance is text is refused, naming the column and the first bad value."""
     bad = tmp_path / "yellow_tripdata_2019-03.csv"
     bad.write_text(
         "tpep_pickup_datetime,tpep_dropoff_datetime,PULocationID,DOLocationID,trip_distance\n"
-        "2019-03-01 10:00:00,2019-03-01 10:10:00,4,5,1.2\n"
+        "2019-03-01 10:00:00,2019-03-01 10:10:00,4,5,near\n"
         "2019-03-01 11:00:00,2019-03-01 11:10:00,4,5,far\n"
     )
     msg = _err(bad)
-    assert "wrong type" in msg and "'trip_distance'" in msg and "far" in msg
+    assert "2 of 2 rows cannot be parsed" in msg and "'trip_distance'" in msg and "'near'" in msg
+
+
+_HEADER = "tpep_pickup_datetime,tpep_dropoff_datetime,PULocationID,DOLocationID,trip_distance\n"
+_GOOD = "2019-03-01 10:{m:02d}:00,2019-03-01 10:{m2:02d}:00,4,5,1.5\n"
+
+
+def test_dirty_rows_are_counted_by_reason_and_the_rest_kept(tmp_path: Path) -> None:
+    """One garbage line, a bad date, a text distance, a '4x2' zone and fractional seconds do not reject a CSV."""
+    good = [_GOOD.format(m=m, m2=m + 9) for m in range(0, 40, 2)]  # 20 clean rows
+    dirty = [
+        "garbage,row\n",                                              # wrong number of fields
+        "notadate,2019-03-01 10:10:00,4,5,1.2\n",                     # unparseable time
+        "2019-03-01 10:01:00,2019-03-01 10:10:00,4,5,banana\n",       # unparseable distance
+        "2019-03-01 10:03:00,2019-03-01 10:10:00,4x2,5,1.2\n",        # unparseable zone
+        "2019-03-01 10:05:25.000000,2019-03-01 10:14:00.500000,4,5,1.5\n",  # valid: fractional seconds
+    ]
+    path = tmp_path / "yellow_tripdata_2019-03.csv"
+    path.write_text(_HEADER + "".join(good[:10] + dirty + good[10:]))
+    table, report = load_trips(path)
+    assert report.rows_read == 25 and table.num_rows == report.rows_kept == 21
+    assert report.dropped["malformed_row"] == 1 and report.dropped["unparseable_value"] == 3
+    assert report.rows_dropped == 4
+
+
+def test_parquet_text_zones_with_spaces_are_read(tmp_path: Path) -> None:
+    """A text zone column like ' 7 ' in Parquet reads as zone 7; a 'x' among them is counted, not fatal."""
+    n = 10
+    t = pa.table({
+        "tpep_pickup_datetime": pa.array([f"2019-03-01 10:{i:02d}:00" for i in range(n)]).cast(pa.timestamp("us")),
+        "tpep_dropoff_datetime": pa.array([f"2019-03-01 10:{i + 9:02d}:00" for i in range(n)]).cast(pa.timestamp("us")),
+        "PULocationID": pa.array([" 7 "] * (n - 1) + ["x"]),
+        "DOLocationID": pa.array([5] * n, pa.int64()),
+        "trip_distance": pa.array([1.5] * n),
+    })
+    path = tmp_path / "yellow_tripdata_2019-03.parquet"
+    pq.write_table(t, path)
+    table, report = load_trips(path)
+    assert table.num_rows == n - 1 and set(table["pickup_zone"].to_pylist()) == {7}
+    assert report.dropped["unparseable_value"] == 1
 
 
 def test_csv_unparseable_time(tmp_path: Path) -> None:

@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 
 from evfleet.experiments.frontier import markdown, points
+from evfleet.io import read_rows
 
 
 def _row(label: str, policy: str, seed: int, rev: float, soh: float, peak: float) -> dict[str, object]:
@@ -30,3 +33,25 @@ def test_figure_is_a_png() -> None:
 
     pts = points([_row("a", "threshold", 0, 10.0, 0.9, 400.0), _row("80-20", "eighty-twenty", 0, 11.0, 0.7, 700.0)])
     assert figure_png(pts)[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_main_writes_its_tables_atomically_and_refuses_a_file_as_out(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str],
+) -> None:
+    """The tables, Markdown and figure go through evfleet.io (no temp file left); --out a file: one line, exit 1."""
+    pytest.importorskip("matplotlib")
+    from evfleet.experiments import frontier
+
+    rows = [_row("a", "threshold", 0, 10.0, 0.9, 400.0), _row("80-20", "eighty-twenty", 0, 11.0, 0.7, 700.0)]
+    monkeypatch.setattr(frontier, "collect", lambda paths, bound=False: rows)
+    out = tmp_path / "out"
+    assert frontier.main(["ignored", "--out", str(out)]) == 0
+    names = sorted(p.name for p in out.iterdir())
+    assert names == ["frontier.csv", "frontier.parquet", "frontier.png", "points.csv", "points.md", "points.parquet"]
+    assert [r["label"] for r in read_rows(out / "points.parquet")] == ["80-20", "a"]
+    capsys.readouterr()
+    afile = tmp_path / "afile"
+    afile.write_text("x")
+    assert frontier.main(["ignored", "--out", str(afile)]) == 1
+    err = capsys.readouterr().err
+    assert "exists and is a file" in err and len(err.strip().splitlines()) == 1 and afile.read_text() == "x"

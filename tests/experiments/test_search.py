@@ -15,7 +15,8 @@ from evfleet.config.sweep import ObjectiveSpec, ParamSpec, SearchConfig, WindowS
 from evfleet.errors import ConfigError, DependencyNotInstalled
 from evfleet.experiments.executor import LocalPoolExecutor, SerialExecutor
 from evfleet.experiments.search import import_optuna, run_search
-from evfleet.experiments.sweep import read_table, sweep_report_section
+from evfleet.experiments.sweep_report import sweep_report_section
+from evfleet.io import read_rows
 
 pytest.importorskip("optuna")
 
@@ -73,7 +74,7 @@ def test_three_indicator_search_finds_optimum_and_front_is_non_dominated(tmp_pat
     assert ref["label"] == "80-20" and ref["status"] == "complete"
     assert ref["revenue_total"] == pytest.approx(50.0 - 100.0 * (0.2 - 0.2) ** 2)
     out = tmp_path / "s"
-    front_rows = read_table(out / "pareto.parquet")
+    front_rows = read_rows(out / "pareto.parquet")
     assert [r["role"] for r in front_rows].count("reference") == 1
     assert sum(r["role"] == "trial" for r in front_rows) == int(on_front.sum())
     assert (out / "pareto.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
@@ -241,3 +242,19 @@ def test_initial_points_are_evaluated_first(tmp_path: Path) -> None:
     res = run_search(cfg, tmp_path / "s", executor=SerialExecutor(), simulate=toy_bowl, progress=False)
     lows = [r["policy.low_soc"] for r in sorted(_trials(res), key=lambda r: r["trial"])]
     assert lows[:2] == [0.123, 0.321] and len(lows) == 3
+
+
+def test_resume_with_other_seeds_is_refused(tmp_path: Path) -> None:
+    """The seeds are part of a search's identity: resuming with others would mix their means, so it is refused."""
+    def cfg(seeds: tuple[int, ...]) -> SearchConfig:
+        return SearchConfig(base="demo", overrides=THRESHOLD, params=(LOW,), trials=1, sampler="tpe",
+                            references=(), seeds=seeds,
+                            objectives=(ObjectiveSpec(key="revenue_total", direction="maximize"),))
+
+    run_search(cfg((1, 2)), tmp_path / "s", executor=SerialExecutor(), simulate=toy_seeded, progress=False)
+    with pytest.raises(ConfigError, match="seeds"):
+        run_search(cfg((1, 3)), tmp_path / "s", executor=SerialExecutor(), simulate=toy_seeded, progress=False,
+                   resume=True)
+    again = run_search(cfg((1, 2)), tmp_path / "s", executor=SerialExecutor(), simulate=toy_seeded, progress=False,
+                       resume=True)
+    assert again.n_complete == 1 and len(list((tmp_path / "s" / "records").glob("*.json"))) == 2

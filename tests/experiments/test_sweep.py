@@ -18,17 +18,11 @@ from evfleet.config import Scenario, load_builtin
 from evfleet.config.sweep import SweepConfig, apply_overrides, load_sweep, sweep_from_dict
 from evfleet.errors import ConfigError
 from evfleet.experiments.executor import LocalPoolExecutor, SerialExecutor, make_executor
-from evfleet.experiments.sweep import (
-    RunTask,
-    clear_context_cache,
-    context_key,
-    execute_run,
-    pareto_mask,
-    read_table,
-    run_sweep,
-    sweep_report_section,
-    sweep_run_dirs,
-)
+from evfleet.experiments.pareto import pareto_mask
+from evfleet.experiments.runstore import RunTask, clear_context_cache, context_key, execute_run
+from evfleet.experiments.sweep import run_sweep
+from evfleet.experiments.sweep_report import sweep_report_section, sweep_run_dirs
+from evfleet.io import read_rows
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -262,7 +256,7 @@ def test_toy_sweep_table_records_and_failures(tmp_path: Path) -> None:
     cfg = _sweep('base = "demo"\n[grid]\n"fleet.size" = [12, 13, 14]\nseed = [1, 2]\n', tmp_path)
     res = run_sweep(cfg, tmp_path / "out", executor=SerialExecutor(), simulate=toy_simulate, progress=False)
     assert (res.n_complete, res.n_failed, res.n_missing) == (4, 2, 0)
-    rows = read_table(tmp_path / "out" / "sweep.parquet")
+    rows = read_rows(tmp_path / "out" / "sweep.parquet")
     assert [r["index"] for r in rows] == list(range(6))
     by_size = {(r["fleet.size"], r["seed"]): r for r in rows}
     assert by_size[(13, 1)]["status"] == "failed" and by_size[(13, 1)]["error"] == "RuntimeError: unlucky fleet size"
@@ -378,7 +372,7 @@ def test_crashing_run_is_recorded_and_resume_reruns_only_missing_or_failed(tmp_p
     failed = sorted(o.index for o in first.outcomes.values() if o.status == "failed")
     assert failed == [2, 3]
     assert "policy.name = 'no-such-policy' is unknown" in (first.outcomes[2].error or "")
-    rows = {r["index"]: r for r in read_table(out / "sweep.parquet")}
+    rows = {r["index"]: r for r in read_rows(out / "sweep.parquet")}
     assert rows[2]["status"] == "failed" and "no-such-policy" in rows[2]["error"]
     assert rows[0]["status"] == "complete" and rows[0]["revenue_total"] == first.outcomes[0].summary["revenue_total"]
     # Interrupt-like damage: one finished run loses its summary.json (written last, so "not finished").

@@ -41,6 +41,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except EvfleetError as exc:
         print(f"evfleet: error: {exc}", file=sys.stderr)
         return 1
+    except OSError as exc:
+        # The environment refused a file operation (full disk, read-only filesystem, permissions): one line.
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"evfleet: error: {where}{exc.strerror or exc}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print("evfleet: interrupted", file=sys.stderr)
         return 130

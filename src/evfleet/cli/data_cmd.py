@@ -94,8 +94,12 @@ def _cleaning(args: argparse.Namespace) -> Any:
 
 
 def _import(args: argparse.Namespace) -> int:
-    from evfleet.data import load_trips, write_trips
+    from evfleet.data import load_trips, quality_report_path, write_trips
+    from evfleet.io import check_file_writable, refuse_overwrite_of
 
+    for out in (args.out, quality_report_path(args.out)):
+        refuse_overwrite_of(out, args.files)
+    check_file_writable(args.out)
     cleaning = _cleaning(args)
     table, report = load_trips(args.files, args.city, cleaning=cleaning)
     side = write_trips(table, args.out, report)
@@ -140,8 +144,8 @@ def _zones(args: argparse.Namespace) -> int:
     import math
 
     from evfleet.data import load_zones
-    from evfleet.data.files import atomic_path
     from evfleet.errors import DataError
+    from evfleet.io import atomic_path
 
     table = load_zones(args.city, args.data_dir)
     if args.out:

@@ -21,6 +21,8 @@ def register(sub: Any) -> None:
     rep.add_argument("run_dirs", nargs="+", metavar="RUN_DIR", help="run directories (or one reproduce folder)")
     rep.add_argument("--out", required=True, metavar="HTML", help="report file to write")
     rep.add_argument("--title", default="evfleet report", help="page title")
+    rep.add_argument("--allow-incomplete", action="store_true",
+                     help="write the report even when a run's table is missing or unreadable (noted in the page)")
     rep.set_defaults(func=_report)
 
     plot = sub.add_parser(
@@ -61,17 +63,40 @@ def register(sub: Any) -> None:
 def _report(args: argparse.Namespace) -> int:
     from evfleet.experiments.report import write_report
     from evfleet.experiments.reproduce import INDEX_FILE, load_paper_runs, write_paper_outputs
+    from evfleet.io import REPORT_FILE, check_file_writable, refuse_overwrite_of, write_bytes
 
     out = Path(args.out)
+    refuse_overwrite_of(out, args.run_dirs, allow=(REPORT_FILE,))
+    check_file_writable(out)
     if len(args.run_dirs) == 1 and (Path(args.run_dirs[0]) / INDEX_FILE).is_file():
         page = write_paper_outputs(load_paper_runs(args.run_dirs[0]))
         if page.resolve() != out.resolve():
-            out.parent.mkdir(parents=True, exist_ok=True)
-            out.write_bytes(page.read_bytes())
+            write_bytes(out, page.read_bytes())
     else:
-        write_report(args.run_dirs, out, title=args.title)
+        runs = _check_runs(args.run_dirs, args.allow_incomplete)
+        write_report(runs, out, title=args.title)
     print(f"report: {out}")
     return 0
+
+
+def _check_runs(paths: list[str], allow_incomplete: bool) -> list[Any]:
+    """Read the run folders (sweep folders pass through) and warn on stderr about missing or damaged tables.
+
+    Raises:
+        DataError: some table is missing or unreadable and `allow_incomplete` is False.
+    """
+    from evfleet.errors import DataError
+    from evfleet.experiments.rundir import read_run, table_problems
+    from evfleet.experiments.sweep_report import is_sweep_dir
+
+    runs: list[Any] = [p if is_sweep_dir(p) else read_run(p) for p in paths]
+    problems = [p for r in runs if not isinstance(r, str) for p in table_problems(r)]
+    for p in problems:
+        print(f"evfleet: warning: {p}", file=sys.stderr)
+    if problems and not allow_incomplete:
+        raise DataError(f"{len(problems)} table(s) of the runs are missing or unreadable (listed above); "
+                        "pass --allow-incomplete to write the report without them")
+    return runs
 
 
 def _plot(args: argparse.Namespace) -> int:
@@ -79,9 +104,14 @@ def _plot(args: argparse.Namespace) -> int:
     from evfleet.experiments import plots
     from evfleet.experiments.reproduce import INDEX_FILE, load_paper_runs, paper_figure
     from evfleet.experiments.rundir import read_runs
+    from evfleet.io import check_file_writable, refuse_overwrite_of
 
     first = Path(args.run_dirs[0])
     png = Path(args.out) if args.out else None
+    if png is not None:
+        for p in (png, png.with_suffix(".csv")):  # the figure and its data beside it
+            refuse_overwrite_of(p, args.run_dirs)
+        check_file_writable(png)
     if len(args.run_dirs) == 1 and (first / INDEX_FILE).is_file():
         fig = paper_figure(load_paper_runs(first), args.figure, png)
         if fig is None:

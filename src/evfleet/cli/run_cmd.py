@@ -30,7 +30,10 @@ def register(sub: Any) -> None:
     p.add_argument("--set", action="append", default=[], metavar="PATH=VALUE",
                    help="override any scenario field, e.g. --set grid.limit_kw=300 (TOML value syntax)")
     p.add_argument("--checkpoint-every", type=float, metavar="DAYS", help="write a resumable checkpoint this often")
-    p.add_argument("--resume", metavar="DIR", help="continue an interrupted run from its last checkpoint")
+    p.add_argument("--resume", metavar="DIR", help="continue an interrupted run from its last checkpoint (with its "
+                   "own scenario, seed, policy and horizon: only --data-dir and --no-progress may be given)")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace the run already in --out (its files are removed first)")
     p.add_argument("--event-log", action="store_true", help="keep the event log (events.parquet and its hash)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_run)
@@ -49,11 +52,16 @@ def _run(args: argparse.Namespace) -> int:
     from evfleet.config import load_scenario
     from evfleet.errors import ConfigError
     from evfleet.experiments.runner import format_summary, resume_run, run_scenario
+    from evfleet.io import check_out_dir_writable
 
     progress = not args.no_progress
     if args.resume:
-        if args.scenario_pos or args.scenario_opt:
-            raise ConfigError("--resume DIR takes the scenario from DIR/scenario.toml; do not give a scenario")
+        ignored = _resume_conflicts(args)
+        if ignored:
+            raise ConfigError(
+                f"--resume DIR continues the run exactly as it was started (scenario, seed, policy and horizon from "
+                f"DIR/scenario.toml); {', '.join(ignored)} cannot be changed on resume. Start a new run instead."
+            )
         summary = resume_run(Path(args.resume), data_dir=args.data_dir, progress=progress)
         print(format_summary(summary))
         print(f"run directory: {args.resume}")
@@ -65,6 +73,9 @@ def _run(args: argparse.Namespace) -> int:
         )
     if args.scenario_opt and args.scenario_pos:
         raise ConfigError("give the scenario once (positional or --scenario)")
+    out = Path(args.out) if args.out else None
+    if out is not None:
+        check_out_dir_writable(out)  # a file, a read-only folder: refused before anything is loaded
     sc = load_scenario(ref)
     over: dict[str, Any] = {}
     if args.years is not None and args.days is not None:
@@ -92,28 +103,46 @@ def _run(args: argparse.Namespace) -> int:
         over[k.strip()] = _parse_value(v.strip())
     if over:
         sc = sc.with_overrides(over)
-    out = Path(args.out) if args.out else None
     if out is None:
         print("evfleet: no --out DIR given; results are not written", file=sys.stderr)
-    summary = run_scenario(sc, out, data_dir=args.data_dir, progress=progress)
+    summary = run_scenario(sc, out, data_dir=args.data_dir, progress=progress, overwrite=args.overwrite)
     print(format_summary(summary))
     if out is not None:
         print(f"run directory: {out}")
-        _write_run_report(out, sc.name)
+        return _write_run_report(out, sc.name)
     return 0
 
 
-def _write_run_report(out: Path, name: str) -> None:
+#: Options that would change the run: `--resume` refuses them (the run continues as it was started).
+_RESUME_FIXED = ("scenario_pos", "scenario_opt", "out", "years", "days", "policy", "dispatch", "seed", "tick", "set",
+                 "checkpoint_every", "event_log", "overwrite")
+
+
+def _resume_conflicts(args: argparse.Namespace) -> list[str]:
+    flags = {"scenario_pos": "a scenario", "scenario_opt": "--scenario"}
+    given = [k for k in _RESUME_FIXED if getattr(args, k) not in (None, False, [])]
+    return [flags.get(k, "--" + k.replace("_", "-")) for k in given]
+
+
+def _write_run_report(out: Path, name: str) -> int:
     """Issue 7: a run ends with its self-contained HTML report (evfleet.experiments.report, reports owner).
 
-    The run directory is already complete, so a report problem is a warning, never a failed run.
+    The run directory is already complete (summary.json is written), so a report problem (bad data, a full
+    disk) leaves a finished run: the message says so, and the exit status 3 says the report is missing.
     """
     from evfleet.errors import EvfleetError
     from evfleet.experiments.report import write_report
 
     try:
         path = write_report([out], out / "report.html", title=f"evfleet run: {name}")
-    except EvfleetError as exc:
-        print(f"evfleet: warning: report not written: {exc}", file=sys.stderr)
-        return
+    except (EvfleetError, OSError) as exc:
+        why = f"{exc.strerror or exc}" if isinstance(exc, OSError) else str(exc)
+        print(f"evfleet: error: the run finished ({out / 'summary.json'} is written) but report.html was not "
+              f"written: {why}", file=sys.stderr)
+        return REPORT_FAILED_EXIT
     print(f"report: {path}")
+    return 0
+
+
+#: Exit status of `evfleet run` when the run finished but its report.html could not be written.
+REPORT_FAILED_EXIT = 3

@@ -40,8 +40,10 @@ def _show(args: argparse.Namespace) -> int:
 
 def _validate(args: argparse.Namespace) -> int:
     from evfleet.config import load_scenario
+    from evfleet.demand import check_scenario_zones
 
     s = load_scenario(args.path)
+    check_scenario_zones(s)
     print(f"{args.path}: ok ({s.name}, hash {s.hash()[:12]})")
     return 0
 

@@ -89,7 +89,8 @@ def _fit(args: argparse.Namespace) -> int:
 
     import numpy as np
 
-    from evfleet.data import load_trips, sha256_file
+    from evfleet.data import load_trips
+    from evfleet.io import sha256_file, write_text
     from evfleet.traffic import fit_travel_model
 
     cfg = _traffic_config(args.config)
@@ -110,7 +111,7 @@ def _fit(args: argparse.Namespace) -> int:
     for w in caught:
         print(f"warning: {w.message}", file=sys.stderr)
     if args.report:
-        Path(args.report).write_text(json.dumps(report.to_dict(), indent=2) + "\n")
+        write_text(args.report, json.dumps(report.to_dict(), indent=2) + "\n")
     print(f"wrote {out} ({out.stat().st_size / 1e6:.1f} MB, {model.n_zones} zones, {model.n_buckets} buckets)")
     return 0
 

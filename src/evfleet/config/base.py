@@ -44,8 +44,8 @@ def check_range(
     bad_lo = lo is not None and (value <= lo if lo_open else value < lo)
     bad_hi = hi is not None and (value >= hi if hi_open else value > hi)
     if bad_lo or bad_hi:
-        left = "(" if lo_open else "["
-        right = ")" if hi_open else "]"
+        left = "(" if lo_open or lo is None else "["
+        right = ")" if hi_open or hi is None else "]"  # infinity is never allowed
         lo_s = "-inf" if lo is None else repr(lo)
         hi_s = "inf" if hi is None else repr(hi)
         raise ConfigError(f"{field} = {value!r} is out of range: allowed {left}{lo_s}, {hi_s}{right}")
@@ -285,10 +285,9 @@ def split_path(dotted: str) -> list[str | int]:
             parts.append(name)
         while rest:
             idx, _, rest = rest.partition("]")
-            try:
-                parts.append(int(idx))
-            except ValueError:
-                raise ConfigError(f"bad index {idx!r} in config path {dotted!r}") from None
+            if not idx.strip().isdigit():  # a negative index would silently count from the end
+                raise ConfigError(f"bad index {idx!r} in config path {dotted!r}: use 0, 1, ... counted from the first")
+            parts.append(int(idx))
             rest = rest.lstrip("[")
     return parts
 

@@ -20,6 +20,7 @@ from evfleet.config.rl import RLConfig
 from evfleet.config.sim import ClockConfig, OutputConfig, PolicyConfig
 from evfleet.config.traffic import TrafficConfig
 from evfleet.errors import ConfigError, DataError
+from evfleet.io import read_text
 
 DATA_ENV_VAR = "EVFLEET_DATA"
 
@@ -139,7 +140,7 @@ def load_scenario(ref: str | os.PathLike[str]) -> Scenario:
     """Load a scenario from a TOML file path, or by built-in name when no such file exists."""
     p = Path(ref)
     if p.is_file():
-        return load_scenario_text(p.read_text(encoding="utf-8"), str(p))
+        return load_scenario_text(read_text(p), str(p))
     if p.suffix == ".toml" or os.sep in str(ref):
         raise ConfigError(f"scenario file {str(ref)!r} not found")
     return load_builtin(str(ref))

@@ -44,6 +44,7 @@ from typing import Any, Literal
 from evfleet.config.base import check_range, from_dict, set_path, split_path, to_dict
 from evfleet.config.scenario import Scenario, load_scenario, scenario_from_dict
 from evfleet.errors import ConfigError
+from evfleet.io import SUMMARY_KEYS, read_text
 
 #: Upper bound on the number of runs one sweep may expand to (a typo in a grid should not make 10^9 runs).
 MAX_RUNS = 100_000
@@ -56,10 +57,7 @@ ECONOMICS_SUMMARY_KEYS = (
 
 #: Numeric keys of a run's summary.json (docs/run-directory.md) that a search may optimise.
 SUMMARY_NUMERIC_KEYS = (
-    "revenue_total", "jobs_released", "jobs_completed", "jobs_rejected", "jobs_failed", "jobs_pending",
-    "strandings", "n_vehicles", "vehicles_retired", "horizon_days", "soh_median_end", "soh_q25_end",
-    "soh_q75_end", "grid_peak_kw", "grid_p95_kw", "hours_above_limit", "energy_charged_grid_kwh",
-    "energy_charged_battery_kwh", "distance_km", "deadhead_km", "wall_time_s",
+    *(k for k, t in SUMMARY_KEYS.items() if t in ("int", "float")),
     *ECONOMICS_SUMMARY_KEYS,
 )
 
@@ -153,7 +151,7 @@ def _read_toml(path: str | os.PathLike[str]) -> dict[str, Any]:
     if not p.is_file():
         raise ConfigError(f"{p}: file not found")
     try:
-        return tomllib.loads(p.read_text(encoding="utf-8"))
+        return tomllib.loads(read_text(p))
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{p}: invalid TOML: {exc}") from None
 

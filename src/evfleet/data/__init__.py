@@ -5,10 +5,10 @@ Public API: `load_trips`, `write_trips`, `read_canonical`, `DataQualityReport`, 
 `evfleet.data.download`).
 """
 
-from evfleet.data.files import sha256_file
 from evfleet.data.quality import DataQualityReport, DropReason, SourceReport
 from evfleet.data.trips import load_trips, quality_report_path, read_canonical, write_trips
 from evfleet.data.zones import load_zones, valid_zone_ids
+from evfleet.io import sha256_file
 
 __all__ = [
     "DataQualityReport", "DropReason", "SourceReport", "load_trips", "load_zones", "quality_report_path",

@@ -33,8 +33,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from evfleet.data.files import StrPath, atomic_path, sha256_file
+from evfleet.data.files import StrPath
 from evfleet.errors import DataError
+from evfleet.io import atomic_path, fsync_dir, fsync_file, sha256_file, utc_now_iso
 
 TLC_BASE_URL = "https://d37ci6vzurychx.cloudfront.net"
 CHICAGO_BASE_URL = "https://data.cityofchicago.org"
@@ -133,10 +134,6 @@ def _cached(cache_root: Path, rel: str, url: str) -> DownloadResult | None:
         return None
     return DownloadResult(path=path, rel=rel, url=url, size_bytes=int(entry["size_bytes"]),
                           sha256=str(entry["sha256"]), cached=True)
-
-
-def _now_iso() -> str:
-    return dt.datetime.now(dt.UTC).replace(microsecond=0).isoformat()
 
 
 # ------------------------------------------------------------------------------------------ one file
@@ -242,9 +239,11 @@ def fetch_file(
             last_problem = f"received {size:,} of {total:,} bytes"
             continue
         digest = sha256_file(part)
+        fsync_file(part)
         os.replace(part, dest)
+        fsync_dir(dest.parent)
         state_path.unlink(missing_ok=True)
-        _record(root, rel, {"url": url, "size_bytes": size, "sha256": digest, "downloaded_at": _now_iso()})
+        _record(root, rel, {"url": url, "size_bytes": size, "sha256": digest, "downloaded_at": utc_now_iso()})
         return DownloadResult(path=dest, rel=rel, url=url, size_bytes=size, sha256=digest, resumed=resumed)
     kept = part.stat().st_size if part.is_file() else 0
     total_s = f" of {state['total']:,}" if isinstance(state.get("total"), int) else ""
@@ -480,7 +479,7 @@ def download_chicago(
     digest = sha256_file(dest)
     size = dest.stat().st_size
     _record(root, rel, {"url": source_url, "size_bytes": size, "sha256": digest, "rows": expected,
-                        "downloaded_at": _now_iso()})
+                        "downloaded_at": utc_now_iso()})
     return DownloadResult(path=dest, rel=rel, url=source_url, size_bytes=size, sha256=digest)
 
 

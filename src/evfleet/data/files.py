@@ -1,13 +1,9 @@
-"""File helpers of the data layer: checksums, atomic writes, format sniffing and data-root lookup."""
+"""File helpers of the data layer: format sniffing, CSV headers and data-root lookup (writes: `evfleet.io`)."""
 
 from __future__ import annotations
 
-import contextlib
 import gzip
-import hashlib
 import os
-import secrets
-from collections.abc import Iterator
 from pathlib import Path
 
 from evfleet.errors import DataError
@@ -16,52 +12,6 @@ from evfleet.errors import DataError
 DATA_ENV_VAR = "EVFLEET_DATA"
 
 StrPath = str | os.PathLike[str]
-
-
-def sha256_file(path: StrPath) -> str:
-    """Return the hex sha256 digest of a file's bytes.
-
-    >>> import tempfile, os
-    >>> with tempfile.NamedTemporaryFile(delete=False) as f:
-    ...     _ = f.write(b"abc")
-    >>> sha256_file(f.name)[:16]
-    'ba7816bf8f01cfea'
-    >>> os.remove(f.name)
-    """
-    try:
-        with open(path, "rb") as f:
-            return hashlib.file_digest(f, "sha256").hexdigest()
-    except OSError as exc:
-        raise DataError(f"{path}: cannot read file to checksum it: {exc.strerror or exc}") from None
-
-
-@contextlib.contextmanager
-def atomic_path(path: StrPath) -> Iterator[Path]:
-    """Yield a temporary path beside `path` for the caller to write; on success it is renamed onto `path`.
-
-    On an exception the temporary file (if the caller created it) is removed and nothing appears at `path`.
-
-    The temporary file lives in the same directory (so the rename is atomic on POSIX) and is hidden
-    (leading dot), so a crashed writer never leaves a file under the final name.
-
-    >>> import tempfile, pathlib
-    >>> d = pathlib.Path(tempfile.mkdtemp())
-    >>> with atomic_path(d / "x.txt") as tmp:
-    ...     _ = tmp.write_text("hello")
-    >>> (d / "x.txt").read_text(), sorted(p.name for p in d.iterdir())
-    ('hello', ['x.txt'])
-    """
-    final = Path(path)
-    final.parent.mkdir(parents=True, exist_ok=True)
-    # The writer creates the file itself (normal permissions under the umask, unlike mkstemp's 0600).
-    tmp = final.with_name(f".{final.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp")
-    try:
-        yield tmp
-        os.replace(tmp, final)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            tmp.unlink()
-        raise
 
 
 def sniff_format(path: Path) -> str:
@@ -114,7 +64,8 @@ def read_csv_header(path: Path) -> list[str]:
             first = stream.readline(1 << 20)
     except (OSError, EOFError) as exc:
         raise DataError(f"{path}: cannot read CSV header: {exc}") from None
-    text = first.decode("utf-8-sig", errors="replace").strip("\r\n")
+    # splitlines: a file with CR-only line endings reads as one long "line"; its header is the first piece.
+    text = (first.decode("utf-8-sig", errors="replace").splitlines() or [""])[0]
     if not text.strip():
         raise DataError(f"{path}: CSV file has no header line")
     return [c.strip() for c in next(csv.reader([text]))]

@@ -16,6 +16,10 @@ REPORT_VERSION = 1
 class DropReason(enum.IntEnum):
     """Why a recorded trip was dropped; rules are checked in this order and a row counts under the first.
 
+    The two parsing reasons come first in practice (a row that cannot be read is never checked further):
+    MALFORMED_ROW (a CSV line with the wrong number of fields) and UNPARSEABLE_VALUE (a value that is not
+    a number or a time in a column that needs one); their codes are last only to keep the older codes.
+
     The integer value is the row code used while cleaning (0 = kept); `key` is the stable name used in
     the JSON report.
     """
@@ -34,6 +38,8 @@ class DropReason(enum.IntEnum):
     MISSING_FARE = 12
     NEGATIVE_FARE = 13
     DUPLICATE = 14
+    MALFORMED_ROW = 15
+    UNPARSEABLE_VALUE = 16
 
     @property
     def key(self) -> str:
@@ -65,6 +71,8 @@ _DESCRIPTIONS = {
     DropReason.MISSING_FARE: "fare missing (cleaning.missing_fare = 'drop')",
     DropReason.NEGATIVE_FARE: "negative fare or total (void/refund; cleaning.drop_negative_fares)",
     DropReason.DUPLICATE: "exact copy of an earlier row",
+    DropReason.MALFORMED_ROW: "CSV line with the wrong number of fields (e.g. a stray 'garbage,row')",
+    DropReason.UNPARSEABLE_VALUE: "a time, zone, distance or fare that cannot be parsed (e.g. 'notadate', 'banana')",
 }
 
 REASON_KEYS: tuple[str, ...] = tuple(r.key for r in DropReason)

@@ -9,8 +9,8 @@ matched case-insensitively with spaces read as underscores, so the Chicago porta
 from __future__ import annotations
 
 import re
-from collections.abc import Sequence
-from dataclasses import dataclass
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -31,6 +31,15 @@ CITY_TIME_ZONE = {"nyc": "America/New_York", "chicago": "America/Chicago"}
 
 #: Time formats tried, in order, on text timestamps (ISO 8601 first; then the Chicago portal's).
 TEXT_TIME_FORMATS: tuple[str, ...] = ("%m/%d/%Y %I:%M:%S %p", "%m/%d/%Y %H:%M:%S", "%m/%d/%Y %H:%M")
+#: ISO 8601 spellings tried value by value when a column mixes good and bad times (fractions of a second
+#: are cut first, so "2024-01-01 00:58:25.000000" reads).
+_ISO_FORMATS: tuple[str, ...] = ("%Y-%m-%d %H:%M:%S", "%Y-%m-%dT%H:%M:%S", "%Y-%m-%d %H:%M", "%Y-%m-%d")
+_NUMBER_RE = r"^[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$"
+_INTEGER_RE = r"^[-+]?\d+$"
+
+#: A file is refused when more than this share of its rows cannot be parsed (malformed lines plus rows
+#: with an unparseable value); below it the bad rows are dropped and counted by reason in the report.
+MAX_BAD_ROW_SHARE = 0.9
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -146,6 +155,10 @@ class RawTrips:
         source_code: index into SOURCES.
         key: identity codes for duplicate detection (0 when the file has no key column).
         has_fare: whether the file has a fare column at all.
+        bad_value: rows holding a value that cannot be parsed (dropped as `unparseable_value`).
+        malformed_rows: CSV lines with the wrong number of fields, skipped before parsing.
+        bad_by_column: rows with an unparseable value, per column.
+        example: (row, column, value) of the first unparseable value, for messages.
     """
 
     path: Path
@@ -161,11 +174,38 @@ class RawTrips:
     source_code: npt.NDArray[np.int8]
     key: npt.NDArray[np.int64]
     has_fare: bool
+    bad_value: npt.NDArray[np.bool_]
+    malformed_rows: int = 0
+    bad_by_column: Mapping[str, int] = field(default_factory=dict)
+    example: tuple[int, str, object] | None = None
 
     @property
     def rows(self) -> int:
-        """Rows in the file."""
+        """Rows parsed from the file (malformed lines excluded)."""
         return int(self.pickup_s.shape[0])
+
+    @property
+    def rows_read(self) -> int:
+        """Data rows in the file, malformed lines included."""
+        return self.rows + self.malformed_rows
+
+
+class _BadValues:
+    """Collects, per column, which rows held a value that could not be parsed (and the first example)."""
+
+    def __init__(self, n: int) -> None:
+        self.mask = np.zeros(n, dtype=bool)
+        self.by_column: dict[str, int] = {}
+        self.example: tuple[int, str, object] | None = None
+
+    def add(self, name: str, bad: npt.NDArray[np.bool_], col: pa.ChunkedArray) -> None:
+        if not bad.any():
+            return
+        self.mask |= bad
+        self.by_column[name] = self.by_column.get(name, 0) + int(bad.sum())
+        if self.example is None:
+            row = int(np.flatnonzero(bad)[0])
+            self.example = (row, name, col[row].as_py())
 
 
 def normalise(name: str) -> str:
@@ -211,15 +251,37 @@ def read_raw(path: Path, columns_hint: Sequence[str] | None = None) -> RawTrips:
         DataError: unreadable, empty, unrecognised, missing columns or wrong column types.
     """
     kind = sniff_format(path)
+    malformed = 0
     if kind == "parquet":
         table, fmt = _read_parquet(path)
     elif kind == "csv":
-        table, fmt = _read_csv(path, columns_hint)
+        table, fmt, malformed = _read_csv(path, columns_hint)
     else:
         raise DataError(f"{path}: unknown file format (expected .parquet, .csv or .csv.gz)")
     if table.num_rows == 0:
+        if malformed:
+            raise DataError(f"{path}: none of its {malformed:,} data lines has the header's number of fields")
         raise DataError(f"{path}: file has no data rows")
-    return _to_arrays(path, fmt, table)
+    raw = _to_arrays(path, fmt, table, malformed)
+    _check_bad_share(raw)
+    return raw
+
+
+def _check_bad_share(raw: RawTrips) -> None:
+    """Refuse a file whose rows nearly all fail to parse (see MAX_BAD_ROW_SHARE)."""
+    n_bad = int(raw.bad_value.sum()) + raw.malformed_rows
+    if n_bad <= MAX_BAD_ROW_SHARE * raw.rows_read:
+        return
+    cols = ", ".join(f"{k!r} {v:,}" for k, v in raw.bad_by_column.items())
+    first = ""
+    if raw.example is not None:
+        row, name, value = raw.example
+        first = f"; first: data row {row + 1} column {name!r} = {value!r}"
+    raise DataError(
+        f"{raw.path}: {n_bad:,} of {raw.rows_read:,} rows cannot be parsed ({raw.malformed_rows:,} malformed lines"
+        f"{'; unparseable values: ' + cols if cols else ''}{first}); a file is refused above "
+        f"{MAX_BAD_ROW_SHARE:.0%} bad rows (is it the right file and format?)"
+    )
 
 
 def parquet_schema(path: Path) -> pa.Schema:
@@ -246,7 +308,11 @@ def _read_parquet(path: Path) -> tuple[pa.Table, TripFormat]:
     return table.rename_columns([normalise(n) for n in table.column_names]), fmt
 
 
-def _read_csv(path: Path, columns_hint: Sequence[str] | None) -> tuple[pa.Table, TripFormat]:
+def _read_csv(path: Path, columns_hint: Sequence[str] | None) -> tuple[pa.Table, TripFormat, int]:
+    """Read a trip CSV: typed in one pass when every line is clean, else leniently (see `_read_csv_lenient`).
+
+    Returns the table, the format and the number of malformed lines skipped.
+    """
     import pyarrow.csv as pacsv
 
     from evfleet.data.files import read_csv_header
@@ -271,11 +337,35 @@ def _read_csv(path: Path, columns_hint: Sequence[str] | None) -> tuple[pa.Table,
     )
     try:
         table = pacsv.read_csv(path, convert_options=convert)
-    except pa.ArrowInvalid as exc:
-        raise DataError(f"{path}: {_csv_error_with_column(str(exc), header)}") from None
+        malformed = 0
+    except pa.ArrowInvalid:
+        # A dirty line or value somewhere: read every column as text, skip the malformed lines, and let
+        # `_to_arrays` parse value by value (bad values are counted, not fatal).
+        table, malformed = _read_csv_lenient(path, wanted)
     except (pa.ArrowException, OSError, EOFError) as exc:
         raise DataError(f"{path}: cannot read CSV: {exc}") from None
-    return table.rename_columns([normalise(n) for n in table.column_names]), fmt
+    return table.rename_columns([normalise(n) for n in table.column_names]), fmt, malformed
+
+
+def _read_csv_lenient(path: Path, wanted: Sequence[str]) -> tuple[pa.Table, int]:
+    """Read the wanted CSV columns as text, skipping (and counting) lines with the wrong number of fields."""
+    import pyarrow.csv as pacsv
+
+    malformed = 0
+
+    def skip(_row: object) -> str:
+        nonlocal malformed
+        malformed += 1
+        return "skip"
+
+    convert = pacsv.ConvertOptions(include_columns=list(wanted), column_types={c: pa.string() for c in wanted},
+                                   strings_can_be_null=True)
+    try:
+        table = pacsv.read_csv(path, convert_options=convert,
+                               parse_options=pacsv.ParseOptions(invalid_row_handler=skip))
+    except (pa.ArrowException, OSError, EOFError) as exc:
+        raise DataError(f"{path}: cannot read CSV: {exc}") from None
+    return table, malformed
 
 
 def _csv_times_are_integers(path: Path, column: str) -> bool:
@@ -293,22 +383,15 @@ def _csv_times_are_integers(path: Path, column: str) -> bool:
     return bool(pa.types.is_integer(typ))
 
 
-def _csv_error_with_column(msg: str, header: Sequence[str]) -> str:
-    """Rewrite pyarrow's 'In CSV column #4: ...' so it names the column (wrong-type errors)."""
-    m = re.match(r"In CSV column #(\d+): (.*)", msg, flags=re.S)
-    if m and int(m.group(1)) < len(header):
-        return f"wrong type in column {header[int(m.group(1))]!r}: {m.group(2)}"
-    return f"cannot parse CSV: {msg}"
-
-
-def _to_arrays(path: Path, fmt: TripFormat, table: pa.Table) -> RawTrips:
+def _to_arrays(path: Path, fmt: TripFormat, table: pa.Table, malformed: int = 0) -> RawTrips:
     cols = set(table.column_names)
     n = table.num_rows
-    pickup_s = _times_s(path, fmt, fmt.pickup, table[fmt.pickup])
+    bad = _BadValues(n)
+    pickup_s = _times_s(path, fmt, fmt.pickup, table[fmt.pickup], bad)
     if fmt.duration is not None:
-        duration_s = _floats(path, fmt.duration, table[fmt.duration])
+        duration_s = _floats(path, fmt.duration, table[fmt.duration], bad)
     if fmt.dropoff is not None:
-        dropoff_s = _times_s(path, fmt, fmt.dropoff, table[fmt.dropoff])
+        dropoff_s = _times_s(path, fmt, fmt.dropoff, table[fmt.dropoff], bad)
     else:
         # TFX sample: no end timestamp, so end = start + recorded trip seconds (see PROVENANCE).
         ok = (pickup_s != MISSING_TIME) & np.isfinite(duration_s)
@@ -319,40 +402,59 @@ def _to_arrays(path: Path, fmt: TripFormat, table: pa.Table) -> RawTrips:
         duration_s = np.full(n, np.nan)
         duration_s[ok] = (dropoff_s[ok] - pickup_s[ok]).astype(np.float64)
     has_fare = fmt.fare is not None and fmt.fare in cols
-    fare = _optional_floats(path, fmt.fare, table)
-    total = _optional_floats(path, fmt.total, table)
+    fare = _optional_floats(path, fmt.fare, table, bad)
+    total = _optional_floats(path, fmt.total, table, bad)
     if fmt.color is not None and fmt.color in cols:
-        source_code = _colour_sources(path, fmt, table[fmt.color])
+        source_code = _colour_sources(path, fmt, table[fmt.color], bad)
     else:
         label = "nyc_green" if fmt.name == "nyc_tlc_snake_case" and "green" in path.name.lower() else fmt.source
         source_code = np.full(n, SOURCES.index(label), dtype=np.int8)
     key = _key_codes(table[fmt.key]) if fmt.key is not None and fmt.key in cols else np.zeros(n, np.int64)
     return RawTrips(
         path=path, format=fmt, pickup_s=pickup_s, dropoff_s=dropoff_s,
-        pickup_zone=_floats(path, fmt.pickup_zone, table[fmt.pickup_zone]),
-        dropoff_zone=_floats(path, fmt.dropoff_zone, table[fmt.dropoff_zone]),
-        distance_km=_floats(path, fmt.distance_miles, table[fmt.distance_miles]) * KM_PER_MILE,
+        pickup_zone=_floats(path, fmt.pickup_zone, table[fmt.pickup_zone], bad),
+        dropoff_zone=_floats(path, fmt.dropoff_zone, table[fmt.dropoff_zone], bad),
+        distance_km=_floats(path, fmt.distance_miles, table[fmt.distance_miles], bad) * KM_PER_MILE,
         duration_s=duration_s, fare=fare, total=total, source_code=source_code, key=key,
-        has_fare=has_fare,
+        has_fare=has_fare, bad_value=bad.mask, malformed_rows=malformed, bad_by_column=bad.by_column,
+        example=bad.example,
     )
 
 
-def _optional_floats(path: Path, name: str | None, table: pa.Table) -> npt.NDArray[np.float64]:
+def _optional_floats(path: Path, name: str | None, table: pa.Table, bad: _BadValues) -> npt.NDArray[np.float64]:
     """An optional numeric column as float64, all NaN when the format or the file lacks it."""
     if name is None or name not in table.column_names:
         return np.full(table.num_rows, np.nan)
-    return _floats(path, name, table[name])
+    return _floats(path, name, table[name], bad)
 
 
-def _times_s(path: Path, fmt: TripFormat, name: str, col: pa.ChunkedArray) -> npt.NDArray[np.int64]:
-    """Naive local seconds since 1970 of a time column (MISSING_TIME for nulls)."""
+def _blank_to_null(col: pa.ChunkedArray) -> pa.ChunkedArray:
+    """Text trimmed of white space, with empty strings as nulls."""
+    trimmed = pc.utf8_trim_whitespace(col)
+    return pc.if_else(pc.equal(trimmed, ""), pa.scalar(None, col.type), trimmed)
+
+
+def _lenient_cast(name: str, col: pa.ChunkedArray, pattern: str, to: pa.DataType,
+                  bad: _BadValues) -> pa.ChunkedArray:
+    """Cast text to `to` where it matches `pattern`; other non-blank values become null and are counted."""
+    text = _blank_to_null(col)
+    ok = pc.fill_null(pc.match_substring_regex(text, pattern), False)
+    bad.add(name, np.asarray(pc.and_(pc.is_valid(text), pc.invert(ok)).to_numpy(zero_copy_only=False)), col)
+    return pc.if_else(ok, text, pa.scalar(None, text.type)).cast(to)
+
+
+def _times_s(path: Path, fmt: TripFormat, name: str, col: pa.ChunkedArray, bad: _BadValues) -> npt.NDArray[np.int64]:
+    """Naive local seconds since 1970 of a time column (MISSING_TIME for nulls and unparseable values)."""
     typ = col.type
+    if fmt.city == "chicago" and (pa.types.is_string(typ) or pa.types.is_large_string(typ)) and _mostly_integers(col):
+        col = _lenient_cast(name, col, _INTEGER_RE, pa.int64(), bad)  # the TFX sample's epoch seconds, as text
+        typ = col.type
     if pa.types.is_integer(typ) and fmt.city == "chicago":
         # TFX sample: Unix seconds that encode Chicago wall-clock time as if UTC (see PROVENANCE):
         # read them as naive seconds, no time-zone conversion.
         return np.asarray(pc.fill_null(col.cast(pa.int64()), MISSING_TIME).to_numpy(), dtype=np.int64)
     if pa.types.is_string(typ) or pa.types.is_large_string(typ):
-        col = _parse_text_times(path, name, col)
+        col = _parse_text_times(name, col, bad)
         typ = col.type
     if not pa.types.is_timestamp(typ):
         raise DataError(f"{path}: wrong type in column {name!r}: {typ} (expected a timestamp)")
@@ -371,57 +473,62 @@ def _times_s(path: Path, fmt: TripFormat, name: str, col: pa.ChunkedArray) -> np
     return out
 
 
-def _parse_text_times(path: Path, name: str, col: pa.ChunkedArray) -> pa.ChunkedArray:
-    """Parse a text time column (ISO 8601 or the Chicago portal's 12-hour format) to timestamp[s]."""
-    col = pc.if_else(pc.equal(pc.utf8_trim_whitespace(col), ""), pa.scalar(None, col.type), col)
+def _mostly_integers(col: pa.ChunkedArray) -> bool:
+    """Whether most non-blank values of a text column are integers (looked at in the first 1000 values)."""
+    head = _blank_to_null(col.slice(0, 1000)).drop_null()
+    if len(head) == 0:
+        return False
+    return 2 * int(pc.sum(pc.match_substring_regex(head, _INTEGER_RE)).as_py() or 0) > len(head)
+
+
+def _parse_text_times(name: str, col: pa.ChunkedArray, bad: _BadValues) -> pa.ChunkedArray:
+    """Parse a text time column (ISO 8601 or the Chicago portal's 12-hour format) to a timestamp column.
+
+    A whole-column format is tried first (fast); a column mixing formats or holding bad values is parsed
+    value by value over every known format, and the values none of them reads become null and are counted.
+    """
+    text = _blank_to_null(col)
     try:
-        return col.cast(pa.timestamp("ms"))
+        return text.cast(pa.timestamp("ms"))
     except pa.ArrowInvalid:
         pass
     for f in TEXT_TIME_FORMATS:
         try:
-            return pc.strptime(col, format=f, unit="s")
+            return pc.strptime(text, format=f, unit="s")
         except pa.ArrowInvalid:
             continue
-    first = next((v for v in col.to_pylist() if v is not None), None)
-    raise DataError(
-        f"{path}: wrong type in column {name!r}: cannot parse {first!r} as a time "
-        f"(tried ISO 8601 and {', '.join(TEXT_TIME_FORMATS)})"
-    )
+    whole = pc.replace_substring_regex(text, r"^(\S+[ T]\d{1,2}:\d{2}:\d{2})\.\d+$", r"\1")
+    out = pa.chunked_array([pa.nulls(len(text), pa.timestamp("s"))])
+    for f in (*_ISO_FORMATS, *TEXT_TIME_FORMATS):
+        out = pc.coalesce(out, pc.strptime(whole, format=f, unit="s", error_is_null=True))
+    bad.add(name, np.asarray(pc.and_(pc.is_valid(text), pc.is_null(out)).to_numpy(zero_copy_only=False)), col)
+    return out
 
 
-def _floats(path: Path, name: str, col: pa.ChunkedArray) -> npt.NDArray[np.float64]:
-    """A numeric (or numeric-text) column as float64 with NaN for nulls/blanks."""
+def _floats(path: Path, name: str, col: pa.ChunkedArray, bad: _BadValues) -> npt.NDArray[np.float64]:
+    """A numeric (or numeric-text) column as float64 with NaN for nulls, blanks and unparseable text."""
     typ = col.type
     if pa.types.is_null(typ):
         return np.full(len(col), np.nan)
     if pa.types.is_string(typ) or pa.types.is_large_string(typ):
-        # Chicago community areas are text ("1".."77", blank when unknown).
-        col = pc.if_else(pc.equal(pc.utf8_trim_whitespace(col), ""), pa.scalar(None, typ), col)
-        try:
-            col = col.cast(pa.float64())
-        except pa.ArrowInvalid as exc:
-            raise DataError(f"{path}: wrong type in column {name!r}: {exc}") from None
+        # Chicago community areas are text ("1".."77", blank when unknown); " 7 " reads as 7.
+        col = _lenient_cast(name, col, _NUMBER_RE, pa.float64(), bad)
     elif pa.types.is_dictionary(typ):
-        return _floats(path, name, col.cast(typ.value_type))
+        return _floats(path, name, col.cast(typ.value_type), bad)
     elif not (pa.types.is_integer(typ) or pa.types.is_floating(typ) or pa.types.is_decimal(typ)):
         raise DataError(f"{path}: wrong type in column {name!r}: {typ} (expected a number)")
     return np.asarray(col.cast(pa.float64()).to_numpy(zero_copy_only=False), dtype=np.float64)
 
 
-def _colour_sources(path: Path, fmt: TripFormat, col: pa.ChunkedArray) -> npt.NDArray[np.int8]:
+def _colour_sources(path: Path, fmt: TripFormat, col: pa.ChunkedArray, bad: _BadValues) -> npt.NDArray[np.int8]:
     """Per-row source labels from a 'yellow'/'green' column (seaborn's mixed sample)."""
     colours = pc.utf8_lower(pc.utf8_trim_whitespace(col.cast(pa.string())))
     out = np.full(len(col), SOURCES.index(fmt.source), dtype=np.int8)
     for colour in ("yellow", "green"):
         mask = np.asarray(pc.fill_null(pc.equal(colours, colour), False).to_numpy(zero_copy_only=False))
         out[mask] = SOURCES.index(f"nyc_{colour}")
-    bad = pc.invert(pc.fill_null(pc.is_in(colours, pa.array(["yellow", "green"])), False))
-    if pc.any(bad).as_py():
-        row = int(np.flatnonzero(np.asarray(bad.to_numpy(zero_copy_only=False)))[0])
-        raise DataError(
-            f"{path}: row {row + 1}: column {fmt.color!r} = {col[row].as_py()!r}; expected 'yellow' or 'green'"
-        )
+    unknown = pc.invert(pc.fill_null(pc.is_in(colours, pa.array(["yellow", "green"])), False))
+    bad.add(fmt.color or "color", np.asarray(unknown.to_numpy(zero_copy_only=False)), col)
     return out
 
 

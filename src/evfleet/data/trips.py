@@ -30,12 +30,13 @@ from evfleet.data.cleaning import (
     next_month,
     s_to_date,
 )
-from evfleet.data.files import StrPath, atomic_path, read_csv_header, sha256_file, sniff_format
+from evfleet.data.files import StrPath, read_csv_header, sniff_format
 from evfleet.data.quality import REASON_KEYS, DataQualityReport, DropReason, SourceReport
 from evfleet.data.readers import SOURCES, RawTrips, parquet_schema, read_raw
 from evfleet.data.schema import CITY_ZONE_SET, TRIP_SCHEMA, get_metadata, with_metadata
 from evfleet.data.zones import ZONE_ID_RANGE
 from evfleet.errors import DataError
+from evfleet.io import atomic_path, sha256_file
 
 #: Schema metadata key (under the `evfleet.` prefix) holding the quality report JSON of a canonical file.
 QUALITY_METADATA_KEY = "quality"
@@ -284,6 +285,8 @@ def _clean(raws: list[RawTrips], city: str, cfg: CleaningConfig) -> tuple[pa.Tab
                 zone_min=zone_lo, zone_max=zone_hi, config=cfg,
             )
         )
+    for raw, codes in zip(raws, codes_per_file, strict=True):
+        codes[raw.bad_value] = DropReason.UNPARSEABLE_VALUE  # a value that could not be read: checked first
     keeps = [c == 0 for c in codes_per_file]
 
     def gather(name: str) -> npt.NDArray[np.generic]:
@@ -309,13 +312,14 @@ def _clean(raws: list[RawTrips], city: str, cfg: CleaningConfig) -> tuple[pa.Tab
         file_idx = file_idx[keep]
 
     n_files = len(raws)
-    rows_read = sum(r.rows for r in raws)
+    rows_read = sum(r.rows_read for r in raws)
     dropped = {k: 0 for k in REASON_KEYS}
     for codes in codes_per_file:
         counts = np.bincount(codes, minlength=len(DropReason) + 1)
         for reason in DropReason:
             dropped[reason.key] += int(counts[reason.value])
     dropped[DropReason.DUPLICATE.key] = int(dup.sum())
+    dropped[DropReason.MALFORMED_ROW.key] = sum(r.malformed_rows for r in raws)
     kept_per_file = np.bincount(file_idx, minlength=n_files)
     n_kept = int(cols["pickup"].shape[0])
     if n_kept == 0:
@@ -333,7 +337,7 @@ def _clean(raws: list[RawTrips], city: str, cfg: CleaningConfig) -> tuple[pa.Tab
     null_fare_kept = int(np.isnan(cols["fare"]).sum())
     sources = tuple(
         SourceReport(
-            path=str(r.path.resolve()), sha256=sha256_file(r.path), format=r.format.name, rows_read=r.rows,
+            path=str(r.path.resolve()), sha256=sha256_file(r.path), format=r.format.name, rows_read=r.rows_read,
             rows_kept=int(kept_per_file[i]), period_start=periods[i][0].isoformat(),
             period_end=periods[i][1].isoformat(), period_basis=periods[i][2],
         )

@@ -13,6 +13,7 @@ import pyarrow as pa
 
 from evfleet.config.base import stable_hash
 from evfleet.config.scenario import Scenario, resolve_data_path
+from evfleet.errors import ConfigError
 
 
 class DemandData(NamedTuple):
@@ -31,6 +32,33 @@ class DemandData(NamedTuple):
     data_hash: str
     quality: dict[str, Any] | None
     source: str
+
+
+def scenario_zone_ids(scenario: Scenario) -> npt.NDArray[np.int32]:
+    """The zone ids the scenario's city has (no files needed): the demo grid's 1..N, or the city's zone set."""
+    d = scenario.demand
+    if d.source == "synthetic":
+        return np.arange(1, d.synthetic.grid_size**2 + 1, dtype=np.int32)
+    from evfleet.data import valid_zone_ids
+
+    return np.asarray(valid_zone_ids(d.city), dtype=np.int32)
+
+
+def check_scenario_zones(scenario: Scenario) -> None:
+    """Check that every station and depot stands in a zone of the scenario's city (before any data is read).
+
+    Raises:
+        ConfigError: naming each station (index and name) and depot zone that is not a zone of the city.
+    """
+    ids = scenario_zone_ids(scenario)
+    known = set(ids.tolist())
+    where = f"ids {int(ids[0])}..{int(ids[-1])}" if ids.size else "none"
+    city = "the demo city" if scenario.demand.source == "synthetic" else scenario.demand.city
+    bad = [f"stations[{i}] ({scenario.station_names[i]!r}) zone {st.zone}"
+           for i, st in enumerate(scenario.stations) if st.zone not in known]
+    bad += [f"fleet.depot_zones[{i}] = {z}" for i, z in enumerate(scenario.fleet.depot_zones) if z not in known]
+    if bad:
+        raise ConfigError(f"{'; '.join(bad[:5])}{' ...' if len(bad) > 5 else ''}: not a zone of {city} ({where})")
 
 
 def load_demand(scenario: Scenario, data_dir: str | os.PathLike[str] | None = None) -> DemandData:

@@ -2,7 +2,7 @@
 
 Every executor takes a picklable top-level function and a sequence of picklable items and yields each
 result as soon as it is done (`map_unordered`), tagged with the item's position. Task functions are
-expected to catch their own errors and return them as values (as `evfleet.experiments.sweep.execute_run`
+expected to catch their own errors and return them as values (as `evfleet.experiments.runstore.execute_run`
 does); an executor reports in `Completed.error` only what a task could not report itself: a worker
 process that died, or a Ray task that failed.
 
@@ -12,9 +12,14 @@ Ray is imported only by `RayExecutor`, and only when one is made; a missing Ray 
 
 from __future__ import annotations
 
+import ctypes
 import multiprocessing as mp
 import os
 import signal
+import socket
+import sys
+import threading
+import time
 import traceback
 from abc import ABC, abstractmethod
 from collections import deque
@@ -115,11 +120,45 @@ class SerialExecutor(Executor):
             yield Completed(pos, value)
 
 
-def _init_worker() -> None:
-    """Pool worker start-up: one thread per library (the pool is the parallelism); Ctrl-C goes to the parent."""
+def _init_worker(parent_pid: int | None = None) -> None:
+    """Pool worker start-up: one thread per library (the pool is the parallelism); Ctrl-C goes to the parent.
+
+    The worker also dies with its parent (`die_with_parent`): a sweep killed with SIGKILL must not leave
+    workers that go on writing runs into its folder.
+    """
     for var in _THREAD_ENV_VARS:
         os.environ.setdefault(var, "1")
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    die_with_parent(parent_pid)
+
+
+#: How often a worker checks that its parent is alive where the kernel cannot tell it (not Linux), s.
+PARENT_CHECK_S = 1.0
+
+
+def die_with_parent(parent_pid: int | None = None) -> None:
+    """Make this process end when its parent process ends, however the parent ends (kill -9 included).
+
+    On Linux the kernel delivers SIGKILL on the parent's death (prctl PR_SET_PDEATHSIG), which works even
+    while the worker runs compiled code that holds the GIL. Elsewhere (and as a second guard) a daemon
+    thread exits the process once the parent pid changes (the worker was re-parented).
+    """
+    parent = parent_pid if parent_pid is not None else os.getppid()
+    if sys.platform.startswith("linux"):
+        try:
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(1, signal.SIGKILL, 0, 0, 0)  # PR_SET_PDEATHSIG = 1
+        except (OSError, AttributeError):
+            pass
+    if os.getppid() != parent:  # the parent died before the prctl took effect
+        os._exit(1)
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(PARENT_CHECK_S)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="evfleet-parent-watch", daemon=True).start()
 
 
 class LocalPoolExecutor(Executor):
@@ -157,7 +196,8 @@ class LocalPoolExecutor(Executor):
     def _ensure_pool(self) -> ProcessPoolExecutor:
         if self._pool is None:
             self._pool = ProcessPoolExecutor(
-                self._n, mp_context=mp.get_context(self._start_method), initializer=_init_worker
+                self._n, mp_context=mp.get_context(self._start_method), initializer=_init_worker,
+                initargs=(os.getpid(),),
             )
         return self._pool
 
@@ -272,6 +312,8 @@ class RayExecutor(Executor):
         self._ray = import_ray()
         self._owns = False
         if not self._ray.is_initialized():
+            if address is not None:
+                check_ray_address(address)
             try:
                 self._ray.init(address=address, **(init_kwargs or {}))
             except (ConnectionError, TimeoutError) as exc:
@@ -330,6 +372,33 @@ class RayExecutor(Executor):
         return f"ray ({self.n_workers} task slot{'s' if self.n_workers != 1 else ''})"
 
 
+#: Seconds `--ray-address HOST:PORT` may take to accept a TCP connection before the sweep gives up.
+RAY_CONNECT_TIMEOUT_S = 10.0
+
+
+def check_ray_address(address: str, timeout_s: float = RAY_CONNECT_TIMEOUT_S) -> None:
+    """Fail fast when nothing listens at a Ray address (Ray itself retries for many minutes).
+
+    "auto" and addresses without a port are left to Ray (it answers them quickly).
+
+    Raises:
+        ConfigError: no TCP connection to HOST:PORT within `timeout_s`, naming the address.
+    """
+    hostport = address.removeprefix("ray://")
+    host, sep, port = hostport.rpartition(":")
+    if not sep or not port.isdigit() or not host:
+        return
+    try:
+        with socket.create_connection((host.strip("[]"), int(port)), timeout=timeout_s):
+            pass
+    except OSError as exc:
+        raise ConfigError(
+            f"--ray-address {address}: nothing answers at {host}:{port} within {timeout_s:g} s "
+            f"({exc.strerror or exc}); start the cluster with `ray start --head` or give the address of a running "
+            "head node"
+        ) from None
+
+
 def make_executor(workers: int | None = None, ray_address: str | None = None) -> Executor:
     """The executor the command line asks for.
 
@@ -348,6 +417,6 @@ def make_executor(workers: int | None = None, ray_address: str | None = None) ->
 
 
 __all__ = [
-    "Completed", "Executor", "LocalPoolExecutor", "RayExecutor", "SerialExecutor", "available_cpus",
-    "import_ray", "make_executor",
+    "PARENT_CHECK_S", "RAY_CONNECT_TIMEOUT_S", "Completed", "Executor", "LocalPoolExecutor", "RayExecutor",
+    "SerialExecutor", "available_cpus", "check_ray_address", "die_with_parent", "import_ray", "make_executor",
 ]

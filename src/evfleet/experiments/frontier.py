@@ -21,6 +21,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import sys
 from collections import defaultdict
 from collections.abc import Sequence
 from pathlib import Path
@@ -28,10 +29,12 @@ from typing import Any
 
 import numpy as np
 
+from evfleet import __version__
 from evfleet.config import load_scenario
-from evfleet.errors import DependencyNotInstalled
+from evfleet.errors import DependencyNotInstalled, EvfleetError
+from evfleet.experiments.pareto import pareto_mask
 from evfleet.experiments.rundir import policy_label
-from evfleet.experiments.sweep import atomic_write_bytes, pareto_mask, write_table
+from evfleet.io import check_out_dir_writable, write_bytes, write_rows, write_text
 
 RETIRE_SOH = 0.80
 KEYS = ("revenue_total", "revenue_retired", "soh_median_end", "grid_peak_kw", "grid_p95_kw", "strandings",
@@ -165,7 +168,7 @@ def figure_png(pts: Sequence[dict[str, Any]]) -> bytes:
             ax.annotate(f"{p['label']}\npeak {p['grid_peak_kw']:.0f} kW", (p["revenue_retired"] / 1e6,
                         p["soh_median_end"]), fontsize=6, xytext=(4, 4), textcoords="offset points")
         ax.margins(0.15)
-        bounds = [p.get("bound_peak_kw") for p in cp if p.get("bound_peak_kw") is not None]
+        bounds = [float(p["bound_peak_kw"]) for p in cp if p.get("bound_peak_kw") is not None]
         title = city + (f"  (peak bound {min(bounds):.0f}-{max(bounds):.0f} kW)" if bounds else "")
         ax.set(title=title, xlabel="lifetime revenue, vehicles retired at SoH 0.80 (M)",
                ylabel="median SoH at the horizon")
@@ -186,14 +189,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--bound", action="store_true",
                     help="also compute the hindsight bounds (about 1 min per 5-year run)")
     a = ap.parse_args(argv)
-    out = Path(a.out)
-    out.mkdir(parents=True, exist_ok=True)
-    rows = collect(a.paths, a.bound)
-    pts = points(rows)
-    write_table(rows, out / "frontier.parquet", out / "frontier.csv")
-    write_table(pts, out / "points.parquet", out / "points.csv")
-    atomic_write_bytes(out / "points.md", markdown(pts).encode())
-    atomic_write_bytes(out / "frontier.png", figure_png(pts))
+    try:
+        out = check_out_dir_writable(a.out)  # before the runs are read (and bounded: minutes)
+        rows = collect(a.paths, a.bound)
+        pts = points(rows)
+        version = {"evfleet_version": __version__}
+        write_rows(rows, out / "frontier.parquet", out / "frontier.csv", version)
+        write_rows(pts, out / "points.parquet", out / "points.csv", version)
+        write_text(out / "points.md", markdown(pts))
+        write_bytes(out / "frontier.png", figure_png(pts))
+    except (EvfleetError, OSError) as exc:  # one line, as the evfleet command line does
+        where = f"{exc.filename}: " if isinstance(exc, OSError) and exc.filename else ""
+        print(f"frontier: error: {where}{exc}", file=sys.stderr)
+        return 1
     print(markdown(pts))
     return 0
 

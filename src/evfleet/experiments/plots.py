@@ -21,7 +21,6 @@ Figure names (the `--figure` argument of `evfleet plot`):
 
 from __future__ import annotations
 
-import csv
 import math
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
@@ -35,6 +34,7 @@ from evfleet.demand.jobs import JobState
 from evfleet.errors import DataError, DependencyNotInstalled
 from evfleet.experiments.figures import FIGURE_NAMES
 from evfleet.experiments.rundir import SECONDS_PER_YEAR, RunDir, Timeseries
+from evfleet.io import atomic_path, write_csv
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -345,11 +345,9 @@ def _new_figure(ncols: int = 1, *, width_in: float = 7.0, height_in: float = 4.0
 def _save(fig: Figure, png: Path) -> None:
     from matplotlib.backends.backend_agg import FigureCanvasAgg
 
-    png.parent.mkdir(parents=True, exist_ok=True)
     FigureCanvasAgg(fig)
-    tmp = png.with_name(png.name + ".tmp")
-    fig.savefig(tmp, format="png")
-    tmp.replace(png)
+    with atomic_path(png) as tmp:
+        fig.savefig(tmp, format="png")
 
 
 def _colors(series: Sequence[Series]) -> dict[str, str]:
@@ -368,14 +366,7 @@ def _groups(series: Sequence[Series]) -> list[tuple[str, list[Series]]]:
 
 
 def _write_csv(path: Path, header: Sequence[str], rows: Iterable[Sequence[Any]]) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    with tmp.open("w", newline="", encoding="utf-8") as f:
-        w = csv.writer(f)
-        w.writerow(header)
-        for r in rows:
-            w.writerow([_fmt(v) for v in r])
-    tmp.replace(path)
+    write_csv(path, header, ([_fmt(v) for v in r] for r in rows))
 
 
 def _fmt(v: Any) -> Any:

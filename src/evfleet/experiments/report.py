@@ -23,7 +23,9 @@ from evfleet import __version__
 from evfleet.errors import DataError, DependencyNotInstalled
 from evfleet.experiments.plots import FigureFiles, applicable_figures, default_series, make_figure
 from evfleet.experiments.rundir import RunDir, read_run
+from evfleet.experiments.sweep_report import is_sweep_dir, sweep_report_section
 from evfleet.experiments.validate import load_references, operating_figures
+from evfleet.io import write_text
 
 
 @dataclass(frozen=True)
@@ -118,9 +120,7 @@ def write_report(
     for r in run_dirs:
         if isinstance(r, RunDir):
             runs.append(r)
-        elif _is_sweep_dir(r):
-            from evfleet.experiments.sweep import sweep_report_section
-
+        elif is_sweep_dir(r):
             sections.append(sweep_report_section(r))
         else:
             runs.append(read_run(r))
@@ -139,13 +139,7 @@ def write_report(
                 break
         page = render_report([(s.label, s.run) for s in series], figures, title=title, notes=all_notes,
                              sections=sections)
-    return _write_text(Path(out_path), page)
-
-
-def _is_sweep_dir(path: str | Path) -> bool:
-    # A sweep or search folder (issue 8) holds sweep.json / search.json; its section comes from sweep.py.
-    p = Path(path)
-    return (p / "sweep.json").is_file() or (p / "search.json").is_file()
+    return write_text(out_path, page)
 
 
 def render_report(
@@ -168,7 +162,7 @@ def render_report(
         headline: the "ours vs the paper" rows, if any.
         tables: further tables (e.g. battery-model sensitivity).
         sections: ready HTML `<section>` fragments placed after the figures (e.g. a sweep's table and
-            Pareto plot from `sweep.sweep_report_section`); they must be self-contained too.
+            Pareto plot from `sweep_report.sweep_report_section`); they must be self-contained too.
     """
     now = datetime.now(tz=UTC).strftime("%Y-%m-%d %H:%M UTC")
     parts = [
@@ -182,7 +176,10 @@ def render_report(
     parts += [f'<p class="note">{_e(n)}</p>' for n in notes]
     if runs:
         parts.append(_indicators(runs))
-        parts.append(_operating(runs))
+        try:
+            parts.append(_operating(runs))
+        except DataError as exc:  # a damaged table (`evfleet report --allow-incomplete`): say so, keep the rest
+            parts.append(f'<p class="note">Operating figures not shown: {_e(exc)}</p>')
     if headline:
         parts.append(_headline(headline))
     for t in tables:
@@ -393,14 +390,6 @@ def _pct(v: float) -> str:
 
 def _e(v: object) -> str:
     return html.escape(str(v), quote=True)
-
-
-def _write_text(path: Path, text: str) -> Path:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text, encoding="utf-8")
-    tmp.replace(path)
-    return path
 
 
 __all__ = ["HeadlineRow", "Table", "render_report", "write_report"]

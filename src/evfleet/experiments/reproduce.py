@@ -40,15 +40,12 @@ DIR/report.html        the self-contained report
 
 from __future__ import annotations
 
-import hashlib
 import json
 import math
 import platform
-import subprocess
 import sys
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from datetime import UTC, datetime
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -60,6 +57,16 @@ from evfleet.experiments import plots
 from evfleet.experiments.plots import FigureFiles, Series
 from evfleet.experiments.report import HeadlineRow, Table, render_report
 from evfleet.experiments.rundir import RunDir, is_run_dir, read_run
+from evfleet.io import (
+    clear_run_files,
+    folder_lock,
+    git_revision,
+    sha256_file,
+    utc_now_iso,
+    write_csv,
+    write_json,
+    write_text,
+)
 
 INDEX_FILE = "reproduce.json"
 
@@ -276,12 +283,12 @@ def reproduce_paper(
     plan = paper_plan(quick=quick, learned_policy=learned)
     index = _index(plan, quick=quick, learned=learned, data_dir=data_dir, note=policy_note)
     index["training"] = training
-    _write_json(root / INDEX_FILE, index)
+    write_json(root / INDEX_FILE, index, sort_keys=False)
     outcomes = _execute(plan, root, data_dir=data_dir, workers=workers, say=say)
     index["outcomes"] = {o.role: {"ok": o.ok, "wall_time_s": round(o.wall_time_s, 3), "error": o.error}
                          for o in outcomes}
-    index["finished_at"] = _now()
-    _write_json(root / INDEX_FILE, index)
+    index["finished_at"] = utc_now_iso()
+    write_json(root / INDEX_FILE, index, sort_keys=False)
     paper = load_paper_runs(root)
     write_paper_outputs(paper, log=say)
     return paper
@@ -341,7 +348,7 @@ def _train(root: Path, *, quick: bool, data_dir: str | Path | None, steps: int |
         meta = read_metadata(out)
         if meta.scenario_hash == sc.hash() and meta.timesteps == n and meta.seed == sc.seed:
             say(f"[reuse] learned policy {out}")
-            return f"ppo:{out}", "", {**record, "reused": True, "wall_s": meta.wall_s, "sha256": _sha256(out)}
+            return f"ppo:{out}", "", {**record, "reused": True, "wall_s": meta.wall_s, "sha256": sha256_file(out)}
     say(f"training the learned policy: PPO, flat MLP 64x64, {n:,} steps on {sc.name} "
         f"({sc.fleet.size} vehicles, seed {sc.seed})")
     kwargs = {"n_steps": QUICK_ROLLOUT_STEPS, "batch_size": 64} if quick else None
@@ -353,7 +360,7 @@ def _train(root: Path, *, quick: bool, data_dir: str | Path | None, steps: int |
                 "only; no learned curve is drawn.")
         return None, note, {**record, "error": str(exc)}
     say(f"trained in {res.wall_s:,.1f} s: {out}")
-    return f"ppo:{out}", "", {**record, "reused": False, "wall_s": round(res.wall_s, 3), "sha256": _sha256(out)}
+    return f"ppo:{out}", "", {**record, "reused": False, "wall_s": round(res.wall_s, 3), "sha256": sha256_file(out)}
 
 
 def _index(plan: Sequence[PlannedRun], *, quick: bool, learned: str | None, data_dir: str | Path | None,
@@ -361,15 +368,15 @@ def _index(plan: Sequence[PlannedRun], *, quick: bool, learned: str | None, data
     policy_file = None
     if learned:
         p = Path(learned[4:])
-        policy_file = {"path": str(p), "sha256": _sha256(p)}
+        policy_file = {"path": str(p), "sha256": sha256_file(p)}
     return {
         "experiment": "paper",
         "quick": quick,
         "evfleet_version": __version__,
-        "git_rev": _git_rev(),
+        "git_rev": git_revision(),
         "python": platform.python_version(),
         "command": " ".join(sys.argv),
-        "started_at": _now(),
+        "started_at": utc_now_iso(),
         "data_dir": str(data_dir) if data_dir is not None else None,
         "learned_policy": learned,
         "learned_policy_file": policy_file,
@@ -393,7 +400,7 @@ def _execute(plan: Sequence[PlannedRun], root: Path, *, data_dir: str | Path | N
     worker process, and reports a failed run as a value instead of raising.
     """
     from evfleet.experiments.executor import make_executor
-    from evfleet.experiments.sweep import RunTask, run_tasks
+    from evfleet.experiments.runstore import RunTask, run_tasks
 
     outcomes: list[RunOutcome] = []
     todo: list[RunTask] = []
@@ -403,6 +410,8 @@ def _execute(plan: Sequence[PlannedRun], root: Path, *, data_dir: str | Path | N
             say(f"[reuse] {r.role}: finished run found in {d}")
             outcomes.append(RunOutcome(r.role, True, 0.0))
             continue
+        with folder_lock(d, "run"):
+            clear_run_files(d)  # an unfinished run, or one of another scenario (e.g. --quick before): replaced
         todo.append(RunTask(i, r.role, r.scenario, r.scenario.hash(), str(d.resolve()),
                             str(data_dir) if data_dir is not None else None))
     if not todo:
@@ -535,9 +544,7 @@ def write_paper_outputs(paper: PaperRuns, *, log: Log | None = None) -> Path:
                         "over 5 years; the figures check the pipeline, the numbers are not the paper's.")
     page = render_report(runs, figures, title=title, notes=notes, headline=rows, tables=[sens])
     out = paper.root / "report.html"
-    tmp = out.with_name(out.name + ".tmp")
-    tmp.write_text(page, encoding="utf-8")
-    tmp.replace(out)
+    write_text(out, page)
     say(f"report: {out}")
     return out
 
@@ -781,46 +788,11 @@ def _write_headline(rows: Sequence[HeadlineRow], folder: Path) -> None:
     _write_table_csv(Table("headline", header, body), folder / "headline.csv")
     md = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     md += ["| " + " | ".join(c.replace("|", "/") for c in row) + " |" for row in body]
-    (folder / "headline.md").write_text("\n".join(md) + "\n", encoding="utf-8")
+    write_text(folder / "headline.md", "\n".join(md) + "\n")
 
 
 def _write_table_csv(t: Table, path: Path) -> None:
-    import csv
-
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with path.open("w", newline="", encoding="utf-8") as f:
-        w = csv.writer(f)
-        w.writerow(t.header)
-        w.writerows(t.rows)
-
-
-def _write_json(path: Path, data: Mapping[str, Any]) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(data, indent=2) + "\n", encoding="utf-8")
-    tmp.replace(path)
-
-
-def _sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with path.open("rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
-
-
-def _git_rev() -> str | None:
-    try:
-        res = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5,
-                             cwd=Path(__file__).parent, check=False)
-    except (OSError, subprocess.SubprocessError):
-        return None
-    if res.returncode != 0:
-        return None
-    return res.stdout.strip() or None
-
-
-def _now() -> str:
-    return datetime.now(tz=UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
+    write_csv(path, t.header, t.rows)
 
 
 __all__ = [

@@ -3,87 +3,46 @@
 from __future__ import annotations
 
 import json
-import os
-import subprocess
-import tempfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import numpy.typing as npt
-import pyarrow as pa
-import pyarrow.parquet as pq
 
 from evfleet.battery import validity_warnings
 from evfleet.config import Scenario
 from evfleet.demand import DemandData
 from evfleet.economics import Costs, RunSeries, bill_table, run_costs, station_tariff_tables
 from evfleet.errors import DataError
+from evfleet.io import (
+    BILL_FILE,
+    CHECKPOINT_DIR,
+    DATA_QUALITY_FILE,
+    EVENTS_FILE,
+    JOBS_FILE,
+    MANIFEST_FILE,
+    POWER_HIST_FILE,
+    SCENARIO_FILE,
+    SESSIONS_FILE,
+    STRANDINGS_FILE,
+    SUMMARY_FILE,
+    TIMESERIES_FILE,
+    VEHICLES_DAILY_FILE,
+    atomic_path,
+    columns_table,
+    write_json,
+    write_parquet,
+    write_text,
+)
 from evfleet.sim.engine import Simulator
 
-CHECKPOINT_DIR = "checkpoint"
 _STATE_FILE = "state.npz"
 _META_FILE = "meta.json"
 
 
-def _tmp_path(path: Path) -> Path:
-    fd, name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    return Path(name)
-
-
-def write_atomic_bytes(path: Path, data: bytes) -> None:
-    """Write `data` to `path` via a temporary file and an atomic rename."""
-    tmp = _tmp_path(path)
-    try:
-        tmp.write_bytes(data)
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
-
-
-def write_atomic_text(path: Path, text: str) -> None:
-    """Write text (UTF-8) atomically."""
-    write_atomic_bytes(path, text.encode("utf-8"))
-
-
-def write_atomic_json(path: Path, obj: Any) -> None:
-    """Write JSON atomically (sorted keys, indented)."""
-    write_atomic_text(path, json.dumps(obj, indent=2, sort_keys=True, allow_nan=False) + "\n")
-
-
 def write_table(path: Path, columns: dict[str, npt.NDArray[Any]], metadata: dict[str, str] | None = None) -> None:
-    """Write numpy columns as a Parquet table atomically."""
-    table = pa.table({k: pa.array(v) for k, v in columns.items()})
-    if metadata:
-        table = table.replace_schema_metadata({k.encode(): v.encode() for k, v in metadata.items()})
-    tmp = _tmp_path(path)
-    try:
-        pq.write_table(table, tmp, compression="zstd")
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
-
-
-def remove_finished_marker(out_dir: Path) -> None:
-    """Remove `summary.json` (and the manifest) of a previous run, so a run that dies does not look finished."""
-    for name in ("summary.json", "manifest.json"):
-        (out_dir / name).unlink(missing_ok=True)
-
-
-def git_revision() -> str | None:
-    """The git revision of the installed source tree, if it is a checkout (else None)."""
-    root = Path(__file__).resolve().parents[3]
-    if not (root / ".git").exists():
-        return None
-    try:
-        out = subprocess.run(
-            ["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, timeout=5, check=False
-        )
-    except (OSError, subprocess.SubprocessError):
-        return None
-    rev = out.stdout.strip()
-    return rev or None
+    """Write numpy columns as a zstd Parquet table atomically."""
+    write_parquet(path, columns_table(columns, metadata))
 
 
 def _quantiles(x: npt.NDArray[np.float64]) -> tuple[float, float, float]:
@@ -221,24 +180,24 @@ def write_outputs(
     """Write every file of the run directory; `manifest.json` then `summary.json` last."""
     out_dir.mkdir(parents=True, exist_ok=True)
     rec = sim.recorder
-    write_atomic_text(out_dir / "scenario.toml", scenario.to_toml())
-    write_table(out_dir / "timeseries.parquet", rec.timeseries(), {"station_names": json.dumps(scenario.station_names)})
+    write_text(out_dir / SCENARIO_FILE, scenario.to_toml())
+    write_table(out_dir / TIMESERIES_FILE, rec.timeseries(), {"station_names": json.dumps(scenario.station_names)})
     if scenario.output.vehicle_daily:
-        write_table(out_dir / "vehicles_daily.parquet", rec.daily())
+        write_table(out_dir / VEHICLES_DAILY_FILE, rec.daily())
     if scenario.output.job_outcomes:
-        write_table(out_dir / "jobs.parquet", rec.jobs())
-    write_table(out_dir / "sessions.parquet", rec.sessions())
-    write_table(out_dir / "strandings.parquet", rec.strandings())
-    write_table(out_dir / "power_hist.parquet", rec.power_hist())
+        write_table(out_dir / JOBS_FILE, rec.jobs())
+    write_table(out_dir / SESSIONS_FILE, rec.sessions())
+    write_table(out_dir / STRANDINGS_FILE, rec.strandings())
+    write_table(out_dir / POWER_HIST_FILE, rec.power_hist())
     costs = run_economics(scenario, sim)
     if costs is not None:
-        write_table(out_dir / "bill.parquet", bill_table(costs.bills, scenario.station_names))
+        write_table(out_dir / BILL_FILE, bill_table(costs.bills, scenario.station_names))
     if rec.keep_events:
-        write_table(out_dir / "events.parquet", rec.events())
+        write_table(out_dir / EVENTS_FILE, rec.events())
     if demand.quality is not None:
-        write_atomic_json(out_dir / "data_quality.json", demand.quality)
-    write_atomic_json(out_dir / "manifest.json", manifest)
-    write_atomic_json(out_dir / "summary.json", summary)
+        write_json(out_dir / DATA_QUALITY_FILE, demand.quality)
+    write_json(out_dir / MANIFEST_FILE, manifest)
+    write_json(out_dir / SUMMARY_FILE, summary)
 
 
 def write_checkpoint(out_dir: Path, sim: Simulator, meta: dict[str, Any]) -> None:
@@ -249,18 +208,13 @@ def write_checkpoint(out_dir: Path, sim: Simulator, meta: dict[str, Any]) -> Non
     d.mkdir(parents=True, exist_ok=True)
     arrays = {f"sim.{k}": v for k, v in sim.state_arrays().items()}
     arrays.update(sim.recorder.state_arrays())
-    tmp = _tmp_path(d / _STATE_FILE)
-    try:
-        with open(tmp, "wb") as fh:
-            np.savez(fh, **arrays)  # type: ignore[arg-type]
-        os.replace(tmp, d / _STATE_FILE)
-    finally:
-        tmp.unlink(missing_ok=True)
+    with atomic_path(d / _STATE_FILE) as tmp, open(tmp, "wb") as fh:
+        np.savez(fh, **arrays)  # type: ignore[arg-type]
     m = {k: v for k, v in meta.items() if k not in ("t_wall0",)}
     m["t_s"] = sim.t_s
     m["scenario_hash"] = sim.scenario.hash()
     m["wall_before_s"] = float(meta["wall_before_s"]) + time.perf_counter() - float(meta["t_wall0"])
-    write_atomic_json(d / _META_FILE, m)
+    write_json(d / _META_FILE, m)
 
 
 def load_checkpoint(run_dir: Path) -> tuple[dict[str, npt.NDArray[Any]], dict[str, Any]]:

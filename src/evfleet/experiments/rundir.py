@@ -20,17 +20,23 @@ import numpy.typing as npt
 from evfleet.config import Scenario, load_scenario_text
 from evfleet.config.sweep import ECONOMICS_SUMMARY_KEYS
 from evfleet.errors import ConfigError, DataError
+from evfleet.io import (
+    BILL_FILE,
+    DATA_QUALITY_FILE,
+    EVENTS_FILE,
+    JOBS_FILE,
+    MANIFEST_FILE,
+    POWER_HIST_FILE,
+    SCENARIO_FILE,
+    SESSIONS_FILE,
+    STRANDINGS_FILE,
+    SUMMARY_FILE,
+    SUMMARY_KEYS,
+    TIMESERIES_FILE,
+    VEHICLES_DAILY_FILE,
+    summary_keys,
+)
 from evfleet.units import SECONDS_PER_YEAR
-
-#: File names of the run-directory contract.
-SUMMARY_FILE = "summary.json"
-MANIFEST_FILE = "manifest.json"
-SCENARIO_FILE = "scenario.toml"
-TIMESERIES_FILE = "timeseries.parquet"
-VEHICLES_DAILY_FILE = "vehicles_daily.parquet"
-POWER_HIST_FILE = "power_hist.parquet"
-SESSIONS_FILE = "sessions.parquet"
-DATA_QUALITY_FILE = "data_quality.json"
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -271,6 +277,35 @@ class RunDir:
         return hist
 
 
+def table_problems(run: RunDir) -> list[str]:
+    """What is wrong with a run's tables: a table the report reads that is missing, or any damaged table.
+
+    Missing counts for the tables a report needs (`timeseries.parquet`, and `vehicles_daily.parquet` when
+    the scenario writes it); every table present is checked by reading its Parquet footer (a truncated
+    file has none), which is cheap even for a large event log. Returns one line per problem, naming the
+    file; empty when all is well.
+    """
+    import pyarrow.parquet as pq
+
+    expected = [
+        (TIMESERIES_FILE, True), (VEHICLES_DAILY_FILE, run.scenario.output.vehicle_daily), (JOBS_FILE, False),
+        (SESSIONS_FILE, False), (STRANDINGS_FILE, False), (POWER_HIST_FILE, False), (EVENTS_FILE, False),
+        (BILL_FILE, False),
+    ]
+    problems = []
+    for name, wanted in expected:
+        p = run.path / name
+        if not p.is_file():
+            if wanted:
+                problems.append(f"{p}: missing (the run's scenario writes it and the report reads it)")
+            continue
+        try:
+            pq.ParquetFile(p).metadata  # noqa: B018  (reads and checks the footer)
+        except Exception as exc:  # pyarrow raises several unrelated types for a damaged file
+            problems.append(f"{p}: not a readable Parquet file (truncated or corrupt?): {exc}")
+    return problems
+
+
 def policy_label(policy: str) -> str:
     """A short display name for a policy string ("ppo:/x/model.zip" -> "PPO (model.zip)").
 
@@ -336,22 +371,15 @@ def read_runs(paths: Sequence[str | Path]) -> list[RunDir]:
     return [read_run(p) for p in paths]
 
 
-_SUMMARY_INT = (
-    "jobs_released", "jobs_completed", "jobs_rejected", "jobs_failed", "jobs_pending", "strandings",
-    "n_vehicles", "vehicles_retired",
-)
-_SUMMARY_FLOAT = (
-    "revenue_total", "horizon_days", "soh_median_end", "soh_q25_end", "soh_q75_end", "grid_peak_kw",
-    "grid_p95_kw", "hours_above_limit", "energy_charged_grid_kwh", "energy_charged_battery_kwh",
-    "distance_km", "deadhead_km", "wall_time_s",
-)
+_SUMMARY_INT = summary_keys("int")
+_SUMMARY_FLOAT = summary_keys("float")
 
 
 def parse_summary(data: Any, source: Path) -> Summary:
     """Validate a parsed `summary.json` into a Summary (DataError names the file and key)."""
     if not isinstance(data, dict):
         raise DataError(f"{source}: must hold a JSON object, got {type(data).__name__}")
-    known = set(_SUMMARY_INT) | set(_SUMMARY_FLOAT) | {"soh_yearly", "grid_limit_kw", "event_log_sha256"}
+    known = set(SUMMARY_KEYS)
     kw: dict[str, Any] = {}
     for k in _SUMMARY_INT:
         kw[k] = _json_int(data, k, source)
@@ -504,5 +532,5 @@ def _check_increasing(a: npt.NDArray[np.int64], path: Path, name: str) -> None:
 __all__ = [
     "ECONOMICS_KEYS", "SECONDS_PER_YEAR", "Manifest", "PowerHist", "RunDir", "SohYear", "Summary", "Timeseries",
     "VehiclesDaily", "is_learned_policy", "is_run_dir", "parse_manifest", "parse_summary", "policy_label", "read_run",
-    "read_runs",
+    "read_runs", "table_problems",
 ]

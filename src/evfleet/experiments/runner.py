@@ -31,14 +31,22 @@ from evfleet.demand import DemandData, TripReplay, load_demand
 from evfleet.economics import station_tariff_tables
 from evfleet.errors import ConfigError
 from evfleet.experiments.run_outputs import (
-    CHECKPOINT_DIR,
-    git_revision,
     load_checkpoint,
-    remove_finished_marker,
     summarize,
-    write_atomic_text,
     write_checkpoint,
     write_outputs,
+)
+from evfleet.io import (
+    CHECKPOINT_DIR,
+    SCENARIO_FILE,
+    SUMMARY_FILE,
+    clear_run_files,
+    folder_lock,
+    git_revision,
+    remove_temp_files,
+    run_files_present,
+    utc_now_iso,
+    write_text,
 )
 from evfleet.policies import make_policy
 from evfleet.sim.api import Policy
@@ -200,20 +208,65 @@ def run_scenario(
     context: RunContext | None = None,
     progress: bool = False,
     policy: Policy | None = None,
+    overwrite: bool = False,
 ) -> dict[str, Any]:
     """Simulate `scenario` to its horizon and return the summary (docs/run-directory.md, summary.json).
 
+    The run owns `out_dir` while it runs (`evfleet.io.folder_lock`): a second run into the same folder
+    is refused, as is a folder that already holds a run unless `overwrite`, which first removes every
+    registered run file (`evfleet.io.RUN_FILES`), so no table of the old run stays beside the new summary.
+
     Args:
         scenario: the resolved scenario.
-        out_dir: run directory to write (created; a previous `summary.json` there is removed first);
-            None = write nothing.
+        out_dir: run directory to write (created); None = write nothing.
         data_dir: data root for relative demand paths.
         context: inputs from `prepare` (loaded here when None).
         progress: show a progress bar on stderr.
         policy: a policy object to use instead of `scenario.policy.name`.
+        overwrite: replace a run already in `out_dir`.
+
+    Raises:
+        ConfigError: `out_dir` holds a run (and not `overwrite`), is in use by another process, or cannot be
+            written.
     """
+    if out_dir is None:
+        return _run_scenario(scenario, None, data_dir, context, progress, policy)
+    out_dir = Path(out_dir)
+    with folder_lock(out_dir, "run"):
+        claim_run_dir(out_dir, overwrite=overwrite)
+        return _run_scenario(scenario, out_dir, data_dir, context, progress, policy)
+
+
+def claim_run_dir(out_dir: Path, *, overwrite: bool) -> None:
+    """Make `out_dir` (locked by the caller) ready for a new run: refuse or clear a previous run in it.
+
+    Raises:
+        ConfigError: the folder holds a run's files and `overwrite` is False.
+    """
+    present = run_files_present(out_dir)
+    if present and not overwrite:
+        if (out_dir / SUMMARY_FILE).is_file():
+            what = "a finished run"
+        elif (out_dir / CHECKPOINT_DIR).is_dir():
+            what = f"an unfinished run with a checkpoint (evfleet run --resume {out_dir} continues it)"
+        else:
+            what = "an unfinished run"
+        raise ConfigError(
+            f"--out {out_dir}: already holds {what} ({', '.join(present[:5])}{', ...' if len(present) > 5 else ''}); "
+            "pass --overwrite to replace it, or choose another --out"
+        )
+    clear_run_files(out_dir)
+
+
+def _run_scenario(
+    scenario: Scenario,
+    out_dir: Path | None,
+    data_dir: str | os.PathLike[str] | None,
+    context: RunContext | None,
+    progress: bool,
+    policy: Policy | None,
+) -> dict[str, Any]:
     t_wall = time.perf_counter()
-    started = dt.datetime.now(dt.UTC)
     station_tariff_tables(scenario)  # a bad tariff fails now, not after the simulation
     ctx = context if context is not None else prepare(scenario, data_dir)
     scenario = resolve_stations(scenario, ctx)
@@ -221,7 +274,7 @@ def run_scenario(
     pol = _resolve_policy(scenario, policy)
     sim = Simulator(scenario, replay, ctx.travel, keep_events=scenario.output.event_log)
     meta = {
-        "started_at": started.isoformat(timespec="seconds"),
+        "started_at": utc_now_iso(),
         "policy": getattr(pol, "name", scenario.policy.name),
         "data_dir": ctx.data_dir,
         "input_hashes": ctx.input_hashes,
@@ -229,10 +282,7 @@ def run_scenario(
         "t_wall0": t_wall,
     }
     if out_dir is not None:
-        out_dir = Path(out_dir)
-        out_dir.mkdir(parents=True, exist_ok=True)
-        remove_finished_marker(out_dir)
-        write_atomic_text(out_dir / "scenario.toml", scenario.to_toml())
+        write_text(out_dir / SCENARIO_FILE, scenario.to_toml())
     pol.reset(sim.view, scenario.seed)
     _simulate(scenario, sim, pol, out_dir, progress, meta, _start_date(replay))
     return _finish(scenario, sim, ctx, out_dir, meta, t_wall)
@@ -254,7 +304,7 @@ def _finish(
             "input_hashes": meta["input_hashes"],
             "policy": meta["policy"],
             "started_at": meta["started_at"],
-            "finished_at": dt.datetime.now(dt.UTC).isoformat(timespec="seconds"),
+            "finished_at": utc_now_iso(),
             "wall_time_s": wall,
             "status": "complete",
             "resumed": bool(meta.get("resumed", False)),
@@ -273,10 +323,19 @@ def resume_run(run_dir: Path, *, data_dir: str | os.PathLike[str] | None = None,
         ConfigError: the directory has no scenario.toml or no checkpoint, or is already finished.
     """
     run_dir = Path(run_dir)
+    if not run_dir.is_dir():
+        raise ConfigError(f"--resume {run_dir}: no such run folder")
+    with folder_lock(run_dir, "run"):
+        remove_temp_files(run_dir)  # hidden temporary files of the killed writer
+        return _resume_run(run_dir, data_dir, progress, context, policy)
+
+
+def _resume_run(run_dir: Path, data_dir: str | os.PathLike[str] | None, progress: bool,
+                context: RunContext | None, policy: Policy | None) -> dict[str, Any]:
     t_wall = time.perf_counter()
-    if (run_dir / "summary.json").is_file():
+    if (run_dir / SUMMARY_FILE).is_file():
         raise ConfigError(f"{run_dir}: the run is already finished (summary.json exists)")
-    toml_path = run_dir / "scenario.toml"
+    toml_path = run_dir / SCENARIO_FILE
     if not toml_path.is_file():
         raise ConfigError(f"{run_dir}: no scenario.toml; not a run directory")
     if not (run_dir / CHECKPOINT_DIR).is_dir():

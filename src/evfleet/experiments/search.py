@@ -2,7 +2,7 @@
 
 `run_search` asks Optuna's multi-objective sampler (NSGA-II or TPE) for a batch of trials, turns each
 into a scenario (the base, the fixed overrides, the sampled values), runs the batch on the executor with
-`sweep.execute_run` (local pool or Ray, the same code path as a sweep), tells Optuna the indicators, and
+`runstore.execute_run` (local pool or Ray, the same code path as a sweep), tells Optuna the indicators, and
 repeats until `trials` runs were evaluated. Reference policies (80-20, and a learned PPO policy when
 one is given or packaged) are run once on the same base and marked on the front. A search directory::
 
@@ -39,22 +39,18 @@ from evfleet.config import Scenario
 from evfleet.config.sweep import SearchConfig, apply_overrides
 from evfleet.errors import ConfigError, DependencyNotInstalled
 from evfleet.experiments.executor import Executor, LocalPoolExecutor
+from evfleet.experiments.pareto import dominated_by, pareto_mask
 from evfleet.experiments.rundir import policy_label
-from evfleet.experiments.sweep import (
+from evfleet.experiments.runstore import (
     Progress,
     RunOutcome,
     RunStore,
     RunTask,
     SimulateFn,
-    atomic_write_bytes,
-    atomic_write_json,
-    check_out_dir,
-    dominated_by,
-    now_iso,
-    pareto_mask,
+    claim_folder,
     run_tasks,
-    write_table,
 )
+from evfleet.io import folder_lock, utc_now_iso, write_bytes, write_json, write_rows
 
 SEARCH_FILE = "search.json"
 JOURNAL_FILE = "study.journal"
@@ -62,6 +58,9 @@ WINDOW_FLAG = "window"
 
 #: Trials asked for while at most this many in a row are rejected by the scenario, per wanted trial.
 _MAX_INFEASIBLE_PER_TRIAL = 20
+
+#: A search point's runs: the scenario once per seed (one item when the search has no seeds), each with its hash.
+Variants = list[tuple[Scenario, str]]
 
 
 def import_optuna() -> Any:
@@ -198,14 +197,62 @@ def run_search(
     optuna = import_optuna()
     base = config.validate()
     out = Path(out_dir).resolve()
-    check_out_dir(out, SEARCH_FILE, resume, "search")
-    store = RunStore(out)
-    store.make()
-    ddir = str(data_dir) if data_dir is not None else config.data_dir
-    if source_text is not None:
-        atomic_write_bytes(out / "search.toml", source_text.encode())
-    atomic_write_bytes(out / "base.toml", base.to_toml().encode())
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"--out {out}: exists and is a file, not a folder")
+    with folder_lock(out, "search"):
+        claim_folder(out, SEARCH_FILE, resume, "search", search_definition(config, base))
+        store = RunStore(out)
+        store.make()
+        if source_text is not None:
+            write_bytes(out / "search.toml", source_text.encode())
+        write_bytes(out / "base.toml", base.to_toml().encode())
+        study = _open_study(optuna, config, out)
+        ex = executor if executor is not None else LocalPoolExecutor()
+        known: dict[str, tuple[RunOutcome, Path]] = {}  # scenario hash -> outcome and run dir
+        for h, d in store.complete_runs().items():
+            known[h] = (store.reuse(d, -1, d.name, h), d)
+        refs = reference_policies(config)
+        ref_runs: list[tuple[str, Variants]] = []
+        for name in refs:
+            sc = apply_overrides(base, {"policy.name": name}, f"{config.source}: reference {name!r}")
+            ref_runs.append((name, seeded(sc, config.seeds)))
+        meta: dict[str, Any] = {
+            "kind": "search", "name": config.name, "description": config.description,
+            "definition": search_definition(config, base), "evfleet_version": __version__,
+            "objectives": [{"key": o.key, "direction": o.direction} for o in config.objectives],
+            "param_paths": _param_paths(config), "sampler": config.sampler, "sampler_seed": config.sampler_seed,
+            "trials": config.trials, "references": refs, "seeds": list(config.seeds), "executor": ex.describe(),
+            "started_at": utc_now_iso(), "finished_at": None,
+        }
+        write_json(out / SEARCH_FILE, meta, sort_keys=False)
+        interrupted = True
+        try:
+            loop = _SearchLoop(study, config, base, store, ex, known, str(data_dir) if data_dir is not None
+                               else config.data_dir, simulate)
+            loop.run(ref_runs, progress)
+            interrupted = False
+        finally:
+            if executor is None:
+                ex.close(cancel=interrupted)
+        return _finish(study, config, known, ref_runs, out, meta, time.perf_counter() - t_start)
 
+
+def search_definition(config: SearchConfig, base: Scenario) -> dict[str, Any]:
+    """What identifies a search in its folder (the trial budget may grow on `--resume`, nothing else)."""
+    return {
+        "name": config.name, "base_scenario_hash": base.hash(),
+        "objectives": [f"{o.direction} {o.key}" for o in config.objectives], "params": _param_paths(config),
+        "sampler": f"{config.sampler} seed {config.sampler_seed}", "seeds": list(config.seeds),
+    }
+
+
+def _param_paths(config: SearchConfig) -> list[str]:
+    window = [WINDOW_FLAG, "policy.window_start_h", "policy.window_end_h"] if config.window else []
+    return [p.path for p in config.params] + window
+
+
+def _open_study(optuna: Any, config: SearchConfig, out: Path) -> Any:
+    """The Optuna study journalled in `out` (created or continued); trials left running are asked again."""
     directions = [o.direction for o in config.objectives]
     storage = optuna.storages.JournalStorage(
         optuna.storages.journal.JournalFileBackend(str(out / JOURNAL_FILE))
@@ -226,135 +273,147 @@ def run_search(
     for t in study.get_trials(deepcopy=False, states=(state.RUNNING,)):
         study.tell(t.number, state=state.FAIL, skip_if_finished=True)
         study.enqueue_trial(t.params, skip_if_exists=False)
+    return study
 
-    ex = executor if executor is not None else LocalPoolExecutor()
-    own_executor = executor is None
-    batch = config.batch_size or ex.n_workers
-    known: dict[str, tuple[RunOutcome, Path]] = {}  # scenario hash -> outcome and run dir
-    for h, d in store.complete_runs().items():
-        known[h] = (store.reuse(d, -1, d.name, h), d)
 
-    refs = reference_policies(config)
-    ref_rows_src: list[tuple[str, list[tuple[Scenario, str]]]] = []
-    for name in refs:
-        sc = apply_overrides(base, {"policy.name": name}, f"{config.source}: reference {name!r}")
-        ref_rows_src.append((name, seeded(sc, config.seeds)))
+@dataclass
+class _SearchLoop:
+    """Ask a batch of trials, run them (and the references) on the executor, tell the results; repeat.
 
-    def evaluated(trials: Sequence[Any]) -> int:
-        return sum(t.state == state.COMPLETE or (t.state == state.FAIL and t.user_attrs.get("outcome") == "failed")
-                   for t in trials)
+    Every trial and reference runs once per seed of the search (`seeded`) and is scored by the mean over them.
+    """
 
-    n_done = evaluated(study.get_trials(deepcopy=False))
-    total = config.trials + len(refs)
-    ref_done = sum(all(h in known for _, h in v) for _, v in ref_rows_src)
-    bar = Progress(total, min(n_done, config.trials) + ref_done, config.name, progress)
-    meta: dict[str, Any] = {
-        "kind": "search", "name": config.name, "description": config.description, "evfleet_version": __version__,
-        "objectives": [{"key": o.key, "direction": o.direction} for o in config.objectives],
-        "param_paths": [p.path for p in config.params] + (
-            [WINDOW_FLAG, "policy.window_start_h", "policy.window_end_h"] if config.window else []),
-        "sampler": config.sampler, "sampler_seed": config.sampler_seed, "trials": config.trials,
-        "references": refs, "seeds": list(config.seeds), "executor": ex.describe(), "started_at": now_iso(),
-        "finished_at": None,
-    }
-    atomic_write_json(out / SEARCH_FILE, meta)
-    infeasible_streak = 0
-    interrupted = True
-    try:
-        # References first (they share the executor with the first batch of trials).
-        pending_refs = [(n, sc, h) for n, v in ref_rows_src for sc, h in v if h not in known]
-        while n_done < config.trials or pending_refs:
-            want = max(0, min(batch, config.trials - n_done))
-            asked: list[tuple[Any, dict[str, Any], list[tuple[Scenario, str]]]] = []
-            while len(asked) < want:
-                t = study.ask()
-                params = suggest(t, config)
-                try:
-                    sc = apply_overrides(base, params_to_overrides(params), f"trial {t.number}")
-                except ConfigError as exc:
-                    t.set_user_attr("outcome", "infeasible")
-                    t.set_user_attr("error", str(exc))
-                    study.tell(t, state=state.FAIL)
-                    infeasible_streak += 1
-                    if infeasible_streak > _MAX_INFEASIBLE_PER_TRIAL * max(want, 1):
-                        raise ConfigError(
-                            f"{config.source}: {infeasible_streak} sampled points in a row were rejected by the "
-                            f"scenario (last: {exc}); narrow the [[param]] ranges so they fit together"
-                        ) from None
+    study: Any
+    config: SearchConfig
+    base: Scenario
+    store: RunStore
+    executor: Executor
+    known: dict[str, tuple[RunOutcome, Path]]
+    data_dir: str | None
+    simulate: SimulateFn | None
+    infeasible_streak: int = 0
+
+    def run(self, ref_runs: Sequence[tuple[str, Variants]], progress: bool) -> None:
+        config, state = self.config, self._state
+        n_done = sum(t.state == state.COMPLETE or (t.state == state.FAIL and t.user_attrs.get("outcome") == "failed")
+                     for t in self.study.get_trials(deepcopy=False))
+        ref_done = sum(all(h in self.known for _, h in v) for _, v in ref_runs)
+        bar = Progress(config.trials + len(ref_runs), min(n_done, config.trials) + ref_done, config.name, progress)
+        batch = config.batch_size or self.executor.n_workers
+        try:
+            # References first (they share the executor with the first batch of trials).
+            pending_refs = [(n, sc, h) for n, v in ref_runs for sc, h in v if h not in self.known]
+            while n_done < config.trials or pending_refs:
+                asked = self._ask(max(0, min(batch, config.trials - n_done)))
+                self._execute(pending_refs, asked, bar)
+                pending_refs = []
+                self._tell(asked, bar)
+                n_done += len(asked)
+        finally:
+            bar.close()
+
+    @property
+    def _state(self) -> Any:
+        return import_optuna().trial.TrialState
+
+    def _ask(self, want: int) -> list[tuple[Any, dict[str, Any], Variants]]:
+        """`want` trials whose points the scenario accepts (rejected points are told as infeasible)."""
+        asked: list[tuple[Any, dict[str, Any], Variants]] = []
+        while len(asked) < want:
+            t = self.study.ask()
+            params = suggest(t, self.config)
+            try:
+                sc = apply_overrides(self.base, params_to_overrides(params), f"trial {t.number}")
+            except ConfigError as exc:
+                t.set_user_attr("outcome", "infeasible")
+                t.set_user_attr("error", str(exc))
+                self.study.tell(t, state=self._state.FAIL)
+                self.infeasible_streak += 1
+                if self.infeasible_streak > _MAX_INFEASIBLE_PER_TRIAL * max(want, 1):
+                    raise ConfigError(
+                        f"{self.config.source}: {self.infeasible_streak} sampled points in a row were rejected by "
+                        f"the scenario (last: {exc}); narrow the [[param]] ranges so they fit together"
+                    ) from None
+                continue
+            self.infeasible_streak = 0
+            asked.append((t, params, seeded(sc, self.config.seeds)))
+        return asked
+
+    def _execute(self, pending_refs: Sequence[tuple[str, Scenario, str]],
+                 asked: Sequence[tuple[Any, dict[str, Any], Variants]], bar: Progress) -> None:
+        """Run the references and the asked trials' seeds not already known (by scenario hash); record each."""
+        store, config = self.store, self.config
+        tasks: list[RunTask] = []
+        planned: set[str] = set()
+        for name, sc, h in pending_refs:
+            rid = f"ref-{_slug(policy_label(name))}{_seed_tag(sc, config)}-{h[:8]}"
+            store.clear_incomplete(rid)
+            tasks.append(RunTask(-1, rid, sc, h, str(store.run_dir(rid)), self.data_dir, self.simulate))
+            planned.add(h)
+        overrides: dict[str, dict[str, Any]] = {}
+        for t, p, variants in asked:
+            for sc, h in variants:
+                overrides[h] = {**params_to_overrides(p), **({"seed": sc.seed} if config.seeds else {})}
+                if h in self.known or h in planned:
                     continue
-                infeasible_streak = 0
-                asked.append((t, params, seeded(sc, config.seeds)))
-            tasks: list[RunTask] = []
-            planned: set[str] = set()
-            for name, sc, h in pending_refs:
-                rid = f"ref-{_slug(policy_label(name))}{_seed_tag(sc, config)}-{h[:8]}"
+                rid = f"trial-{t.number:04d}{_seed_tag(sc, config)}-{h[:8]}"
                 store.clear_incomplete(rid)
-                tasks.append(RunTask(-1, rid, sc, h, str(store.run_dir(rid)), ddir, simulate))
+                tasks.append(RunTask(t.number, rid, sc, h, str(store.run_dir(rid)), self.data_dir, self.simulate))
                 planned.add(h)
-            overrides: dict[str, dict[str, Any]] = {}
-            for t, p, variants in asked:
-                for sc, h in variants:
-                    overrides[h] = {**params_to_overrides(p), **({"seed": sc.seed} if config.seeds else {})}
-                    if h in known or h in planned:
-                        continue
-                    rid = f"trial-{t.number:04d}{_seed_tag(sc, config)}-{h[:8]}"
-                    store.clear_incomplete(rid)
-                    tasks.append(RunTask(t.number, rid, sc, h, str(store.run_dir(rid)), ddir, simulate))
-                    planned.add(h)
-            by_hash = {task.scenario_hash: task for task in tasks}
-            for outcome in run_tasks(tasks, ex):
-                task = by_hash[outcome.scenario_hash]
-                known[outcome.scenario_hash] = (outcome, Path(task.run_dir))
-                if task.index < 0:
-                    store.write_record(outcome, {"policy.name": task.scenario.policy.name,
-                                                 **({"seed": task.scenario.seed} if config.seeds else {})})
-                    bar.update(outcome)
-                else:
-                    store.write_record(outcome, overrides[outcome.scenario_hash])
-            pending_refs = []
-            # Tell in trial order, so a seeded sampler gives the same study whatever the completion order.
-            for t, _, variants in asked:
-                runs = [known[h] for _, h in variants]
-                outcome, run_dir = runs[0]
-                summary = mean_summary([o.summary for o, _ in runs])
-                values = _objective_values(summary, config)
-                t.set_user_attr("run_id", run_dir.name)
-                t.set_user_attr("scenario_hash", variants[0][1])
-                t.set_user_attr("scenario_hashes", [h for _, h in variants])
-                ok = all(o.status == "complete" for o, _ in runs) and values is not None
-                if ok:
-                    study.tell(t, values)
-                else:
-                    keys = ", ".join(o.key for o in config.objectives)
-                    err = next((o.error for o, _ in runs if o.error), None)
-                    t.set_user_attr("outcome", "failed")
-                    t.set_user_attr("error", err or f"summary lacks a finite value of {keys}")
-                    study.tell(t, state=state.FAIL)
-                bar.update(RunOutcome(t.number, run_dir.name, h, "complete" if ok else "failed"))
-                n_done += 1
-        interrupted = False
-    finally:
-        bar.close()
-        if own_executor:
-            ex.close(cancel=interrupted)
-    rows = _trial_rows(study, config, known, ref_rows_src, out)
+        by_hash = {task.scenario_hash: task for task in tasks}
+        for outcome in run_tasks(tasks, self.executor):
+            task = by_hash[outcome.scenario_hash]
+            self.known[outcome.scenario_hash] = (outcome, Path(task.run_dir))
+            if task.index < 0:
+                store.write_record(outcome, {"policy.name": task.scenario.policy.name,
+                                             **({"seed": task.scenario.seed} if config.seeds else {})})
+                bar.update(outcome)
+            else:
+                store.write_record(outcome, overrides[outcome.scenario_hash])
+
+    def _tell(self, asked: Sequence[tuple[Any, dict[str, Any], Variants]], bar: Progress) -> None:
+        """Tell in trial order, so a seeded sampler gives the same study whatever the completion order."""
+        for t, _, variants in asked:
+            runs = [self.known[h] for _, h in variants]
+            outcome, run_dir = runs[0]
+            values = _objective_values(mean_summary([o.summary for o, _ in runs]), self.config)
+            t.set_user_attr("run_id", run_dir.name)
+            t.set_user_attr("scenario_hash", variants[0][1])
+            t.set_user_attr("scenario_hashes", [h for _, h in variants])
+            ok = all(o.status == "complete" for o, _ in runs) and values is not None
+            if ok:
+                self.study.tell(t, values)
+            else:
+                keys = ", ".join(o.key for o in self.config.objectives)
+                err = next((o.error for o, _ in runs if o.error), None)
+                t.set_user_attr("outcome", "failed")
+                t.set_user_attr("error", err or f"summary lacks a finite value of {keys}")
+                self.study.tell(t, state=self._state.FAIL)
+            bar.update(RunOutcome(t.number, run_dir.name, variants[0][1], "complete" if ok else "failed"))
+
+
+def _finish(study: Any, config: SearchConfig, known: Mapping[str, tuple[RunOutcome, Path]],
+            ref_runs: Sequence[tuple[str, Variants]], out: Path, meta: dict[str, Any],
+            wall_s: float) -> SearchResult:
+    """Write the trials and Pareto tables, the plot and the final search.json; return the result."""
+    rows = _trial_rows(study, config, known, ref_runs, out)
     front = tuple(r for r in rows if r.get("pareto"))
     references = tuple(r for r in rows if r["role"] == "reference")
-    write_table(rows, out / "trials.parquet", out / "trials.csv")
-    write_table([*front, *references], out / "pareto.parquet", out / "pareto.csv")
+    version = {"evfleet_version": __version__}
+    write_rows(rows, out / "trials.parquet", out / "trials.csv", version)
+    write_rows([*front, *references], out / "pareto.parquet", out / "pareto.csv", version)
     _write_plot(rows, config, out / "pareto.png")
     trial_rows = [r for r in rows if r["role"] == "trial"]
     n_complete = sum(r["status"] == "complete" for r in trial_rows)
     n_failed = sum(r["status"] == "failed" for r in trial_rows)
     n_infeasible = sum(r["status"] == "infeasible" for r in trial_rows)
-    meta.update(finished_at=now_iso(), complete=n_complete, failed=n_failed, infeasible=n_infeasible,
+    meta.update(finished_at=utc_now_iso(), complete=n_complete, failed=n_failed, infeasible=n_infeasible,
                 pareto=len(front))
-    atomic_write_json(out / SEARCH_FILE, meta)
-    return SearchResult(out, tuple(rows), front, references, n_complete, n_failed, n_infeasible,
-                        time.perf_counter() - t_start)
+    write_json(out / SEARCH_FILE, meta, sort_keys=False)
+    return SearchResult(out, tuple(rows), front, references, n_complete, n_failed, n_infeasible, wall_s)
 
 
-def seeded(scenario: Scenario, seeds: Sequence[int]) -> list[tuple[Scenario, str]]:
+def seeded(scenario: Scenario, seeds: Sequence[int]) -> Variants:
     """The scenario once per seed (or as it is when `seeds` is empty), each with its hash."""
     variants = [scenario.with_overrides({"seed": s}) for s in seeds] if seeds else [scenario]
     return [(sc, sc.hash()) for sc in variants]
@@ -389,7 +448,7 @@ def _trial_rows(
     study: Any,
     config: SearchConfig,
     known: Mapping[str, tuple[RunOutcome, Path]],
-    refs: Sequence[tuple[str, list[tuple[Scenario, str]]]],
+    refs: Sequence[tuple[str, Variants]],
     out: Path,
 ) -> list[dict[str, Any]]:
     """The trials table: one row per trial (all states), then one per reference policy."""
@@ -468,7 +527,7 @@ def _write_plot(rows: Sequence[Mapping[str, Any]], config: SearchConfig, path: P
                          title=f"{config.name}: {len(trials)} trials, {int(front.sum())} on the Pareto front")
     except DependencyNotInstalled:
         return
-    atomic_write_bytes(path, png)
+    write_bytes(path, png)
 
 
 __all__ = [

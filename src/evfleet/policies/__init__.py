@@ -73,7 +73,13 @@ def make_policy(cfg: PolicyConfig, scenario: Any = None) -> Policy:
             cls = getattr(mod, rest, None)
             if cls is None:
                 raise ConfigError(f"policy.name = {name!r}: module {head!r} has no attribute {rest!r}")
-            pol = cls.from_config(cfg, scenario) if hasattr(cls, "from_config") else cls()
+            if not isinstance(cls, type):
+                raise ConfigError(f"policy.name = {name!r}: {head}.{rest} is not a class (a policy is 'module:Class' "
+                                  "with reset(view, seed) and decide(view))")
+            try:
+                pol = cls.from_config(cfg, scenario) if hasattr(cls, "from_config") else cls()
+            except TypeError as exc:
+                raise ConfigError(f"policy.name = {name!r}: cannot build {rest}: {exc}") from None
             if not isinstance(pol, Policy):
                 raise ConfigError(
                     f"policy.name = {name!r}: {rest} does not implement reset(view, seed) and decide(view)"

@@ -17,6 +17,7 @@ from typing import Any
 from evfleet import __version__
 from evfleet.config.rl import RLConfig
 from evfleet.errors import ConfigError, ModelFileError
+from evfleet.io import atomic_path
 
 METADATA_MEMBER = "evfleet.json"
 METADATA_FORMAT = "evfleet.rl.model/1"
@@ -105,33 +106,16 @@ def resolve_model_path(ref: str | os.PathLike[str]) -> Path:
     raise ModelFileError(f"{p}: model file not found (shipped models, usable as ppo:NAME: {names})")
 
 
-def git_revision() -> str | None:
-    """The commit of the evfleet source checkout (with "+dirty" if it has local changes), or None."""
-    import subprocess
-
-    root = Path(__file__).resolve().parents[3]
-    try:
-        rev = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True,
-                             timeout=10, check=True).stdout.strip()
-        dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
-                               capture_output=True, text=True, timeout=10, check=True).stdout.strip()
-    except (OSError, subprocess.SubprocessError):
-        return None
-    return f"{rev}+dirty" if dirty else rev
-
-
 def write_metadata(model_path: str | os.PathLike[str], meta: ModelMetadata) -> None:
     """Add (or replace) `evfleet.json` in a saved SB3 archive."""
     p = Path(model_path)
     text = json.dumps(dataclasses.asdict(meta), indent=2, sort_keys=True)
     with zipfile.ZipFile(p, "r") as zin:
         members = [(i, zin.read(i.filename)) for i in zin.infolist() if i.filename != METADATA_MEMBER]
-    tmp = p.with_suffix(p.suffix + ".tmp")
-    with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED) as zout:
+    with atomic_path(p) as tmp, zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED) as zout:
         for info, data in members:
             zout.writestr(info, data)
         zout.writestr(METADATA_MEMBER, text)
-    os.replace(tmp, p)
 
 
 def read_metadata(model_path: str | os.PathLike[str]) -> ModelMetadata:

@@ -25,6 +25,7 @@ import numpy as np
 from evfleet.config.base import to_dict
 from evfleet.config.scenario import Scenario
 from evfleet.errors import ConfigError, ModelFileError
+from evfleet.io import atomic_path, check_file_writable, git_revision
 from evfleet.rl import require
 from evfleet.rl.context import SimContext, load_context, resolve_scenario
 from evfleet.rl.encoders import PerVehicleEncoder
@@ -32,7 +33,6 @@ from evfleet.rl.env import EnvFactory, FleetChargingEnv
 from evfleet.rl.modelfile import (
     POLICIES,
     ModelMetadata,
-    git_revision,
     library_versions,
     read_metadata,
     write_metadata,
@@ -274,11 +274,11 @@ def train(
     encoder = encoder_of(policy)
     if timesteps < 1:
         raise ConfigError(f"timesteps = {timesteps} must be >= 1")
-    ctx = context if context is not None else load_context(resolve_scenario(scenario), data_dir)
     out_path = Path(out)
     if out_path.suffix != ".zip":
         raise ConfigError(f"--out {out_path}: the model file must end in .zip")
-    out_path.parent.mkdir(parents=True, exist_ok=True)
+    check_file_writable(out_path)  # before training, not after it
+    ctx = context if context is not None else load_context(resolve_scenario(scenario), data_dir)
     th.set_num_threads(max(1, int(torch_threads)))
     venv = make_vec_env(ctx, n_envs, encoder=encoder, data_dir=data_dir)
     venv.seed(seed)
@@ -312,7 +312,6 @@ def train(
     finally:
         venv.close()
     wall = time.perf_counter() - t0
-    model.save(str(out_path))
     sc = ctx.scenario
     meta = ModelMetadata(
         policy=policy, rl=to_dict(sc.rl), scenario=sc.name, scenario_hash=sc.hash(), n_vehicles=sc.fleet.size,
@@ -323,7 +322,11 @@ def train(
         ),
         wall_s=round(wall, 3), versions=library_versions(), git_rev=git_revision(),
     )
-    write_metadata(out_path, meta)
+    # Published atomically: a full disk or a kill keeps the old model at out_path and leaves no temp file.
+    with atomic_path(out_path) as tmp:
+        with open(tmp, "wb") as fh:
+            model.save(fh)
+        write_metadata(tmp, meta)
     return TrainResult(out_path, meta, wall, int(model.num_timesteps), log.rows)
 
 

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -14,6 +13,7 @@ import numpy as np
 import numpy.typing as npt
 
 from evfleet.errors import DataError, ModelFileError
+from evfleet.io import atomic_path
 from evfleet.rng import kernel_state
 from evfleet.traffic.kernel import ALIAS, PATH, TravelKernel, buckets_many, sample_many
 
@@ -293,15 +293,8 @@ class KdeTravelModel:
         }
         arrays = {name: getattr(self, name) for name in _ARRAY_FIELDS}
         arrays["header"] = np.frombuffer(json.dumps(header, sort_keys=True).encode(), dtype=np.uint8)
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-        try:
-            with os.fdopen(fd, "wb") as fh:
-                np.savez_compressed(fh, **arrays)
-            os.replace(tmp, path)
-        except BaseException:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
-            raise
+        with atomic_path(path) as tmp, open(tmp, "wb") as fh:
+            np.savez_compressed(fh, **arrays)
         return path
 
     def equals(self, other: KdeTravelModel) -> bool:

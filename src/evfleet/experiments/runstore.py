@@ -1,0 +1,407 @@
+"""Runs shared by sweeps, searches and the paper reproduction: the task, its outcome, the worker, the store.
+
+`RunTask` is one run to execute; `execute_run` is the function every executor (`evfleet.experiments.executor`)
+runs in its workers, and never raises: a failing run comes back as a "failed" `RunOutcome` with its error
+text. Each worker keeps the loaded demand and travel model (`RunContext`) of its last runs, keyed by what
+they depend on (`context_key`), so runs that differ only in fleet, stations, grid, policy or battery
+settings skip the loading. `RunStore` is the runs/ and records/ folders of a sweep or search folder, and
+`claim_folder` gives such a folder one owner and one definition (a `--resume` with another definition is
+refused, saying what differs).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import socket
+import sys
+import time
+import traceback
+from collections import OrderedDict
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal
+
+from evfleet.config import Scenario, stable_hash, to_dict
+from evfleet.errors import ConfigError, DataError
+from evfleet.experiments.executor import Executor
+from evfleet.io import LOCK_FILE, MANIFEST_FILE, SUMMARY_FILE, jsonable, remove_temp_files, utc_now_iso, write_json
+
+RUNS_DIR = "runs"
+RECORDS_DIR = "records"
+
+#: Signature of a pluggable simulation: (scenario, run directory, data dir) -> summary dict. None in a
+#: RunTask means the engine (`evfleet.experiments.runner.run_scenario`).
+SimulateFn = Callable[[Scenario, Path, str | None], Mapping[str, Any]]
+
+RunStatus = Literal["complete", "failed"]
+
+#: Contexts kept per worker process (each holds a demand table and a travel model).
+CONTEXT_CACHE_SIZE = 2
+
+# Per-process cache of prepared RunContexts (one per worker process; never shared or pickled). It is the
+# whole point of the per-run overhead target (issue 8): loading demand and fitting/reading the travel
+# model once per worker instead of once per run.
+_CONTEXTS: OrderedDict[str, Any] = OrderedDict()
+
+
+@dataclass(frozen=True)
+class RunTask:
+    """One run to execute in a worker (picklable).
+
+    Attributes:
+        index: run index in the sweep (or trial number in a search).
+        run_id: directory name of the run.
+        scenario: the resolved scenario.
+        scenario_hash: `scenario.hash()`.
+        run_dir: absolute path of the run directory to write.
+        data_dir: data root passed to the run (None = the scenario's / usual lookup).
+        simulate: a top-level function replacing the engine (toy objectives in tests); None = the engine.
+    """
+
+    index: int
+    run_id: str
+    scenario: Scenario
+    scenario_hash: str
+    run_dir: str
+    data_dir: str | None = None
+    simulate: SimulateFn | None = None
+
+
+@dataclass(frozen=True)
+class RunOutcome:
+    """What became of one run.
+
+    Attributes:
+        index, run_id, scenario_hash: as in the task.
+        status: "complete" or "failed".
+        summary: the run's summary.json content (None when failed).
+        error: one-line error text ("ExceptionType: message") when failed.
+        traceback: the full traceback when failed in Python code.
+        task_s: wall time of the task in the worker, s (loading + run + writing).
+        prepare_s: time spent preparing the RunContext, s (0 when the worker's cache had it).
+        run_s: time spent in `run_scenario`, s.
+        context_reused: whether the worker reused a cached RunContext.
+        worker: "host:pid" of the worker process.
+        reused: True when the run was found complete on disk (resume) and not executed again.
+        cpu_s: CPU time of the worker process during the task, s (wall time above it means the
+            worker waited for a core, e.g. on a machine shared with other work).
+    """
+
+    index: int
+    run_id: str
+    scenario_hash: str
+    status: RunStatus
+    summary: dict[str, Any] | None = None
+    error: str | None = None
+    traceback: str | None = None
+    task_s: float = 0.0
+    prepare_s: float = 0.0
+    run_s: float = 0.0
+    context_reused: bool = False
+    worker: str = ""
+    reused: bool = False
+    cpu_s: float = 0.0
+
+    def to_record(self, overrides: Mapping[str, Any]) -> dict[str, Any]:
+        """The JSON record stored in records/<run_id>.json."""
+        return {
+            "index": self.index, "run_id": self.run_id, "scenario_hash": self.scenario_hash,
+            "status": self.status, "error": self.error, "traceback": self.traceback,
+            "task_s": self.task_s, "prepare_s": self.prepare_s, "run_s": self.run_s,
+            "context_reused": self.context_reused, "worker": self.worker, "cpu_s": self.cpu_s,
+            "finished_at": utc_now_iso(), "overrides": dict(overrides), "summary": self.summary,
+        }
+
+
+# ------------------------------------------------------------------------------------------ worker side
+
+
+def context_key(scenario: Scenario, data_dir: str | None = None) -> str:
+    """What a RunContext (`runner.prepare`) depends on: the demand source, the seed, the traffic settings.
+
+    Two scenarios with the same key share the loaded demand and travel model; fleet, stations, grid,
+    policy, battery, clock and output may differ between them. The demand's replay settings (share,
+    scale, jitter_s, patience_s) are left out because `RunContext.replay` derives the replay per
+    scenario; the seed counts only for the synthetic city, whose trips it generates (a file's trips do
+    not depend on it, so a seed sweep on real data loads the file once per worker).
+    """
+    demand = to_dict(scenario.demand)
+    for replay_only in ("share", "scale", "jitter_s", "patience_s"):
+        demand.pop(replay_only, None)
+    return stable_hash({
+        "demand": demand,
+        "seed": scenario.seed if scenario.demand.source == "synthetic" else None,
+        "traffic": to_dict(scenario.traffic),
+        "data_dir": data_dir if data_dir is not None else scenario.data_dir,
+    })
+
+
+def _context_for(scenario: Scenario, data_dir: str | None) -> tuple[Any, float, bool]:
+    """The worker's RunContext for `scenario` (cached, LRU), the seconds spent preparing it, and reuse."""
+    key = context_key(scenario, data_dir)
+    ctx = _CONTEXTS.get(key)
+    if ctx is not None:
+        _CONTEXTS.move_to_end(key)
+        return ctx, 0.0, True
+    from evfleet.experiments.runner import prepare
+
+    t0 = time.perf_counter()
+    ctx = prepare(scenario, data_dir=data_dir)
+    prepare_s = time.perf_counter() - t0
+    _CONTEXTS[key] = ctx
+    while len(_CONTEXTS) > CONTEXT_CACHE_SIZE:
+        _CONTEXTS.popitem(last=False)
+    return ctx, prepare_s, False
+
+
+def clear_context_cache() -> None:
+    """Drop this process's cached RunContexts (benchmarks use it to measure cold runs)."""
+    _CONTEXTS.clear()
+
+
+def execute_run(task: RunTask) -> RunOutcome:
+    """Run one scenario into its run directory; never raises (a failure is returned as an outcome).
+
+    This is the task function every executor runs (top-level, so it pickles by reference).
+    """
+    t0 = time.perf_counter()
+    c0 = time.process_time()
+    worker = f"{socket.gethostname()}:{os.getpid()}"
+    prepare_s = 0.0
+    reused = False
+    run_s = 0.0
+    try:
+        run_dir = Path(task.run_dir)
+        if task.simulate is not None:
+            t1 = time.perf_counter()
+            summary = dict(task.simulate(task.scenario, run_dir, task.data_dir))
+            run_s = time.perf_counter() - t1
+        else:
+            from evfleet.experiments.runner import run_scenario
+
+            ctx, prepare_s, reused = _context_for(task.scenario, task.data_dir)
+            t1 = time.perf_counter()
+            summary = dict(run_scenario(task.scenario, run_dir, data_dir=task.data_dir, context=ctx))
+            run_s = time.perf_counter() - t1
+    except Exception as exc:
+        return RunOutcome(
+            task.index, task.run_id, task.scenario_hash, "failed", None, _one_line(exc), traceback.format_exc(),
+            time.perf_counter() - t0, prepare_s, run_s, reused, worker, cpu_s=time.process_time() - c0,
+        )
+    return RunOutcome(
+        task.index, task.run_id, task.scenario_hash, "complete", summary, None, None,
+        time.perf_counter() - t0, prepare_s, run_s, reused, worker, cpu_s=time.process_time() - c0,
+    )
+
+
+def _one_line(exc: BaseException) -> str:
+    text = str(exc).strip()
+    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
+
+
+# ------------------------------------------------------------------------------------------ the store
+
+
+class RunStore:
+    """The runs/ and records/ folders of a sweep or search directory.
+
+    Args:
+        root: the sweep (or search) directory.
+    """
+
+    def __init__(self, root: Path) -> None:
+        self.root = root
+        self.runs_dir = root / RUNS_DIR
+        self.records_dir = root / RECORDS_DIR
+
+    def make(self) -> None:
+        """Create the folders."""
+        self.runs_dir.mkdir(parents=True, exist_ok=True)
+        self.records_dir.mkdir(parents=True, exist_ok=True)
+
+    def run_dir(self, run_id: str) -> Path:
+        """Where run `run_id` writes its run directory."""
+        return self.runs_dir / run_id
+
+    def record(self, run_id: str) -> dict[str, Any] | None:
+        """The stored record of a run, or None (an unreadable record counts as none)."""
+        p = self.records_dir / f"{run_id}.json"
+        try:
+            data = json.loads(p.read_text(encoding="utf-8"))
+        except (OSError, ValueError):
+            return None
+        return data if isinstance(data, dict) else None
+
+    def write_record(self, outcome: RunOutcome, overrides: Mapping[str, Any]) -> None:
+        """Store the outcome of a run (atomically)."""
+        write_json(self.records_dir / f"{outcome.run_id}.json", outcome.to_record(overrides))
+
+    def complete_runs(self) -> dict[str, Path]:
+        """Scenario hash -> run directory, for every finished run directory in runs/.
+
+        A run is finished when its summary.json (written last) exists; its hash comes from its
+        manifest.json, or from its record when the manifest is absent (pluggable simulations).
+        """
+        found: dict[str, Path] = {}
+        if not self.runs_dir.is_dir():
+            return found
+        for d in sorted(self.runs_dir.iterdir()):
+            if not (d / SUMMARY_FILE).is_file():
+                continue
+            h = None
+            try:
+                h = json.loads((d / MANIFEST_FILE).read_text(encoding="utf-8")).get("scenario_hash")
+            except (OSError, ValueError, AttributeError):
+                rec = self.record(d.name)
+                if rec is not None and rec.get("status") == "complete":
+                    h = rec.get("scenario_hash")
+            if isinstance(h, str):
+                found.setdefault(h, d)
+        return found
+
+    def reuse(self, run_dir: Path, index: int, run_id: str, scenario_hash: str) -> RunOutcome:
+        """The outcome of a run found complete on disk (its summary read back)."""
+        try:
+            summary = json.loads((run_dir / SUMMARY_FILE).read_text(encoding="utf-8"))
+        except (OSError, ValueError) as exc:
+            raise DataError(f"{run_dir / SUMMARY_FILE}: unreadable ({exc})") from None
+        rec = self.record(run_dir.name) or {}
+        return RunOutcome(
+            index, run_id, scenario_hash, "complete", summary, None, None,
+            float(rec.get("task_s") or 0.0), float(rec.get("prepare_s") or 0.0), float(rec.get("run_s") or 0.0),
+            bool(rec.get("context_reused")), str(rec.get("worker") or ""), reused=True,
+        )
+
+    def clear_incomplete(self, run_id: str) -> None:
+        """Remove a run directory that has no summary.json (left by a failed or interrupted run)."""
+        d = self.run_dir(run_id)
+        if d.exists() and not (d / SUMMARY_FILE).is_file():
+            shutil.rmtree(d)
+
+
+def claim_folder(out: Path, marker: str, resume: bool, what: str, definition: Mapping[str, Any]) -> None:
+    """Check that `out` (whose lock the caller holds) may take this sweep or search; tidy it for a resume.
+
+    A new sweep needs a new or empty folder. `resume` needs a folder that holds the same definition (the
+    "definition" in `marker`), or an empty one: every key equal, except that a "runs" mapping ({run_id:
+    scenario hash}) may grow (a sweep extended by more values keeps its finished runs) but must keep every
+    scenario it had. The hidden temporary files a killed writer left are removed.
+
+    Raises:
+        ConfigError: the folder holds something else, or another definition (the message says what differs).
+    """
+    content = [p for p in out.iterdir() if p.name != LOCK_FILE] if out.is_dir() else []
+    meta_path = out / marker
+    if not resume:
+        if meta_path.is_file():
+            raise ConfigError(f"--out {out} already holds a {what}; pass --resume to continue it, or choose another "
+                              "--out")
+        if content:
+            raise ConfigError(f"--out {out} is not empty; choose a new or empty folder")
+        return
+    if not meta_path.is_file():
+        if content:
+            raise ConfigError(f"--resume: --out {out} holds no {what} ({marker} is missing) but is not empty")
+        return
+    try:
+        stored = json.loads(meta_path.read_text(encoding="utf-8")).get("definition")
+    except (OSError, ValueError, AttributeError) as exc:
+        raise ConfigError(f"{meta_path}: unreadable ({exc}); cannot check that --resume continues the same "
+                          f"{what}") from None
+    if stored is not None and not _same_definition(stored, jsonable(definition)):
+        raise ConfigError(
+            f"--resume: {out} holds another {what}; {describe_differences(stored, jsonable(definition))}. "
+            "Resume with the file that started it, or choose another --out"
+        )
+    remove_temp_files(out)
+
+
+def _same_definition(old: Mapping[str, Any], new: Mapping[str, Any]) -> bool:
+    """Equal definitions, where new["runs"] may hold more scenarios than old["runs"] but not fewer."""
+    rest_old = {k: v for k, v in old.items() if k != "runs"}
+    rest_new = {k: v for k, v in new.items() if k != "runs"}
+    runs_old, runs_new = old.get("runs", {}), new.get("runs", {})
+    return rest_old == rest_new and set(runs_old.values()) <= set(runs_new.values())
+
+
+def describe_differences(old: Mapping[str, Any], new: Mapping[str, Any]) -> str:
+    """What differs between a stored definition and a new one, in one line (for --resume refusals).
+
+    >>> describe_differences({"name": "a", "runs": {"0-x": "h"}}, {"name": "b", "runs": {"0-x": "h", "1-y": "k"}})
+    "name 'a' in the folder, 'b' in this file; runs: 1 only in this file (1-y)"
+    """
+    parts = []
+    for key in sorted(set(old) | set(new)):
+        a, b = old.get(key), new.get(key)
+        if a == b:
+            continue
+        if isinstance(a, Mapping) and isinstance(b, Mapping):  # {run_id: scenario hash}: compare scenarios
+            new_hashes, old_hashes = set(b.values()), set(a.values())
+            only_old = sorted(k for k, h in a.items() if h not in new_hashes)
+            only_new = sorted(k for k, h in b.items() if h not in old_hashes)
+            bits = [f"{len(v)} {label} ({', '.join(map(str, v[:3]))}{', ...' if len(v) > 3 else ''})"
+                    for v, label in ((only_old, "only in the folder"), (only_new, "only in this file")) if v]
+            if bits:
+                parts.append(f"{key}: {'; '.join(bits)}")
+        else:
+            parts.append(f"{key} {a!r} in the folder, {b!r} in this file")
+    return "; ".join(parts)
+
+
+# ------------------------------------------------------------------------------------------ driving runs
+
+
+class Progress:
+    """One tqdm bar on stderr for a sweep: runs done (complete + failed) of the total, failures, ETA."""
+
+    def __init__(self, total: int, initial: int, desc: str, enabled: bool) -> None:
+        from tqdm import tqdm
+
+        self.failed = 0
+        self.complete = initial
+        self._bar = tqdm(total=total, initial=initial, desc=desc, unit="run", file=sys.stderr,
+                         disable=not enabled, dynamic_ncols=True, smoothing=0.1)
+        self._bar.set_postfix_str(self._text(), refresh=False)
+
+    def _text(self) -> str:
+        return f"complete={self.complete} failed={self.failed}"
+
+    def update(self, outcome: RunOutcome) -> None:
+        """Count one finished run."""
+        if outcome.status == "complete":
+            self.complete += 1
+        else:
+            self.failed += 1
+        self._bar.set_postfix_str(self._text(), refresh=False)
+        self._bar.update(1)
+
+    def close(self) -> None:
+        """Finish the bar."""
+        self._bar.close()
+
+
+def run_tasks(tasks: Sequence[RunTask], executor: Executor) -> Iterator[RunOutcome]:
+    """Execute tasks on `executor`, ordered for context reuse; yield each outcome as it finishes.
+
+    An executor-level failure (a worker that died, a Ray error) becomes a "failed" outcome.
+    """
+    order = sorted(range(len(tasks)), key=lambda i: (context_key(tasks[i].scenario, tasks[i].data_dir), i))
+    ordered = [tasks[i] for i in order]
+    for done in executor.map_unordered(execute_run, ordered):
+        task = ordered[done.position]
+        if done.value is not None:
+            yield done.value
+        else:
+            err = done.error or "unknown executor failure"
+            yield RunOutcome(task.index, task.run_id, task.scenario_hash, "failed", None,
+                             err.strip().splitlines()[-1], err)
+
+
+__all__ = [
+    "CONTEXT_CACHE_SIZE", "RECORDS_DIR", "RUNS_DIR", "Progress", "RunOutcome", "RunStatus", "RunStore", "RunTask",
+    "SimulateFn", "claim_folder", "clear_context_cache", "context_key", "describe_differences", "execute_run",
+    "run_tasks",
+]
