@@ -1,0 +1,43 @@
+"""The station-site relocation rule (evfleet.data.sites) and the realistic scenarios built with it."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from evfleet.config import load_builtin
+from evfleet.data import load_trips, load_zones
+from evfleet.data.sites import relocate_sites
+
+
+def test_site_far_from_demand_moves_to_nearest_busy_zone() -> None:
+    """A site with no drop-off within the radius moves to the nearest busiest-decile zone; a central one stays."""
+    zones = np.arange(1, 11, dtype=np.int64)
+    lonlat = np.column_stack([np.linspace(0.0, 0.9, 10), np.zeros(10)])  # 10 km apart along the equator
+    drop = np.repeat(zones, [0, 0, 0, 0, 0, 1, 1, 1, 50, 2])  # zone 9 is the busiest
+    far, near = relocate_sites([1, 9], zones, lonlat, drop)
+    assert (far.new_zone, far.share_within) == (9, 0.0)
+    assert far.moved_km == pytest.approx(8 * 0.1 * 111.32, rel=1e-6)
+    assert near.new_zone == 9 and near.moved_km == 0.0
+
+
+@pytest.mark.parametrize(("paper", "realistic"), [("paper-nyc", "realistic-nyc"),
+                                                  ("paper-chicago", "realistic-chicago")])
+def test_realistic_scenarios_follow_the_rule(paper: str, realistic: str,
+                                             shared_file: Callable[[str], Path], shared_data: Path) -> None:
+    """The realistic scenarios' station zones are the rule applied to the paper's sites on the paper's demand."""
+    sp, sr = load_builtin(paper), load_builtin(realistic)
+    assert sp.demand.path is not None
+    trips, _ = load_trips(shared_file(sp.demand.path), sp.demand.city)
+    zt = load_zones(sp.demand.city, shared_data)
+    lonlat = np.column_stack([zt.column("lon").to_numpy(zero_copy_only=False),
+                              zt.column("lat").to_numpy(zero_copy_only=False)])
+    got = relocate_sites([s.zone for s in sp.stations], zt.column("zone").to_numpy().astype(np.int64), lonlat,
+                         trips.column("dropoff_zone").to_numpy().astype(np.int64))
+    assert [d.new_zone for d in got] == [s.zone for s in sr.stations]
+    assert [(s.ports, s.port_max_kw, s.max_kw, s.efficiency) for s in sr.stations] == [
+        (s.ports, s.port_max_kw, s.max_kw, s.efficiency) for s in sp.stations]
+    assert sr.fleet == sp.fleet
