@@ -25,11 +25,12 @@ from evfleet.fleet.status import VehicleStatus as S
 from evfleet.fleet.status import check_vehicle_transition
 from evfleet.sim import kernel as K
 from evfleet.sim import state as KS
-from evfleet.sim.api import OrderKind, Orders
+from evfleet.sim.api import NativePolicySpec, OrderKind, Orders
 from evfleet.sim.engine import Simulator
 from evfleet.traffic.kernel import sample_travel, time_bucket
 
 INF = math.inf
+MOVING = (S.TO_PICKUP, S.WITH_PASSENGER, S.TO_CHARGER, S.REPOSITIONING)
 FORBIDDEN = 1e12
 SOC_EPS = 1e-9
 
@@ -132,6 +133,21 @@ class ReferenceEngine:
         self.retire = -1.0 if r is None else float(r)
         self.hh = list(sim.headroom_hours)
         self.hf = list(sim.headroom_factors)
+        # issue 11: range quantile, repositioning, demand forecast, km categories, event decisions
+        pol = sc.policy
+        self.range_km = sim.range_km
+        self.station_km = [float(x) for x in sim.station_reserve_km]
+        self.reserve_kwh = float(pol.reserve_kwh)
+        self.reposition = pol.reposition
+        self.stands = [int(z) for z in sim.stand_zones]
+        self.repos_max_s = float(pol.reposition_max_s)
+        self.lookahead_h = float(pol.reposition_lookahead_s) / 3600.0
+        self.n_zones = int(sim.tk.n_zones)
+        self.forecast = [[0.0] * self.n_zones for _ in range(24)]
+        self.fc_next = 0
+        self.fc_days = 0
+        self.km = {S.TO_PICKUP: 0.0, S.TO_CHARGER: 0.0, S.REPOSITIONING: 0.0}
+        self.events_rule: NativePolicySpec | None = None
         F = sim.F
         self.v = [
             Vehicle(status=int(F.status[i]), zone=int(F.zone[i]), dest=int(F.dest[i]), depot=int(F.depot[i]),
@@ -240,7 +256,7 @@ class ReferenceEngine:
             veh.cursor = t
             return
         temp = float(temperature_c(self.bp, veh.cursor))
-        if veh.status in (S.TO_PICKUP, S.WITH_PASSENGER, S.TO_CHARGER):
+        if veh.status in MOVING:
             frac = dt / (veh.t1 - veh.t0)
             de = veh.kwh * frac
             dk = veh.km * frac
@@ -251,6 +267,7 @@ class ReferenceEngine:
             veh.odo += dk
             if veh.status != S.WITH_PASSENGER:
                 veh.deadhead += dk
+                self.km[veh.status] += dk
         elif veh.status == S.CHARGING:
             e = veh.che
             h = min(veh.chh, dt / 3600.0)
@@ -463,6 +480,7 @@ class ReferenceEngine:
             veh.odo += dk
             if veh.status != S.WITH_PASSENGER:
                 veh.deadhead += dk
+                self.km[veh.status] += dk
             veh.cursor = t
         self.sync_mirror(v)
         j = veh.job
@@ -491,7 +509,7 @@ class ReferenceEngine:
         """Handle v's event at t."""
         veh = self.v[v]
         st = veh.status
-        if veh.strand and st in (S.TO_PICKUP, S.WITH_PASSENGER, S.TO_CHARGER):
+        if veh.strand and st in MOVING:
             self.strand(v, t)
             return
         self.advance_to(v, t)
@@ -518,6 +536,17 @@ class ReferenceEngine:
             veh.job = -1
             if veh.pending:
                 self.depart_charger(v, veh.pstation, t)
+            elif self.event_wants_charge(v, t):
+                self.event_charge(v, t)
+            else:
+                self.become_idle(v, t)
+        elif st == S.REPOSITIONING:
+            veh.zone = veh.dest
+            self.log(t, v, K.EV_REPOSITIONED, veh.zone, veh.soc)
+            if veh.pending:
+                self.depart_charger(v, veh.pstation, t)
+            elif self.event_wants_charge(v, t):
+                self.event_charge(v, t)
             else:
                 self.become_idle(v, t)
         elif st == S.TO_CHARGER:
@@ -565,6 +594,12 @@ class ReferenceEngine:
     # ------------------------------------------------------------------ the tick
     def _prepare(self, t: int) -> None:
         n = len(self.j_release)
+        if self.reposition == "demand-seeking" and t % 86_400 == 0 and t > self.start_s:
+            while self.fc_next < n and self.j_release[self.fc_next] < t:
+                j = self.fc_next
+                self.forecast[(self.j_release[j] % 86_400) // 3600][self.j_pu[j]] += 1.0
+                self.fc_next += 1
+            self.fc_days += 1
         while self.released < n and self.j_release[self.released] <= t:
             self.released += 1
         j = self.head
@@ -631,8 +666,81 @@ class ReferenceEngine:
 
     def has_range(self, v: int, j: int, b: int) -> bool:
         """Range check: v's energy covers the pickup drive plus the job's trip and drive to a station."""
-        pickup_km = float(self.tk.expected_distance_km[b, self.v[v].zone, self.j_pu[j]])
+        pickup_km = float(self.range_km[b, self.v[v].zone, self.j_pu[j]])
         return float(self.bs.energy_kwh[v]) >= self.j_need[j] + pickup_km * self.bp.consumption_kwh_per_km
+
+    def event_wants_charge(self, v: int, t: float) -> bool:
+        """The native threshold rule asked at a vehicle event (drop-off, end of a move): charge now?"""
+        spec = self.events_rule
+        if spec is None:
+            return False
+        if not math.isnan(spec.window_start_h):
+            h = (t % 86_400) / 3600.0
+            ws, we = spec.window_start_h, spec.window_end_h
+            if not ((ws <= h < we) if ws <= we else (h >= ws or h < we)):
+                return False
+        soc = self.v[v].soc
+        return soc < spec.low_soc or (spec.kind == 1 and soc < spec.level_soc)
+
+    def event_charge(self, v: int, t: float) -> None:
+        """Execute the event rule's charge order: nearest station, the rule's rate and target."""
+        assert self.events_rule is not None
+        veh = self.v[v]
+        veh.rate = float(self.events_rule.rate_kw)
+        veh.target = float(self.events_rule.high_soc)
+        veh.held = False
+        veh.discharge = False
+        self.depart_charger(v, -1, t)
+
+    def reposition_target(self, v: int, t: float) -> int:
+        """Zone v should drive to under the repositioning rule, or -1."""
+        veh = self.v[v]
+        b = self.bucket(t)
+        exp = self.tk.expected_duration_s
+        if self.reposition == "return-to-stand":
+            if veh.zone in self.stands:
+                return -1
+            best, best_c = -1, INF
+            for z in self.stands:
+                c = float(exp[b, veh.zone, z])
+                if c < best_c:
+                    best, best_c = z, c
+            return best
+        if self.fc_days <= 0:
+            return -1
+        supply = [0.0] * self.n_zones
+        for w in self.v:
+            if w.status == S.IDLE and not w.held:
+                supply[w.zone] += 1.0
+            elif w.status == S.REPOSITIONING:
+                supply[w.dest] += 1.0
+        f = self.forecast[int((t % 86_400) // 3600)]
+        scale = self.lookahead_h / self.fc_days
+        best, best_c = -1, INF
+        best_gap = f[veh.zone] * scale - supply[veh.zone] + 1.0
+        for z in range(self.n_zones):
+            c = float(exp[b, veh.zone, z])
+            if z == veh.zone or c > self.repos_max_s:
+                continue
+            gap = f[z] * scale - supply[z]
+            if gap > best_gap or (best >= 0 and gap == best_gap and c < best_c):
+                best, best_gap, best_c = z, gap, c
+        return best
+
+    def try_reposition(self, v: int, t: float) -> None:
+        """An IDLE vehicle without a job drives to the rule's target, if its energy covers the way back to charge."""
+        z = self.reposition_target(v, t)
+        if z < 0:
+            return
+        veh = self.v[v]
+        b = self.bucket(t)
+        self.advance_to(v, t)
+        need = (float(self.range_km[b, veh.zone, z]) + self.station_km[z]) * self.bp.consumption_kwh_per_km
+        if float(self.bs.energy_kwh[v]) < need + self.reserve_kwh:
+            return
+        dur, dist = self.sample(veh.zone, z, t)
+        self.start_leg(v, t, z, S.REPOSITIONING, dur, dist)
+        self.log(t, v, K.EV_REPOSITION, z, veh.soc)
 
     def _dispatch(self, t: int) -> None:
         avail = [v for v, veh in enumerate(self.v) if veh.status == S.IDLE and not veh.held]
@@ -768,6 +876,10 @@ class ReferenceEngine:
         g0 = self.grid_kwh - self.export_kwh
         self._apply_downtime(t0)
         self._dispatch(t0)
+        if self.reposition != "none" and t0 % 3600 == 0:
+            for v, veh in enumerate(self.v):
+                if veh.status == S.IDLE and not veh.held:
+                    self.try_reposition(v, float(t0))
         self._allocate(float(t0), float(t1))
         for v, veh in enumerate(self.v):
             if veh.status != S.CHARGING and veh.event < t1:
@@ -789,10 +901,14 @@ class ReferenceEngine:
                 continue
             te, v = heapq.heappop(self.heap)
             assert te == self.v[v].event, "stale event"
+            st0 = self.v[v].status
             self.on_event(v, te, float(t1))
             self._check_limits()
             if cont and self.v[v].status == S.IDLE and not self.v[v].held:
                 self.take_waiting(v, te)
+            if (self.reposition != "none" and st0 != S.REPOSITIONING and self.v[v].status == S.IDLE
+                    and not self.v[v].held):
+                self.try_reposition(v, te)
             if self.v[v].event < t1 and self.v[v].status != S.CHARGING:
                 heapq.heappush(self.heap, (self.v[v].event, v))
         self.t = t1
@@ -836,7 +952,7 @@ class ReferenceEngine:
             s = int(orders.station[v])
             if st == S.IDLE:
                 self.depart_charger(v, s, t)
-            elif st in (S.TO_PICKUP, S.WITH_PASSENGER):
+            elif st in (S.TO_PICKUP, S.WITH_PASSENGER, S.REPOSITIONING):
                 veh.pending = True
                 veh.pstation = s
             elif st == S.TO_CHARGER:
@@ -854,8 +970,9 @@ class ReferenceEngine:
                     self.unplug(v, t, False, t)
                     self.depart_charger(v, s, t)
 
-    def advance_until(self, t_end: int) -> None:
-        """Run ticks to t_end, then sync batteries."""
+    def advance_until(self, t_end: int, events: NativePolicySpec | None = None) -> None:
+        """Run ticks to t_end, then sync batteries (`events`: a threshold rule also asked at vehicle events)."""
+        self.events_rule = events if events is not None and events.at_events else None
         while self.t < t_end:
             self.tick()
         self.sync_all(float(self.t))

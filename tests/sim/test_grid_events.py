@@ -108,3 +108,16 @@ def test_event_files_are_read_and_bad_rows_named(tmp_path: Path, make_sim: Calla
         base_scenario(**{"downtime.outages": [{"station": "zz", "start_s": 0, "end_s": 60}]})
     with pytest.raises(ConfigError, match="multiples of clock.tick_s"):
         base_scenario(**{"demand_response.events": [CAP_A | {"start_s": 30}]})
+
+
+def test_parity_operations_with_outages(make_sim: Callable[..., Simulator]) -> None:
+    """Repositioning, event decisions and the quantile range check compose with outages and caps (both engines)."""
+    sc = dr_scenario(**{"downtime.outages": [{"station": "a", "start_s": 4 * 3600, "end_s": 14 * 3600}],
+                        "downtime.station_mtbf_days": 0.5, "downtime.station_mttr_h": 2.0,
+                        "policy.reposition": "demand-seeking", "policy.range_quantile": 0.95,
+                        "policy.max_pickup_s": 900.0, "clock.horizon_days": 2.0})
+    policy = EightyTwentyPolicy(at_events=True)
+    sim, ref = run_both(make_sim, sc, policy, events=policy.native_spec())
+    tot = sim.totals()
+    assert tot["reposition_km"] > 0 and tot["station_reroutes"] >= 1 and tot["station_reroutes"] == ref.reroutes
+    assert_same(sim, ref)

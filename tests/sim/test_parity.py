@@ -11,13 +11,17 @@ from reference import ReferenceEngine
 
 from conftest import base_scenario
 from evfleet.policies import EightyTwentyPolicy, ThresholdPolicy, UncontrolledPolicy
-from evfleet.sim.api import OrderKind, Orders, Policy
+from evfleet.sim.api import NativePolicySpec, OrderKind, Orders, Policy
 from evfleet.sim.engine import Simulator
 
 
 def run_both(make_sim: Callable[..., Simulator], sc: Any, policy: Policy,
-             extra: Callable[[Simulator, Orders], Orders] | None = None) -> tuple[Simulator, ReferenceEngine]:
-    """Drive the fast and the reference engine with the same policy decisions at every decision time."""
+             extra: Callable[[Simulator, Orders], Orders] | None = None,
+             events: NativePolicySpec | None = None) -> tuple[Simulator, ReferenceEngine]:
+    """Drive the fast and the reference engine with the same policy decisions at every decision time.
+
+    `events`: a threshold rule the engines also apply at vehicle events (NativePolicySpec.at_events).
+    """
     sim = make_sim(sc, keep_events=True)
     ref = ReferenceEngine(make_sim(sc))
     policy.reset(sim.view, 0)
@@ -28,8 +32,8 @@ def run_both(make_sim: Callable[..., Simulator], sc: Any, policy: Policy,
         sim.apply_orders(orders)
         ref.apply_orders(orders)
         t = sim.next_decision_s
-        sim.advance_until(t)
-        ref.advance_until(t)
+        sim.advance_until(t, native=events)
+        ref.advance_until(t, events=events)
     return sim, ref
 
 
@@ -52,6 +56,8 @@ def assert_same(sim: Simulator, ref: ReferenceEngine) -> None:
     assert (tot["jobs_completed"], tot["jobs_rejected"], tot["jobs_failed"], tot["strandings"]) == (
         ref.completed, ref.rejected, ref.failed, ref.strandings)
     assert tot["revenue_total"] == pytest.approx(ref.revenue_total, rel=1e-12)
+    assert (tot["pickup_km"], tot["to_charger_km"], tot["reposition_km"]) == pytest.approx(
+        (ref.km[1], ref.km[3], ref.km[8]), rel=1e-12)
     assert tot["energy_charged_grid_kwh"] == pytest.approx(ref.grid_kwh, rel=1e-12)
 
 
@@ -177,4 +183,29 @@ def test_parity_dispatch_on_random_cities(seed: int) -> None:
 
     sim, ref = run_both(make, sc, EightyTwentyPolicy(), hold_some)
     assert sim.totals()["jobs_completed"] > 20
+def test_parity_demand_seeking_repositioning(make_sim: Callable[..., Simulator]) -> None:
+    """Demand-seeking moves (forecast from past days, hourly and on becoming idle) are identical in both engines."""
+    sc = base_scenario(**{"fleet.initial_soc": 0.5, "clock.horizon_days": 2.0, "policy.reposition": "demand-seeking",
+                          "policy.reposition_max_s": 1200.0, "policy.max_pickup_s": 600.0, "demand.patience_s": 600})
+    sim, ref = run_both(make_sim, sc, EightyTwentyPolicy())
+    assert sim.totals()["reposition_km"] > 0
+    assert_same(sim, ref)
+
+
+def test_parity_return_to_stand_and_deferred_charge(make_sim: Callable[..., Simulator]) -> None:
+    """Moves back to the stands, and charge orders deferred while moving, are identical in both engines."""
+    sc = base_scenario(**{"fleet.initial_soc": 0.3, "policy.reposition": "return-to-stand", "policy.stands": [2, 8],
+                          "policy.max_pickup_s": 600.0})
+    sim, ref = run_both(make_sim, sc, ThresholdPolicy(0.35, 0.9))
+    assert sim.totals()["reposition_km"] > 0
+    assert_same(sim, ref)
+
+
+def test_parity_event_decisions_and_range_quantile(make_sim: Callable[..., Simulator]) -> None:
+    """The 80-20 rule asked at drop-offs, and the 95th-percentile range check, act identically in both engines."""
+    sc = base_scenario(**{"fleet.initial_soc": 0.3, "policy.range_quantile": 0.95,
+                          "policy.reposition": "demand-seeking", "clock.horizon_days": 2.0})
+    policy = EightyTwentyPolicy(at_events=True)
+    spec = policy.native_spec()
+    sim, ref = run_both(make_sim, sc, policy, events=spec)
     assert_same(sim, ref)

@@ -121,6 +121,20 @@ class PolicyConfig:
             (any IDLE vehicle may take any job and strand on the way).
         reserve_kwh: extra energy a vehicle must keep after that, kWh (with range_check).
         lp: settings of the "rolling-lp" policy.
+        range_quantile: None = the range check uses expected (mean) distances; q in (0, 1) = the q-quantile
+            of the traffic model's drawn distance per leg (e.g. 0.95: all but 5 % of drives are covered).
+        event_decisions: the threshold rules (eighty-twenty, threshold) also decide at vehicle events, not
+            only on the decision grid: at a drop-off and at the end of a repositioning move a vehicle below
+            low_soc goes to charge at once (a driver sees the gauge at drop-off). False = the paper's hourly
+            decisions only.
+        reposition: what an IDLE vehicle that finds no job does: "none" (waits where it is, the paper),
+            "demand-seeking" (drives toward the zone within reposition_max_s whose expected requests in the
+            next reposition_lookahead_s most exceed the idle supply there; expected requests per zone and
+            hour of day are counted from the demand already replayed, whole past days only), or
+            "return-to-stand" (drives to the nearest of `stands`).
+        stands: zone ids of taxi stands for "return-to-stand" (empty = the vehicles' depots).
+        reposition_max_s: demand-seeking moves only to zones within this expected travel time, s.
+        reposition_lookahead_s: demand-seeking compares supply with the requests expected in this window, s.
     """
 
     name: str = "eighty-twenty"
@@ -134,6 +148,12 @@ class PolicyConfig:
     range_check: bool = True
     reserve_kwh: float = 3.0
     lp: LPConfig = field(default_factory=LPConfig)
+    range_quantile: float | None = None
+    event_decisions: bool = False
+    reposition: Literal["none", "demand-seeking", "return-to-stand"] = "none"
+    stands: tuple[int, ...] = ()
+    reposition_max_s: float = 900.0
+    reposition_lookahead_s: float = 3600.0
 
     def __post_init__(self) -> None:
         if not self.name:
@@ -147,6 +167,11 @@ class PolicyConfig:
             raise ConfigError("window_start_h and window_end_h must be given together")
         check_range("max_pickup_s", self.max_pickup_s, 0.0, None, lo_open=True)
         check_range("reserve_kwh", self.reserve_kwh, 0.0, None)
+        check_range("range_quantile", self.range_quantile, 0.0, 1.0, lo_open=True, hi_open=True)
+        for i, z in enumerate(self.stands):
+            check_range(f"stands[{i}]", z, 0, None)
+        check_range("reposition_max_s", self.reposition_max_s, 0.0, None, lo_open=True)
+        check_range("reposition_lookahead_s", self.reposition_lookahead_s, 0.0, None, lo_open=True)
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -68,9 +68,12 @@ def relocate_sites(
 
     Args:
         sites: zone ids of the paper's stations.
-        zone_ids: zone ids, shape (n,), with their centroids `lonlat` (n, 2) in degrees.
+        zone_ids: zone ids, shape (n,).
+        lonlat: their centroids (lon, lat), shape (n, 2), degrees (NaN rows: no geometry).
         dropoff_zone: drop-off zone id of every trip of the demand file.
-        radius_km, min_share, top_share: the rule's constants.
+        radius_km: radius of a site's service area, km.
+        min_share: share of drop-offs within the radius that keeps a site.
+        top_share: share of zones (by drop-offs) a moved site may go to.
 
     Raises:
         DataError: a site has no centroid, or no drop-off falls in a zone with a centroid.
@@ -79,7 +82,7 @@ def relocate_sites(
     pos = {int(z): i for i, z in enumerate(zone_ids)}
     known = np.isin(dropoff_zone, zone_ids)
     counts = np.bincount(np.searchsorted(zone_ids, dropoff_zone[known]), minlength=zone_ids.size)
-    has_xy = np.isfinite(lonlat).all(axis=1)
+    has_xy: npt.NDArray[np.bool_] = np.asarray(np.isfinite(lonlat).all(axis=1))
     total = counts[has_xy].sum()
     if total == 0:
         raise DataError("site relocation: no drop-off lies in a zone with a centroid")

@@ -24,8 +24,8 @@ from evfleet.experiments.rundir import RunDir
 #: Km categories of driving without a passenger: summary key -> label (written by `evfleet run`).
 EMPTY_KM_KEYS = {"pickup_km": "pickup", "reposition_km": "repositioning", "to_charger_km": "to charger"}
 
-#: Status counts of timeseries.parquet that are not on duty (out of service or off shift).
-_OFF_DUTY = ("n_recovery", "n_retired", "n_off_shift")
+#: Status counts of timeseries.parquet that are not on duty (out of service).
+_OFF_DUTY = ("n_recovery", "n_retired")
 
 
 @dataclass(frozen=True)
@@ -157,7 +157,7 @@ def operating_figures(run: RunDir, references: dict[str, Reference] | None = Non
         add("passenger_hours_per_vehicle_day", "hours with a passenger per vehicle-day", "h", math.nan,
             "needs jobs.parquet (output.job_outcomes)")
     add("on_duty_hours_per_vehicle_day", "hours on duty per vehicle-day", "h", _on_duty_hours(run) * per_day,
-        "vehicles neither stranded, retired nor off shift, from the time series")
+        "vehicles neither stranded nor retired, from the time series (no shifts: 24 h)")
     ses = run.table("sessions.parquet")
     n_ses = 0 if ses is None else int(ses["vehicle"].size)
     ch_h = 0.0 if ses is None else float((ses["end_s"] - ses["arrive_s"]).sum()) / 3600.0

@@ -21,6 +21,8 @@ class VehicleStatus(IntEnum):
     CHARGING: plugged into a port (possibly drawing 0 kW when full or throttled).
     RECOVERY: stranded with an empty battery; out of service until recovered full at its depot.
     RETIRED: left service for good (state of health below the retirement threshold).
+    REPOSITIONING: driving empty to another zone to wait for work (policy.reposition; not dispatched
+        until it arrives, since legs are never interrupted).
     """
 
     IDLE = 0
@@ -31,6 +33,7 @@ class VehicleStatus(IntEnum):
     CHARGING = 5
     RECOVERY = 6
     RETIRED = 7
+    REPOSITIONING = 8
 
 
 S = VehicleStatus
@@ -60,6 +63,10 @@ LEGAL_VEHICLE_TRANSITIONS: frozenset[tuple[VehicleStatus, VehicleStatus]] = froz
         (S.CHARGING, S.TO_CHARGER),
         (S.CHARGING, S.TO_PICKUP),
         (S.RECOVERY, S.IDLE),
+        (S.IDLE, S.REPOSITIONING),
+        (S.REPOSITIONING, S.IDLE),
+        (S.REPOSITIONING, S.TO_CHARGER),  # a deferred charge order, or the event rule, at arrival
+        (S.REPOSITIONING, S.RECOVERY),
     }
 )
 
@@ -70,9 +77,9 @@ for _a, _b in LEGAL_VEHICLE_TRANSITIONS:
 LEGAL_VEHICLE_MATRIX: npt.NDArray[np.bool_] = _LEGAL
 
 #: Statuses of vehicles that are in service (not stranded, not retired).
-IN_SERVICE = (S.IDLE, S.TO_PICKUP, S.WITH_PASSENGER, S.TO_CHARGER, S.WAITING, S.CHARGING)
+IN_SERVICE = (S.IDLE, S.TO_PICKUP, S.WITH_PASSENGER, S.TO_CHARGER, S.WAITING, S.CHARGING, S.REPOSITIONING)
 #: Statuses in which a vehicle is driving a leg.
-MOVING = (S.TO_PICKUP, S.WITH_PASSENGER, S.TO_CHARGER)
+MOVING = (S.TO_PICKUP, S.WITH_PASSENGER, S.TO_CHARGER, S.REPOSITIONING)
 #: Statuses in which a vehicle is committed to a job (charge orders are deferred until drop-off).
 ON_JOB = (S.TO_PICKUP, S.WITH_PASSENGER)
 

@@ -40,6 +40,8 @@ class ThresholdPolicy:
         rate_kw: requested grid-side power, kW (None: the maximum the port and battery allow).
         window_start_h, window_end_h: optional daily charging window, hours.
         name: label in outputs.
+        at_events: also decide at vehicle events (drop-off, end of a repositioning move), compiled fast path
+            only (`NativePolicySpec.at_events`, `policy.event_decisions`).
 
     >>> p = ThresholdPolicy(0.2, 0.8)
     >>> p.low_soc, p.high_soc, p.rate_kw
@@ -54,6 +56,7 @@ class ThresholdPolicy:
         window_start_h: float | None = None,
         window_end_h: float | None = None,
         name: str = "threshold",
+        at_events: bool = False,
     ) -> None:
         self.low_soc = float(low_soc)
         self.high_soc = float(high_soc)
@@ -61,11 +64,13 @@ class ThresholdPolicy:
         self.window_start_h = window_start_h
         self.window_end_h = window_end_h
         self.name = name
+        self.at_events = bool(at_events)
 
     @classmethod
     def from_config(cls, cfg: PolicyConfig, scenario: object = None) -> ThresholdPolicy:
         """Build from the scenario's [policy] section (the `module:Class` contract of make_policy)."""
-        return cls(cfg.low_soc, cfg.high_soc, cfg.rate_kw, cfg.window_start_h, cfg.window_end_h)
+        return cls(cfg.low_soc, cfg.high_soc, cfg.rate_kw, cfg.window_start_h, cfg.window_end_h,
+                   at_events=cfg.event_decisions)
 
     def reset(self, view: SimView, seed: int) -> None:
         """Stateless: nothing to reset."""
@@ -81,7 +86,7 @@ class ThresholdPolicy:
             return None
         ws = np.nan if self.window_start_h is None else float(self.window_start_h)
         we = np.nan if self.window_end_h is None else float(self.window_end_h)
-        return NativePolicySpec(0, self.low_soc, self.high_soc, self.rate_kw, 0.0, ws, we)
+        return NativePolicySpec(0, self.low_soc, self.high_soc, self.rate_kw, 0.0, ws, we, self.at_events)
 
     def decide(self, view: SimView) -> Orders:
         """CHARGE (nearest station, `rate_kw`, until `high_soc`) for vehicles below `low_soc`; KEEP others."""
@@ -102,13 +107,13 @@ class EightyTwentyPolicy(ThresholdPolicy):
     (Davies et al. 2019 via Yuhas et al. 2025, section "Experiments".)
     """
 
-    def __init__(self, name: str = "eighty-twenty") -> None:
-        super().__init__(0.2, 0.8, None, None, None, name)
+    def __init__(self, name: str = "eighty-twenty", at_events: bool = False) -> None:
+        super().__init__(0.2, 0.8, None, None, None, name, at_events)
 
     @classmethod
     def from_config(cls, cfg: PolicyConfig, scenario: object = None) -> EightyTwentyPolicy:
-        """The fixed paper rule (the config's thresholds do not apply)."""
-        return cls()
+        """The fixed paper rule (the config's thresholds do not apply; `event_decisions` does)."""
+        return cls(at_events=cfg.event_decisions)
 
 
 class UncontrolledPolicy(ThresholdPolicy):
@@ -122,20 +127,21 @@ class UncontrolledPolicy(ThresholdPolicy):
         low_soc: a busy vehicle below this charges after drop-off.
     """
 
-    def __init__(self, level_soc: float = 0.8, low_soc: float = 0.2, name: str = "uncontrolled") -> None:
-        super().__init__(low_soc, 1.0, None, None, None, name)
+    def __init__(self, level_soc: float = 0.8, low_soc: float = 0.2, name: str = "uncontrolled",
+                 at_events: bool = False) -> None:
+        super().__init__(low_soc, 1.0, None, None, None, name, at_events)
         self.level_soc = float(level_soc)
 
     @classmethod
     def from_config(cls, cfg: PolicyConfig, scenario: object = None) -> UncontrolledPolicy:
         """Level = the config's high_soc, low = its low_soc."""
-        return cls(cfg.high_soc, cfg.low_soc)
+        return cls(cfg.high_soc, cfg.low_soc, at_events=cfg.event_decisions)
 
     def native_spec(self) -> NativePolicySpec | None:
         """The compiled fast path of these rules (see NativePolicySpec)."""
         if type(self).decide is not UncontrolledPolicy.decide:
             return None
-        return NativePolicySpec(1, self.low_soc, 1.0, np.inf, self.level_soc, np.nan, np.nan)
+        return NativePolicySpec(1, self.low_soc, 1.0, np.inf, self.level_soc, np.nan, np.nan, self.at_events)
 
     def decide(self, view: SimView) -> Orders:
         """CHARGE to 1.0 for IDLE vehicles below `level_soc` and busy ones below `low_soc`; KEEP others."""

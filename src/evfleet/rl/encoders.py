@@ -23,7 +23,12 @@ from evfleet.fleet.status import VehicleStatus
 from evfleet.sim.api import OrderKind, Orders, SimView
 from evfleet.units import SECONDS_PER_DAY, SECONDS_PER_HOUR, SECONDS_PER_WEEK
 
-N_STATUS = len(VehicleStatus)
+#: Statuses the encoders one-hot: the paper's eight, so observation shapes (and shipped models) stay fixed
+#: when the engine gains a status; a later status is encoded as the one it acts like (`_ENCODED_AS`).
+ENCODED_STATUSES = tuple(VehicleStatus)[: VehicleStatus.RETIRED + 1]
+N_STATUS = len(ENCODED_STATUSES)
+_ENCODED_AS = np.arange(len(VehicleStatus))
+_ENCODED_AS[VehicleStatus.REPOSITIONING] = VehicleStatus.IDLE  # driving empty to wait elsewhere
 
 #: Charge decision threshold on the rescaled action (paper: 0.5).
 CHARGE_THRESHOLD = 0.5
@@ -81,7 +86,7 @@ def status_one_hot(status: npt.NDArray[np.int64] | npt.NDArray[np.int8]) -> npt.
     [0, 5]
     """
     out = np.zeros((status.shape[0], N_STATUS))
-    out[np.arange(status.shape[0]), status] = 1.0
+    out[np.arange(status.shape[0]), _ENCODED_AS[status]] = 1.0
     return out
 
 
@@ -164,7 +169,7 @@ class FlatEncoder:
 
 #: Names of the per-vehicle features, in order.
 VEHICLE_FEATURES = (
-    "soh", "soc", *(f"status_{s.name.lower()}" for s in VehicleStatus), "power_frac", "charge_pending", "held",
+    "soh", "soc", *(f"status_{s.name.lower()}" for s in ENCODED_STATUSES), "power_frac", "charge_pending", "held",
     "busy_h", "station_h",
 )
 #: Names of the fleet/global context features, in order.

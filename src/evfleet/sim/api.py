@@ -18,8 +18,9 @@ returns `Orders`: one instruction per vehicle, as parallel arrays (no per-vehicl
 
 Rules the simulator enforces (a broken rule raises `SimulationError` naming the vehicle and the rule):
 
-- Legs are never interrupted. A CHARGE order for a vehicle on a job (TO_PICKUP or WITH_PASSENGER) is
-  *deferred*: it is kept and executed at drop-off, never as a detour (`SimView.charge_pending`). SERVE or
+- Legs are never interrupted. A CHARGE order for a vehicle on a job (TO_PICKUP or WITH_PASSENGER) or
+  repositioning (REPOSITIONING) is *deferred*: it is kept and executed at drop-off or arrival, never as a
+  detour (`SimView.charge_pending`). SERVE or
   HOLD for a vehicle driving to a charger takes effect on arrival (it becomes IDLE at the station zone).
 - A vehicle already charging that gets CHARGE at its own station keeps its port and only changes rate and
   target; another station means unplug and drive there.
@@ -266,6 +267,9 @@ class NativePolicySpec(NamedTuple):
         rate_kw: requested grid-side power, kW (inf: maximum).
         level_soc: uncontrolled only: IDLE vehicles below this also charge.
         window_start_h, window_end_h: daily window for new orders, hours (NaN: always).
+        at_events: also apply the rule at vehicle events (`policy.event_decisions`): at a drop-off and at
+            the end of a repositioning move, a vehicle the rule would send to charge departs to the nearest
+            station at once instead of waiting for the next decision time.
     """
 
     kind: int
@@ -275,6 +279,7 @@ class NativePolicySpec(NamedTuple):
     level_soc: float
     window_start_h: float
     window_end_h: float
+    at_events: bool = False
 
 
 class WaitingJobs(NamedTuple):

@@ -39,10 +39,12 @@ from evfleet.sim.api import (
 )
 from evfleet.sim.dispatch import new_zone_index, visit_order
 from evfleet.sim.grid_events import resolve_grid_events
+from evfleet.sim.operations import REPOSITION_NAMES
 from evfleet.sim.recorder import Recorder
 from evfleet.traffic.kernel import TravelKernel, time_bucket
 from evfleet.traffic.protocol import TravelModel
-from evfleet.units import SECONDS_PER_DAY
+from evfleet.traffic.quantile import distance_quantile_km
+from evfleet.units import SECONDS_PER_DAY, SECONDS_PER_HOUR
 
 #: Bin width of the internal (tick-resolution) power histogram, kW; outputs aggregate it.
 HIST_BIN_KW = 0.1
@@ -174,18 +176,35 @@ class Simulator:
         self.end_s = self.start_s + h
 
     def _set_range_check(self) -> None:
-        """The nearest station of each zone, and what the range check of dispatch adds to a job's trip.
+        """The nearest station of each zone, and what the range checks add to a leg (dispatch, repositioning).
 
         The energy a job needs beyond the pickup drive = its trip plus the drive from its drop-off to the
-        nearest station (longest over time buckets), plus the reserve (policy.range_check).
+        nearest station (longest over time buckets), plus the reserve (policy.range_check). Leg distances
+        are the traffic model's expected ones, or with policy.range_quantile its q-quantile
+        (`evfleet.traffic.quantile`, drawn on the run's "range" stream).
         """
+        pol = self.scenario.policy
         exp = self.tk.expected_duration_s
         self.nearest = np.ascontiguousarray(np.argmin(exp[:, :, self.S.zone], axis=2), dtype=np.int64)
+        if pol.range_quantile is None:
+            self.range_km = self.tk.expected_distance_km
+        else:
+            reach = max(pol.max_pickup_s, pol.reposition_max_s if pol.reposition == "demand-seeking" else 0.0)
+            self.range_km = distance_quantile_km(self.tk, pol.range_quantile, kernel_state(stream(self.seed, "range")),
+                                                 max_s=reach, to_zones=self.S.zone)
         bi = np.arange(exp.shape[0])[:, None]
         zi = np.arange(exp.shape[1])[None, :]
-        self._dropoff_reserve_km = self.tk.expected_distance_km[bi, zi, self.S.zone[self.nearest]].max(axis=0)
-        self._range_check = bool(self.scenario.policy.range_check)
-        self._reserve_kwh = float(self.scenario.policy.reserve_kwh)
+        self.station_reserve_km = np.ascontiguousarray(self.range_km[bi, zi, self.S.zone[self.nearest]].max(axis=0))
+        self._range_check = bool(pol.range_check)
+        self._reserve_kwh = float(pol.reserve_kwh)
+        if pol.stands:
+            try:
+                stands = self.travel.zone_index(np.asarray(pol.stands, dtype=np.int64))
+            except Exception as exc:
+                raise ConfigError(f"policy.stands: {exc}") from None
+        else:
+            stands = self.F.depot
+        self.stand_zones = np.unique(np.asarray(stands, dtype=np.int64))
 
     def _engine_params(self) -> npt.NDArray[np.float64]:
         """The kernel's constants of this run (EP_*)."""
@@ -208,6 +227,11 @@ class Simulator:
         ep[KS.EP_RECORD] = 1.0 if self.record else 0.0
         ep[KS.EP_HISTBIN] = HIST_BIN_KW
         ep[KS.EP_TOL] = sc.grid.tolerance_kw
+        ep[KS.EP_REPOS] = REPOSITION_NAMES[sc.policy.reposition]
+        ep[KS.EP_REPOS_MAX_S] = sc.policy.reposition_max_s
+        ep[KS.EP_LOOKAHEAD_H] = sc.policy.reposition_lookahead_s / SECONDS_PER_HOUR
+        ep[KS.EP_RESERVE_KWH] = sc.policy.reserve_kwh
+        ep[KS.EP_START] = self.start_s
         return ep
 
     def _new_state(self) -> KS.KernelState:
@@ -231,6 +255,10 @@ class Simulator:
             records=KS.new_records(n, self.n_stations, self.record, self.record_events),
             work=KS.new_work(n),
             idle_zones=new_zone_index(self.tk.n_zones, n),
+            ops=KS.Operations(
+                range_km=self.range_km, station_km=self.station_reserve_km, stands=self.stand_zones,
+                forecast=np.zeros((24, self.tk.n_zones)), supply=np.zeros(self.tk.n_zones), pol=np.zeros(KS.N_POL),
+            ),
             bp=self.bp,
             bs=self.bs,
             tk=self.tk,
@@ -340,7 +368,7 @@ class Simulator:
             jf[KS.JF_DUR, sl] = jt.duration_s
             jf[KS.JF_FARE, sl] = jt.fare
             if self._range_check:
-                km = jt.distance_km + self._dropoff_reserve_km[ji[KS.JI_DO, sl]]
+                km = jt.distance_km + self.station_reserve_km[ji[KS.JI_DO, sl]]
                 jf[KS.JF_NEED_KWH, sl] = km * self.bp.consumption_kwh_per_km + self._reserve_kwh
             else:
                 jf[KS.JF_NEED_KWH, sl] = -np.inf
@@ -411,6 +439,7 @@ class Simulator:
         pol[KS.POL_WEND] = spec.window_end_h
         pol[KS.POL_INTERVAL] = self.decision_interval_s
         pol[KS.POL_START] = self.start_s
+        pol[KS.POL_EVENTS] = 1.0 if spec.at_events else 0.0
         return pol
 
     def advance_until(self, t_s: int, native: NativePolicySpec | None = None) -> StepStats:
@@ -480,6 +509,9 @@ class Simulator:
             "energy_recovery_kwh": float(a[KS.A_RECOVERY_KWH]),
             "distance_km": float(a[KS.A_DIST_KM]),
             "deadhead_km": float(a[KS.A_DEADHEAD_KM]),
+            "pickup_km": float(a[KS.A_PICKUP_KM]),
+            "to_charger_km": float(a[KS.A_TO_CHARGER_KM]),
+            "reposition_km": float(a[KS.A_REPOSITION_KM]),
             "capacity_loss_kwh": float(a[KS.A_CAP_LOSS_KWH]),
             "grid_peak_kw": float(a[KS.A_PEAK_KW]),
             "grid_excess_kwh": float(a[KS.A_EXCESS_KWH]),
@@ -498,6 +530,7 @@ class Simulator:
             ("si", self.station_blocks.si), ("sf", self.station_blocks.sf), ("port", self.station_blocks.port),
             ("queue", self.station_blocks.queue), ("ji", self.ji[:, :n]), ("jf", self.jf[:, :n]),
             ("ctr", self.ctr), ("acc", self.acc), ("rng", self.rng), ("hist", self.hist),
+            ("forecast", self.state.ops.forecast),
         ]
         items += [(f"bs.{name}", arr) for name, arr in zip(self.bs._fields, self.bs, strict=True)]
         return items

@@ -10,6 +10,8 @@ class EventKind(IntEnum):
 
     DISPATCH, PICKUP, DROPOFF, STRAND, REJECT: `a` is the job; TO_CHARGER, QUEUE, PLUG, UNPLUG, FULL,
     IDLE_AT_STATION: `a` is the station; RECOVERED, RETIRE: `a` is -1. REJECT has vehicle -1.
+    REPOSITION (an idle vehicle leaves to wait elsewhere, policy.reposition), REPOSITIONED (it arrives):
+    `a` is the target zone index.
     """
 
     DISPATCH = 1
@@ -25,3 +27,5 @@ class EventKind(IntEnum):
     REJECT = 11
     RETIRE = 12
     IDLE_AT_STATION = 13
+    REPOSITION = 14
+    REPOSITIONED = 15

@@ -48,6 +48,18 @@ Vehicle-to-grid: a DISCHARGE order is a charge order whose power flows to the gr
 (so every limit holds both ways); battery power = export / efficiency, applied as a negative segment of
 the battery model; the session ends at the floor. Station and fleet grid power are net.
 
+Fleet operations (policy.reposition, policy.range_quantile, policy.event_decisions; issue 11; defaults
+keep the paper's rules). Range checks read `ops.range_km` (the expected leg distance, or its q-quantile).
+Repositioning: at every whole hour, after dispatch, each IDLE vehicle (not held) in index order, and
+every vehicle that becomes IDLE after an event and takes no waiting job (not at the end of a move), asks
+the rule (`evfleet.sim.operations`) for a target zone; it departs REPOSITIONING when its energy covers
+range_km there plus `ops.station_km` of the target plus the reserve. A move is a leg like any other
+(sampled, never interrupted, not dispatched; a charge order meanwhile is deferred to its end); on arrival
+the vehicle becomes IDLE there. The demand forecast counts, at each midnight after the start, the requests
+released during the day that ended. Event decisions: with a native policy whose POL_EVENTS is set, a
+vehicle that ends a trip or a move with no deferred charge order applies the policy's rule at once (below
+low_soc: to the nearest station at the policy's rate and target) instead of becoming IDLE.
+
 State: every kernel takes the run's `KernelState` (`evfleet.sim.state`), a NamedTuple of groups of plain
 arrays, so a call names what it passes and a row index names what it reads:
 
@@ -146,6 +158,13 @@ from evfleet.fleet.status import VehicleStatus
 from evfleet.sim.api import OrderKind
 from evfleet.sim.dispatch import FORBIDDEN_COST, linear_sum_assignment, nearest_in_zones, zone_add, zone_remove
 from evfleet.sim.events import EventKind
+from evfleet.sim.operations import (
+    REPOSITION_DEMAND,
+    REPOSITION_NONE,
+    count_requests,
+    demand_seeking_zone,
+    nearest_stand,
+)
 from evfleet.sim.state import (
     A_BATT_KWH,
     A_CAP_LOSS_KWH,
@@ -160,14 +179,19 @@ from evfleet.sim.state import (
     A_MAX_GRID_EXCESS_KW,
     A_MAX_STATION_EXCESS_KW,
     A_PEAK_KW,
+    A_PICKUP_KM,
     A_RECOVERY_KWH,
+    A_REPOSITION_KM,
     A_REVENUE,
     A_STEP_PEAK_KW,
+    A_TO_CHARGER_KM,
     A_TS_GRID_KWH,
     A_TS_PEAK_KW,
     C_ABOVE_TICKS,
     C_COMPLETED,
     C_FAILED,
+    C_FC_DAYS,
+    C_FC_NEXT,
     C_HEAD,
     C_HEAP,
     C_LAST_DECISION,
@@ -204,13 +228,18 @@ from evfleet.sim.state import (
     EP_GRID_LIMIT,
     EP_GRID_NOM,
     EP_HISTBIN,
+    EP_LOOKAHEAD_H,
     EP_MAXPICKUP,
     EP_PATIENCE,
     EP_REC_EVENTS,
     EP_RECORD,
     EP_RECOVERY,
+    EP_REPOS,
+    EP_REPOS_MAX_S,
+    EP_RESERVE_KWH,
     EP_RETIRE,
     EP_SHARING,
+    EP_START,
     EP_TICK,
     EP_TOL,
     EP_TSINT,
@@ -234,6 +263,7 @@ from evfleet.sim.state import (
     LOG_T,
     LOG_VEHICLE,
     N_STATUS,
+    POL_EVENTS,
     POL_HIGH,
     POL_INTERVAL,
     POL_KIND,
@@ -276,7 +306,7 @@ from evfleet.sim.state import (
     KernelState,
     OrderArrays,
 )
-from evfleet.traffic.kernel import TravelKernel, sample_travel, time_bucket
+from evfleet.traffic.kernel import sample_travel, time_bucket
 from evfleet.units import SECONDS_PER_DAY, SECONDS_PER_HOUR
 
 
@@ -296,7 +326,7 @@ def _drop_stale_cache() -> None:
     pkg = here.parents[1]
     deps = ("battery/kernel.py", "battery/state.py", "traffic/kernel.py", "charging/power.py",
             "charging/stations.py", "fleet/state.py", "fleet/status.py", "demand/jobs.py", "sim/api.py",
-            "sim/dispatch.py", "sim/events.py", "sim/state.py", "units.py", "rng.py")
+            "sim/dispatch.py", "sim/events.py", "sim/operations.py", "sim/state.py", "units.py", "rng.py")
     digest = hashlib.sha256()
     for rel in deps:
         try:
@@ -332,6 +362,7 @@ _VS, _JS, _EK = VehicleStatus, JobState, EventKind
 IDLE, TO_PICKUP, WITH_PASSENGER, TO_CHARGER = int(_VS.IDLE), int(_VS.TO_PICKUP), int(_VS.WITH_PASSENGER), int(
     _VS.TO_CHARGER)
 WAITING, CHARGING, RECOVERY, RETIRED = int(_VS.WAITING), int(_VS.CHARGING), int(_VS.RECOVERY), int(_VS.RETIRED)
+REPOSITIONING = int(_VS.REPOSITIONING)
 J_ARRIVED, J_ASSIGNED, J_IN_PROGRESS = int(_JS.ARRIVED), int(_JS.ASSIGNED), int(_JS.IN_PROGRESS)
 J_COMPLETE, J_REJECTED, J_FAILED = int(_JS.COMPLETE), int(_JS.REJECTED), int(_JS.FAILED)
 K_KEEP, K_SERVE = int(OrderKind.KEEP), int(OrderKind.SERVE)
@@ -341,6 +372,7 @@ EV_DISPATCH, EV_PICKUP, EV_DROPOFF, EV_TO_CHARGER = int(_EK.DISPATCH), int(_EK.P
 EV_QUEUE, EV_PLUG, EV_UNPLUG, EV_FULL = int(_EK.QUEUE), int(_EK.PLUG), int(_EK.UNPLUG), int(_EK.FULL)
 EV_STRAND, EV_RECOVERED, EV_REJECT = int(_EK.STRAND), int(_EK.RECOVERED), int(_EK.REJECT)
 EV_RETIRE, EV_IDLE_AT_STATION = int(_EK.RETIRE), int(_EK.IDLE_AT_STATION)
+EV_REPOSITION, EV_REPOSITIONED = int(_EK.REPOSITION), int(_EK.REPOSITIONED)
 
 #: The kernel's functions that never allocate are compiled without numba's reference-counting runtime
 #: (`_nrt=False`, a long-standing CPU target option; the battery kernel does the same): every function
@@ -475,7 +507,7 @@ def _advance_to(vi: I64, vf: F64, sf: F64, acc: F64, bp: BatteryParams, bs: Batt
         return
     q0 = bs.capacity_kwh[v]
     temp = temperature_c(bp, t_c)
-    if st == TO_PICKUP or st == WITH_PASSENGER or st == TO_CHARGER:
+    if _moving(st):
         frac = dt / (vf[VF_T1, v] - vf[VF_T0, v])
         de = vf[VF_KWH, v] * frac
         dk = vf[VF_KM, v] * frac
@@ -483,11 +515,7 @@ def _advance_to(vi: I64, vf: F64, sf: F64, acc: F64, bp: BatteryParams, bs: Batt
             apply_segment(bp, bs, v, -de, dt / SECONDS_PER_HOUR, temp)
         else:
             idle(bp, bs, v, dt / SECONDS_PER_HOUR, temp)
-        vf[VF_ODO, v] += dk
-        acc[A_DIST_KM] += dk
-        if st != WITH_PASSENGER:
-            vf[VF_DEADHEAD, v] += dk
-            acc[A_DEADHEAD_KM] += dk
+        _count_km(vf, acc, v, st, dk)
     elif st == CHARGING:
         # the charge planned tick by tick since the cursor, applied as one segment (spec 3.2: same-sign
         # sub-segments merge); its energy was counted when planned (_charge_plan)
@@ -507,6 +535,27 @@ def _advance_to(vi: I64, vf: F64, sf: F64, acc: F64, bp: BatteryParams, bs: Batt
     vf[VF_CURSOR, v] = t
     acc[A_CAP_LOSS_KWH] += q0 - bs.capacity_kwh[v]
     _sync(vf, bp, bs, v)
+
+
+@nb.njit(cache=True, inline="always")
+def _moving(st: int) -> bool:
+    return st == TO_PICKUP or st == WITH_PASSENGER or st == TO_CHARGER or st == REPOSITIONING
+
+
+@nb.njit(cache=True, inline="always")
+def _count_km(vf: F64, acc: F64, v: int, st: int, dk: float) -> None:
+    """Add dk km driven in status st to the odometer, the fleet distance and its empty-km category."""
+    vf[VF_ODO, v] += dk
+    acc[A_DIST_KM] += dk
+    if st != WITH_PASSENGER:
+        vf[VF_DEADHEAD, v] += dk
+        acc[A_DEADHEAD_KM] += dk
+        if st == TO_PICKUP:
+            acc[A_PICKUP_KM] += dk
+        elif st == TO_CHARGER:
+            acc[A_TO_CHARGER_KM] += dk
+        else:
+            acc[A_REPOSITION_KM] += dk
 
 
 @_no_rc
@@ -858,11 +907,7 @@ def _strand(ks: KernelState, v: int, t: float) -> None:
             apply_segment(bp, bs, v, -e, dt / SECONDS_PER_HOUR, temp)
         else:
             idle(bp, bs, v, dt / SECONDS_PER_HOUR, temp)
-        vf[VF_ODO, v] += dk
-        acc[A_DIST_KM] += dk
-        if vi[VI_STATUS, v] != WITH_PASSENGER:
-            vf[VF_DEADHEAD, v] += dk
-            acc[A_DEADHEAD_KM] += dk
+        _count_km(vf, acc, v, vi[VI_STATUS, v], dk)
         acc[A_CAP_LOSS_KWH] += q0 - bs.capacity_kwh[v]
         vf[VF_CURSOR, v] = t
     _sync(vf, bp, bs, v)
@@ -911,13 +956,30 @@ def _recover(ks: KernelState, v: int, t: float) -> None:
 
 
 @_no_rc
+def _leg_done(ks: KernelState, v: int, t: float) -> None:
+    """After a drop-off or a repositioning move: a deferred charge order, the event rule, or IDLE."""
+    vi, vb, vf = ks.fleet
+    pol = ks.ops.pol
+    if vb[VB_PENDING, v]:
+        _depart_charger(ks, v, vi[VI_PSTATION, v], t)
+    elif pol[POL_ON] != 0.0 and pol[POL_EVENTS] != 0.0 and _rule_charges(pol, t, IDLE, vf[VF_SOC, v]):
+        vf[VF_RATE, v] = pol[POL_RATE]
+        vf[VF_TARGET, v] = pol[POL_HIGH]
+        vb[VB_HELD, v] = False
+        vb[VB_DISCHARGE, v] = False  # a charge, whatever the vehicle's last order was
+        _depart_charger(ks, v, -1, t)
+    else:
+        _become_idle(ks, v, t)
+
+
+@_no_rc
 def _on_event(ks: KernelState, v: int, t: float, t_end: float) -> None:
     vi, vb, vf = ks.fleet
     si, sf, pv, qu = ks.stations
     ji, jf = ks.jobs
     ctr, acc, _ = ks.counters
     st = vi[VI_STATUS, v]
-    if vb[VB_STRAND, v] and (st == TO_PICKUP or st == WITH_PASSENGER or st == TO_CHARGER):
+    if vb[VB_STRAND, v] and _moving(st):
         _strand(ks, v, t)
         return
     _advance_vehicle(ks, v, t)
@@ -944,10 +1006,11 @@ def _on_event(ks: KernelState, v: int, t: float, t_end: float) -> None:
         vf[VF_REVENUE, v] += jf[JF_FARE, j]
         _log(ks, t, v, EV_DROPOFF, j, vf[VF_SOC, v])
         vi[VI_JOB, v] = -1
-        if vb[VB_PENDING, v]:
-            _depart_charger(ks, v, vi[VI_PSTATION, v], t)
-        else:
-            _become_idle(ks, v, t)
+        _leg_done(ks, v, t)
+    elif st == REPOSITIONING:
+        vi[VI_ZONE, v] = vi[VI_DEST, v]
+        _log(ks, t, v, EV_REPOSITIONED, vi[VI_ZONE, v], vf[VF_SOC, v])
+        _leg_done(ks, v, t)
     elif st == TO_CHARGER:
         vi[VI_ZONE, v] = vi[VI_DEST, v]
         if not vb[VB_ACTIVE, v]:
@@ -1011,6 +1074,15 @@ def _prepare_boundary(ks: KernelState, t: int) -> None:
     if fr == loaded and ctr[C_LOADED_UNTIL] <= t:
         raise RuntimeError("engine: jobs are not loaded up to the current time")
     ctr[C_RELEASED] = fr
+    if ep[EP_REPOS] == REPOSITION_DEMAND and t % SECONDS_PER_DAY == 0 and t > ep[EP_START]:
+        # midnight: the day that ended joins the demand forecast (operations module docstring)
+        j0 = ctr[C_FC_NEXT]
+        j1 = j0
+        while j1 < loaded and ji[JI_RELEASE, j1] < t:
+            j1 += 1
+        count_requests(ks.ops.forecast, ji[JI_RELEASE], ji[JI_PU], j0, j1)
+        ctr[C_FC_NEXT] = j1
+        ctr[C_FC_DAYS] += 1
     patience = ep[EP_PATIENCE]
     j = ctr[C_HEAD]
     while j < fr and t - ji[JI_RELEASE, j] > patience:
@@ -1128,14 +1200,14 @@ def _dispatch(ks: KernelState, t: int) -> None:
 def _nearest_idle(ks: KernelState, j: int, b: int) -> int:
     """The available (IDLE, not held) vehicle nearest to job j's pickup in bucket b, or -1 (evfleet.sim.dispatch).
 
-    The least expected travel time within `max_pickup_s` among vehicles passing the range check, ties to
-    the lower vehicle index: what a scan of every available vehicle returns.
+    The least expected travel time within `max_pickup_s` among vehicles passing the range check (on
+    `ops.range_km`), ties to the lower vehicle index: what a scan of every available vehicle returns.
     """
     ji, jf = ks.jobs
     tk = ks.tk
     pz = ji[JI_PU, j]
     return nearest_in_zones(ks.idle_zones, ks.params.visit[b, pz], tk.expected_duration_s[b, :, pz],
-                            tk.expected_distance_km[b, :, pz], jf[JF_NEED_KWH, j], ks.bp.consumption_kwh_per_km,
+                            ks.ops.range_km[b, :, pz], jf[JF_NEED_KWH, j], ks.bp.consumption_kwh_per_km,
                             ks.bs.energy_kwh, ks.fleet.vb[VB_HELD], ks.params.ep[EP_MAXPICKUP])
 
 
@@ -1184,7 +1256,7 @@ def _dispatch_batch(ks: KernelState, t: int) -> None:
         for i in range(na):
             z = vi[VI_ZONE, avail[i]]
             c = exp[b, z, pz]
-            ok = c <= max_pickup and _has_range(bs, bp, tk, jf, b, z, pz, avail[i], jobs[jj])
+            ok = c <= max_pickup and _has_range(bs, bp, ks.ops.range_km, jf, b, z, pz, avail[i], jobs[jj])
             cost[jj, i] = c if ok else FORBIDDEN_COST
     col = linear_sum_assignment(cost)
     for jj in range(nj):
@@ -1196,10 +1268,10 @@ def _dispatch_batch(ks: KernelState, t: int) -> None:
 
 
 @nb.njit(cache=True, inline="always")
-def _has_range(bs: BatteryState, bp: BatteryParams, tk: TravelKernel, jf: F64, b: int, z: int, pz: int,
+def _has_range(bs: BatteryState, bp: BatteryParams, rk: F64, jf: F64, b: int, z: int, pz: int,
                v: int, j: int) -> bool:
-    """Range check of dispatch: v's energy covers the pickup drive plus what job j needs (JF_NEED_KWH)."""
-    need = jf[JF_NEED_KWH, j] + tk.expected_distance_km[b, z, pz] * bp.consumption_kwh_per_km
+    """Range check of dispatch: v's energy covers the pickup drive (`ops.range_km`) plus what job j needs."""
+    need = jf[JF_NEED_KWH, j] + rk[b, z, pz] * bp.consumption_kwh_per_km
     return bs.energy_kwh[v] >= need
 
 
@@ -1236,9 +1308,49 @@ def _take_waiting(ks: KernelState, v: int, t: float) -> None:
     for j in range(ctr[C_HEAD], ctr[C_RELEASED]):
         if ji[JI_STATE, j] != J_ARRIVED or t - ji[JI_RELEASE, j] > patience:
             continue
-        if exp[b, z, ji[JI_PU, j]] <= max_pickup and _has_range(bs, bp, tk, jf, b, z, ji[JI_PU, j], v, j):
+        if exp[b, z, ji[JI_PU, j]] <= max_pickup and _has_range(bs, bp, ks.ops.range_km, jf, b, z, ji[JI_PU, j], v, j):
             _depart_pickup(ks, v, j, t)
             return
+
+
+@_no_rc
+def _try_reposition(ks: KernelState, v: int, t: float) -> None:
+    """IDLE vehicle v (no job found) drives to the repositioning rule's target, energy permitting.
+
+    Its energy must cover the drive there and on to the target's nearest station plus the reserve
+    (`ops.range_km`, policy.reposition).
+    """
+    vi, vb, vf = ks.fleet
+    ep = ks.params.ep
+    ops = ks.ops
+    tk = ks.tk
+    b = time_bucket(tk, t, int(ep[EP_WEEKDAY]))
+    z0 = vi[VI_ZONE, v]
+    exp_row = tk.expected_duration_s[b, z0]
+    if ep[EP_REPOS] == REPOSITION_DEMAND:
+        sup = ops.supply
+        for z in range(sup.shape[0]):
+            sup[z] = 0.0
+        for w in range(vi.shape[1]):
+            st = vi[VI_STATUS, w]
+            if st == IDLE and not vb[VB_HELD, w]:
+                sup[vi[VI_ZONE, w]] += 1.0
+            elif st == REPOSITIONING:
+                sup[vi[VI_DEST, w]] += 1.0
+        h = int((t % SECONDS_PER_DAY) // SECONDS_PER_HOUR)
+        z = demand_seeking_zone(ops.forecast[h], ks.counters.ctr[C_FC_DAYS], ep[EP_LOOKAHEAD_H], sup, exp_row, z0,
+                                ep[EP_REPOS_MAX_S])
+    else:
+        z = nearest_stand(exp_row, ops.stands, z0)
+    if z < 0:
+        return
+    _advance_vehicle(ks, v, t)
+    need = (ops.range_km[b, z0, z] + ops.station_km[z]) * ks.bp.consumption_kwh_per_km + ep[EP_RESERVE_KWH]
+    if ks.bs.energy_kwh[v] < need:
+        return
+    dur, dist = sample_travel(tk, z0, z, b, ks.rng)
+    _start_leg(ks, v, t, z, REPOSITIONING, dur, dist)
+    _log(ks, t, v, EV_REPOSITION, z, vf[VF_SOC, v])
 
 
 @_rc
@@ -1455,6 +1567,11 @@ def tick(ks: KernelState) -> None:
         _apply_downtime(ks, t0)
     if ctr[C_NIDLE] > 0 and ctr[C_HEAD] < ctr[C_RELEASED]:  # else nothing to match (skip the call)
         _dispatch(ks, t0)
+    repos = ep[EP_REPOS] != REPOSITION_NONE
+    if repos and t0 % SECONDS_PER_HOUR == 0:
+        for v in range(n):  # hourly look at every idle vehicle, in index order
+            if vi[VI_STATUS, v] == IDLE and not vb[VB_HELD, v]:
+                _try_reposition(ks, v, ft0)
     _allocate(ks, ft0, ft1)
     for v in range(n):
         if vi[VI_STATUS, v] != CHARGING and vf[VF_EVENT, v] < ft1:
@@ -1480,10 +1597,13 @@ def tick(ks: KernelState) -> None:
         te, v = _heap_pop(ht, hv, ctr)
         if te != vf[VF_EVENT, v]:
             raise RuntimeError("engine: stale event in the tick heap")
+        st0 = vi[VI_STATUS, v]
         _on_event(ks, v, te, ft1)
         _check_limits(sf, ep, acc)
         if cont and vi[VI_STATUS, v] == IDLE and not vb[VB_HELD, v]:
             _take_waiting(ks, v, te)
+        if repos and st0 != REPOSITIONING and vi[VI_STATUS, v] == IDLE and not vb[VB_HELD, v]:
+            _try_reposition(ks, v, te)
         if vf[VF_EVENT, v] < ft1 and vi[VI_STATUS, v] != CHARGING:
             _heap_push(ht, hv, ctr, vf[VF_EVENT, v], v)  # a plug-in pushes its own charging event
     ctr[C_T] = t1
@@ -1532,6 +1652,7 @@ def advance(ks: KernelState, t_end: int, pol: F64, orders: OrderArrays) -> int:
     """
     ctr = ks.counters.ctr
     tick_s = int(ks.params.ep[EP_TICK])
+    ks.ops.pol[:] = pol  # the event rule of `_leg_done` reads it
     native = pol[POL_ON] != 0.0
     interval = int(pol[POL_INTERVAL]) if native else 1
     start = int(pol[POL_START]) if native else 0
@@ -1552,6 +1673,32 @@ def advance(ks: KernelState, t_end: int, pol: F64, orders: OrderArrays) -> int:
     return DONE
 
 
+@nb.njit(cache=True, inline="always")
+def _in_window(pol: F64, t: float) -> bool:
+    """Whether t lies in the native policy's daily window (always, without one)."""
+    ws = pol[POL_WSTART]
+    we = pol[POL_WEND]
+    if np.isnan(ws):
+        return True
+    h = (t % SECONDS_PER_DAY) / SECONDS_PER_HOUR
+    return (ws <= h < we) if ws <= we else (h >= ws or h < we)
+
+
+@nb.njit(cache=True, inline="always")
+def _rule_wants(pol: F64, st: int, soc: float) -> bool:
+    """The threshold / uncontrolled rule for a free vehicle in status st at soc: charge?"""
+    need = st != RECOVERY and st != RETIRED and soc < pol[POL_LOW]
+    if pol[POL_KIND] == POLICY_UNCONTROLLED and st == IDLE and soc < pol[POL_LEVEL]:
+        need = True
+    return need
+
+
+@_no_rc
+def _rule_charges(pol: F64, t: float, st: int, soc: float) -> bool:
+    """The native rule asked at a vehicle event at t (a vehicle about to become `st`)."""
+    return _in_window(pol, t) and _rule_wants(pol, st, soc)
+
+
 @_no_rc
 def _native_decide(fleet: FleetBlocks, pol: F64, t: int, orders: OrderArrays) -> None:
     """The threshold / uncontrolled rules of evfleet.policies.baseline, compiled (identical orders)."""
@@ -1564,23 +1711,12 @@ def _native_decide(fleet: FleetBlocks, pol: F64, t: int, orders: OrderArrays) ->
         os_[v] = -1
         orate[v] = np.inf
         otarget[v] = np.nan
-    ws = pol[POL_WSTART]
-    we = pol[POL_WEND]
-    if not np.isnan(ws):
-        h = (t % SECONDS_PER_DAY) / SECONDS_PER_HOUR
-        inside = (ws <= h < we) if ws <= we else (h >= ws or h < we)
-        if not inside:
-            return
-    unc = pol[POL_KIND] == POLICY_UNCONTROLLED
+    if not _in_window(pol, t):
+        return
     for v in range(n):
         st = vi[VI_STATUS, v]
         free = vi[VI_STATION, v] < 0 and not vb[VB_PENDING, v]
-        if not free:
-            continue
-        need = st != RECOVERY and st != RETIRED and vf[VF_SOC, v] < pol[POL_LOW]
-        if unc and st == IDLE and vf[VF_SOC, v] < pol[POL_LEVEL]:
-            need = True
-        if need:
+        if free and _rule_wants(pol, st, vf[VF_SOC, v]):
             ok[v] = K_CHARGE
             orate[v] = pol[POL_RATE]
             otarget[v] = pol[POL_HIGH]
@@ -1636,7 +1772,7 @@ def _apply_orders(ks: KernelState, orders: OrderArrays) -> None:
         s = station[v]
         if st == IDLE:
             _depart_charger(ks, v, s, t)
-        elif st == TO_PICKUP or st == WITH_PASSENGER:
+        elif st == TO_PICKUP or st == WITH_PASSENGER or st == REPOSITIONING:
             vb[VB_PENDING, v] = True
             vi[VI_PSTATION, v] = s
         elif st == TO_CHARGER:

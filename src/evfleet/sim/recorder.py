@@ -49,6 +49,7 @@ class RecordSource(Protocol):
 
 STATUS_COLUMNS = (
     "n_idle", "n_to_pickup", "n_with_passenger", "n_to_charger", "n_waiting", "n_charging", "n_recovery", "n_retired",
+    "n_repositioning",
 )
 assert len(STATUS_COLUMNS) == KS.N_STATUS
 

@@ -50,10 +50,13 @@ N_JF = 6
 EP_TICK, EP_TSINT, EP_PATIENCE, EP_RECOVERY, EP_GRID_LIMIT, EP_DELTA, EP_SHARING, EP_DISPATCH = range(8)
 EP_MAXPICKUP, EP_WEEKDAY, EP_RETIRE, EP_REC_EVENTS, EP_RECORD, EP_HISTBIN, EP_TOL = range(8, 15)
 EP_GRID_NOM = 15  # the nominal fleet-wide limit (EP_GRID_LIMIT is the one in force: demand response)
-N_EP = 16
+# idle repositioning (policy.reposition: evfleet.sim.operations codes), its bounds, the run's start time
+EP_REPOS, EP_REPOS_MAX_S, EP_LOOKAHEAD_H, EP_RESERVE_KWH, EP_START = range(16, 21)
+N_EP = 21
 
 # Native (compiled) threshold policies (pol, float64): the same rules as evfleet.policies.baseline.
 POL_ON, POL_KIND, POL_LOW, POL_HIGH, POL_RATE, POL_LEVEL, POL_WSTART, POL_WEND, POL_INTERVAL, POL_START = range(10)
+POL_EVENTS = 10  # also decide at vehicle events (NativePolicySpec.at_events)
 N_POL = 12
 POLICY_THRESHOLD, POLICY_UNCONTROLLED = 0, 1
 
@@ -63,14 +66,18 @@ C_T, C_RELEASED, C_HEAD, C_LOADED, C_COMPLETED, C_REJECTED, C_FAILED, C_STRANDIN
 C_RETIRED, C_NEV, C_NSESS, C_NSTRAND, C_NTS, C_NDAILY, C_PLUGSEQ, C_ABOVE_TICKS = range(8, 16)
 C_LOADED_UNTIL, C_TICKS, C_TS_TICKS, C_HEAP, C_LAST_DECISION, C_NIDLE = range(16, 22)
 C_REROUTES = 22  # vehicles sent on from a station that was down
-N_CTR = 24
+# demand forecast: next job to count, whole days counted (evfleet.sim.operations)
+C_FC_NEXT, C_FC_DAYS = 23, 24
+N_CTR = 25
 # Float accumulators (acc).
 A_REVENUE, A_GRID_KWH, A_BATT_KWH, A_DIST_KM, A_DEADHEAD_KM, A_PEAK_KW, A_STEP_PEAK_KW = range(7)
 A_EXCESS_KWH, A_RECOVERY_KWH, A_CAP_LOSS_KWH, A_TS_GRID_KWH, A_TS_PEAK_KW, A_GRID_USED_KW = range(7, 13)
 A_MAX_STATION_EXCESS_KW, A_MAX_GRID_EXCESS_KW = 13, 14
 # vehicle-to-grid: export allocated now (kW), grid energy exported, battery energy discharged (kWh)
 A_GRID_XUSED_KW, A_EXPORT_KWH, A_DISCH_KWH = 15, 16, 17
-N_ACC = 18
+# empty km by category (their sum is A_DEADHEAD_KM)
+A_PICKUP_KM, A_TO_CHARGER_KM, A_REPOSITION_KM = 18, 19, 20
+N_ACC = 21
 
 # ---------------------------------------------------------------------------------------------- records
 # Event log rows: t_s, vehicle, kind (evfleet.sim.events.EventKind), a (job or station), soc after the event.
@@ -82,12 +89,12 @@ SE_COLS = 9
 # Strandings (strandings.parquet); zone as a zone index.
 SD_VEHICLE, SD_T, SD_ZONE, SD_JOB, SD_STATUS = range(5)
 SD_COLS = 5
-# Fleet time series (timeseries.parquet): TS_STATUS + k = vehicles in status k (8 columns); one spare
-# column; then one mean-kW column per station from TS_FIXED.
+# Fleet time series (timeseries.parquet): TS_STATUS + k = vehicles in status k (N_STATUS columns); one
+# spare column; then one mean-kW column per station from TS_FIXED.
+N_STATUS = 9
 TS_T, TS_GRID_KW, TS_PEAK_KW, TS_STATUS = range(4)
-TS_WAITING, TS_COMPLETED, TS_REVENUE, TS_SOH_MEDIAN = range(11, 15)
-N_STATUS = 8
-TS_FIXED = 16
+TS_WAITING, TS_COMPLETED, TS_REVENUE, TS_SOH_MEDIAN = range(TS_STATUS + N_STATUS, TS_STATUS + N_STATUS + 4)
+TS_FIXED = TS_SOH_MEDIAN + 2
 # Per-vehicle daily rows (vehicles_daily.parquet); the charged, trips and revenue columns are cumulative.
 DY_DAY, DY_VEHICLE, DY_SOH, DY_SOC, DY_ODO, DY_CHARGED, DY_TRIPS, DY_REVENUE, DY_STATUS, DY_RETIRED = range(10)
 DY_ZONE = 10
@@ -170,6 +177,26 @@ class OrderArrays(NamedTuple):
     target_soc: F64
 
 
+class Operations(NamedTuple):
+    """Fleet-operation rules (evfleet.sim.operations; policy.range_quantile, policy.reposition).
+
+    range_km: float64 (n_buckets, n_zones, n_zones), leg distance the range checks use (the expected
+        distance, or its policy.range_quantile);
+    station_km: float64 (n_zones,), range_km from each zone to its nearest station, longest over buckets;
+    stands: int64 (k,), stand zone indices of "return-to-stand";
+    forecast: float64 (24, n_zones), requests released per hour of day and pickup zone over whole past days;
+    supply: float64 (n_zones,), scratch for the demand-seeking rule;
+    pol: float64 (N_POL,), the native policy of the current `advance` call (its event rule, POL_EVENTS).
+    """
+
+    range_km: F64
+    station_km: F64
+    stands: I64
+    forecast: F64
+    supply: F64
+    pol: F64
+
+
 class KernelState(NamedTuple):
     """Everything a kernel reads or changes (see the module docstring)."""
 
@@ -181,6 +208,7 @@ class KernelState(NamedTuple):
     records: Records
     work: Work
     idle_zones: ZoneIndex
+    ops: Operations
     bp: BatteryParams
     bs: BatteryState
     tk: TravelKernel
