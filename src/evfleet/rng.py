@@ -56,19 +56,3 @@ def next_u64(s: npt.NDArray[np.uint64]) -> np.uint64:
 def next_double(s: npt.NDArray[np.uint64]) -> float:
     """Uniform float in [0, 1) from state `s` (53 random bits)."""
     return float(next_u64(s) >> np.uint64(11)) * (1.0 / 9007199254740992.0)
-
-
-@nb.njit(cache=True)
-def next_normal(s: npt.NDArray[np.uint64]) -> float:
-    """Standard normal draw from state `s` (Box-Muller, one value per call)."""
-    u1 = next_double(s)
-    while u1 <= 0.0:
-        u1 = next_double(s)
-    u2 = next_double(s)
-    return np.sqrt(-2.0 * np.log(u1)) * np.cos(2.0 * np.pi * u2)
-
-
-@nb.njit(cache=True)
-def next_below(s: npt.NDArray[np.uint64], n: int) -> int:
-    """Uniform integer in [0, n) from state `s` (n > 0)."""
-    return int(next_double(s) * n)

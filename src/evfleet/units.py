@@ -3,13 +3,6 @@
 Internal units: seconds (int64 sim clock), kWh, kW, km. SoC and SoH are fractions in [0, 1].
 """
 
-from typing import NewType
-
-Seconds = NewType("Seconds", int)
-KWh = NewType("KWh", float)
-KW = NewType("KW", float)
-Km = NewType("Km", float)
-
 SECONDS_PER_MINUTE = 60
 SECONDS_PER_HOUR = 3600
 SECONDS_PER_DAY = 86_400

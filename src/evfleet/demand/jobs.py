@@ -42,8 +42,6 @@ for _a, _b in LEGAL_JOB_TRANSITIONS:
 #: Boolean matrix LEGAL_JOB_MATRIX[old, new], for vectorised or compiled checks.
 LEGAL_JOB_MATRIX = _LEGAL
 
-TERMINAL_JOB_STATES = (JobState.COMPLETE, JobState.REJECTED, JobState.FAILED)
-
 
 def check_job_transition(old: npt.ArrayLike, new: npt.ArrayLike, jobs: npt.ArrayLike | None = None) -> None:
     """Raise SimulationError if any old -> new job transition is illegal.

@@ -160,12 +160,6 @@ def _draw(
 
 
 @nb.njit(cache=True)
-def draw_distribution(k: TravelKernel, d: int, rng_state: npt.NDArray[np.uint64]) -> tuple[float, float]:
-    """One (duration_s, distance_km) draw from distribution `d` (a log-space Gaussian KDE)."""
-    return _draw(k.dist_params, k.support, d, rng_state)
-
-
-@nb.njit(cache=True)
 def _sample_path(
     route: npt.NDArray[np.int32],
     params: npt.NDArray[np.float64],
