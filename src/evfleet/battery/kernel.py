@@ -31,6 +31,7 @@ import numba as nb
 import numpy as np
 import numpy.typing as npt
 
+from evfleet import units
 from evfleet.battery.state import (
     CH_CHG_C,
     CH_DIR,
@@ -62,10 +63,11 @@ NREL_LFP_250AH = 3
 TEMP_CELSIUS = 0
 TEMP_KELVIN = 1
 KERNEL_SOC = 0
-HOURS_PER_YEAR = 8760.0
-HOURS_PER_DAY = 24.0
-DAYS_PER_YEAR = 365.0
-SECONDS_PER_DAY = 86_400.0
+# Float copies of the evfleet.units constants (exact), so the kernel's arithmetic stays in float64.
+HOURS_PER_YEAR = float(units.HOURS_PER_YEAR)
+HOURS_PER_DAY = float(units.HOURS_PER_DAY)
+DAYS_PER_YEAR = float(units.DAYS_PER_YEAR)
+SECONDS_PER_DAY = float(units.SECONDS_PER_DAY)
 KELVIN_OFFSET = 273.15
 #: The reference code treats |I| <= 1e-5 kW as idle (no aging, no state change).
 REFERENCE_IDLE_KW = 1e-5

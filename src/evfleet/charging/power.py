@@ -26,6 +26,8 @@ import numba as nb
 import numpy as np
 import numpy.typing as npt
 
+from evfleet.units import SECONDS_PER_DAY, SECONDS_PER_HOUR
+
 
 class SharingRule(IntEnum):
     """How power is shared when a station or the grid limit binds."""
@@ -116,7 +118,7 @@ def headroom_factor(hours: npt.NDArray[np.float64], factors: npt.NDArray[np.floa
     p = hours.shape[0]
     if p == 0:
         return 1.0
-    h = (t_s % 86_400.0) / 3600.0
+    h = (t_s % SECONDS_PER_DAY) / SECONDS_PER_HOUR
     f = factors[0]
     for i in range(p):
         if h >= hours[i]:

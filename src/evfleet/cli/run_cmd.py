@@ -53,6 +53,7 @@ def _run(args: argparse.Namespace) -> int:
     from evfleet.errors import ConfigError
     from evfleet.experiments.runner import format_summary, resume_run, run_scenario
     from evfleet.io import check_out_dir_writable
+    from evfleet.units import DAYS_PER_YEAR
 
     progress = not args.no_progress
     if args.resume:
@@ -81,7 +82,7 @@ def _run(args: argparse.Namespace) -> int:
     if args.years is not None and args.days is not None:
         raise ConfigError("give --years or --days, not both")
     if args.years is not None:
-        over["clock.horizon_days"] = 365.0 * args.years
+        over["clock.horizon_days"] = DAYS_PER_YEAR * args.years
     if args.days is not None:
         over["clock.horizon_days"] = float(args.days)
     if args.policy:

@@ -7,6 +7,7 @@ from typing import Literal
 
 from evfleet.config.base import check_range
 from evfleet.errors import ConfigError
+from evfleet.units import DAYS_PER_YEAR
 
 DegradationName = Literal["wan_rainflow", "wan_kernel", "yuhas2025_reference", "nrel_lfp_250ah", "paper_printed"]
 ClimateName = Literal["none", "nyc", "chicago"]
@@ -95,7 +96,8 @@ class BatteryConfig:
         check_range("temperature_daily_amplitude_c", self.temperature_daily_amplitude_c, 0.0, 40.0)
         check_range("temperature_daily_peak_h", self.temperature_daily_peak_h, 0.0, 24.0, hi_open=True)
         check_range("temperature_seasonal_amplitude_c", self.temperature_seasonal_amplitude_c, 0.0, 40.0)
-        check_range("temperature_seasonal_peak_day", self.temperature_seasonal_peak_day, 0.0, 365.0, hi_open=True)
+        check_range("temperature_seasonal_peak_day", self.temperature_seasonal_peak_day, 0.0, float(DAYS_PER_YEAR),
+                    hi_open=True)
         check_range("t_ref_c", self.t_ref_c, -60.0, 80.0)
         if self.climate != "none" and (
             self.temperature_c != 25.0 or self.temperature_daily_amplitude_c or self.temperature_seasonal_amplitude_c

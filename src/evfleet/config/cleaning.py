@@ -8,6 +8,7 @@ from typing import Literal
 
 from evfleet.config.base import check_range
 from evfleet.errors import ConfigError
+from evfleet.units import SECONDS_PER_DAY, SECONDS_PER_HOUR, SECONDS_PER_WEEK
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -33,7 +34,7 @@ class CleaningConfig:
     """
 
     min_duration_s: int = 60
-    max_duration_s: int = 4 * 3600
+    max_duration_s: int = 4 * SECONDS_PER_HOUR
     min_distance_km: float = 0.1
     max_distance_km: float = 200.0
     min_speed_kmh: float = 1.0
@@ -45,8 +46,8 @@ class CleaningConfig:
     period_end: str | None = None
 
     def __post_init__(self) -> None:
-        check_range("min_duration_s", self.min_duration_s, 0, 86_400)
-        check_range("max_duration_s", self.max_duration_s, 1, 7 * 86_400)
+        check_range("min_duration_s", self.min_duration_s, 0, SECONDS_PER_DAY)
+        check_range("max_duration_s", self.max_duration_s, 1, SECONDS_PER_WEEK)
         check_range("min_distance_km", self.min_distance_km, 0.0, 1000.0)
         check_range("max_distance_km", self.max_distance_km, 0.0, 10_000.0, lo_open=True)
         check_range("min_speed_kmh", self.min_speed_kmh, 0.0, 1000.0)

@@ -8,6 +8,7 @@ from typing import Literal
 from evfleet.config.base import check_range
 from evfleet.config.cleaning import CleaningConfig
 from evfleet.errors import ConfigError
+from evfleet.units import SECONDS_PER_DAY, SECONDS_PER_HOUR, SECONDS_PER_WEEK
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -72,15 +73,15 @@ class DemandConfig:
     share: float = 1.0
     scale: float = 1.0
     jitter_s: int = 600
-    patience_s: int = 3600
+    patience_s: int = SECONDS_PER_HOUR
     synthetic: SyntheticCityConfig = field(default_factory=SyntheticCityConfig)
     cleaning: CleaningConfig = field(default_factory=CleaningConfig)
 
     def __post_init__(self) -> None:
         check_range("share", self.share, 0.0, 1.0, lo_open=True)
         check_range("scale", self.scale, 1.0, 1000.0)
-        check_range("jitter_s", self.jitter_s, 0, 86_400)
-        check_range("patience_s", self.patience_s, 0, 7 * 86_400)
+        check_range("jitter_s", self.jitter_s, 0, SECONDS_PER_DAY)
+        check_range("patience_s", self.patience_s, 0, SECONDS_PER_WEEK)
         if self.source == "file" and not self.path:
             raise ConfigError("path is required when source = 'file'")
         if self.source == "file" and self.city == "synthetic":

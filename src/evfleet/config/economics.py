@@ -41,6 +41,7 @@ from typing import Literal
 
 from evfleet.config.base import check_range, from_dict
 from evfleet.errors import ConfigError
+from evfleet.units import SECONDS_PER_DAY, SECONDS_PER_MINUTE
 
 
 def _check_window(where: str, months: tuple[int, ...], weekdays: tuple[int, ...], hours: tuple[int, ...]) -> None:
@@ -137,9 +138,9 @@ class TariffConfig:
     demand: tuple[DemandCharge, ...] = ()
 
     def __post_init__(self) -> None:
-        check_range("demand_interval_s", self.demand_interval_s, 60, 86_400)
-        if 86_400 % self.demand_interval_s:
-            raise ConfigError(f"demand_interval_s = {self.demand_interval_s} must divide a day (86400 s)")
+        check_range("demand_interval_s", self.demand_interval_s, SECONDS_PER_MINUTE, SECONDS_PER_DAY)
+        if SECONDS_PER_DAY % self.demand_interval_s:
+            raise ConfigError(f"demand_interval_s = {self.demand_interval_s} must divide a day ({SECONDS_PER_DAY} s)")
         check_range("fixed_monthly", self.fixed_monthly, 0.0, None)
         check_range("energy_per_kwh", self.energy_per_kwh, -10.0, 10.0)
         check_range("export_per_kwh", self.export_per_kwh, -10.0, 10.0)

@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from evfleet.config.base import check_range
+from evfleet.units import SECONDS_PER_DAY
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -55,10 +56,10 @@ class FleetConfig:
     depot_zones: tuple[int, ...] = ()
     initial_soc: float = 0.8
     initial_soh: float = 1.0
-    recovery_s: int = 86_400
+    recovery_s: int = SECONDS_PER_DAY
 
     def __post_init__(self) -> None:
         check_range("size", self.size, 1, 1_000_000)
         check_range("initial_soc", self.initial_soc, 0.0, 1.0)
         check_range("initial_soh", self.initial_soh, 0.0, 1.0, lo_open=True)
-        check_range("recovery_s", self.recovery_s, 0, 30 * 86_400)
+        check_range("recovery_s", self.recovery_s, 0, 30 * SECONDS_PER_DAY)

@@ -6,6 +6,7 @@ from dataclasses import dataclass
 
 from evfleet.config.base import check_range
 from evfleet.errors import ConfigError
+from evfleet.units import SECONDS_PER_HOUR
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -54,7 +55,7 @@ class TrafficConfig:
     min_speed_kmh: float = 1.0
     max_speed_kmh: float = 120.0
     min_duration_s: float = 30.0
-    max_duration_s: float = 4 * 3600.0
+    max_duration_s: float = 4.0 * SECONDS_PER_HOUR
     min_distance_km: float = 0.05
     max_distance_km: float = 300.0
     calibrate_paths: bool = True

@@ -14,7 +14,7 @@ import numpy.typing as npt
 
 from evfleet.config.cleaning import CleaningConfig
 from evfleet.data.quality import DropReason
-from evfleet.units import SECONDS_PER_HOUR
+from evfleet.units import SECONDS_PER_DAY, SECONDS_PER_HOUR
 
 #: Sentinel of a missing timestamp in int64-second arrays (numpy's NaT).
 MISSING_TIME = np.iinfo(np.int64).min
@@ -28,7 +28,7 @@ def date_to_s(day: dt.date) -> int:
     >>> date_to_s(dt.date(1970, 1, 2))
     86400
     """
-    return (day - _EPOCH).days * 86_400
+    return (day - _EPOCH).days * SECONDS_PER_DAY
 
 
 def s_to_date(t_s: int) -> dt.date:
@@ -37,7 +37,7 @@ def s_to_date(t_s: int) -> dt.date:
     >>> s_to_date(86_399)
     datetime.date(1970, 1, 1)
     """
-    return _EPOCH + dt.timedelta(days=int(t_s // 86_400))
+    return _EPOCH + dt.timedelta(days=int(t_s // SECONDS_PER_DAY))
 
 
 def next_month(day: dt.date) -> dt.date:

@@ -24,7 +24,7 @@ import numpy.typing as npt
 
 from evfleet.config.economics import EconomicsConfig
 from evfleet.economics.tariff import Bill, TariffTable, bill, period_label, price_at
-from evfleet.units import SECONDS_PER_YEAR
+from evfleet.units import SECONDS_PER_DAY, SECONDS_PER_HOUR, SECONDS_PER_YEAR
 
 F64 = npt.NDArray[np.float64]
 
@@ -107,14 +107,14 @@ def run_costs(cfg: EconomicsConfig, tariffs: Sequence[TariffTable], series: RunS
         demand += float(b.demand_cost.sum())
         fixed += float(b.fixed_cost.sum())
         # energy and export per interval; demand and fixed at the end of each billing month
-        p = series.station_kw[:, s] * (series.interval_s / 3600.0)
+        p = series.station_kw[:, s] * (series.interval_s / SECONDS_PER_HOUR)
         pi, pe = price_at(tab, t, series.start_epoch_s)
         flow = np.where(p > 0.0, p * pi, p * pe)
         elec_npv += float(flow @ df_end) + float((b.demand_cost + b.fixed_cost) @ discount_factor(b.last_s, r))
     rev = np.diff(series.revenue_cum, prepend=0.0)
     revenue = float(series.revenue_cum[-1]) if t.size else 0.0
     in_service = series.n_vehicles - series.n_retired.astype(np.float64)
-    vd = cfg.vehicle_day_cost * in_service * (series.interval_s / 86_400.0)
+    vd = cfg.vehicle_day_cost * in_service * (series.interval_s / SECONDS_PER_DAY)
     pack = cfg.pack_cost_per_kwh * series.capacity_nominal_kwh
     if cfg.battery_cost == "replacement":
         new = np.diff(series.n_retired.astype(np.float64), prepend=0.0)

@@ -22,6 +22,7 @@ import numpy.typing as npt
 from evfleet.config.economics import TariffConfig, builtin_tariff_names, load_tariff
 from evfleet.config.scenario import Scenario
 from evfleet.errors import ConfigError
+from evfleet.units import SECONDS_PER_DAY, SECONDS_PER_HOUR
 
 F64 = npt.NDArray[np.float64]
 I64 = npt.NDArray[np.int64]
@@ -110,7 +111,7 @@ def calendar(time_s: npt.ArrayLike, start_epoch_s: int) -> Calendar:
     period = ts.astype("datetime64[M]").astype(np.int64)
     days = ts.astype("datetime64[D]").astype(np.int64)
     return Calendar(
-        month=period % 12, weekday=(days + 3) % 7, hour=(sec % 86_400) // 3600, period=period,
+        month=period % 12, weekday=(days + 3) % 7, hour=(sec % SECONDS_PER_DAY) // SECONDS_PER_HOUR, period=period,
     )
 
 
@@ -179,7 +180,7 @@ def bill(tab: TariffTable, time_s: npt.ArrayLike, power_kw: npt.ArrayLike, inter
     t = np.asarray(time_s, dtype=np.int64)
     p = np.asarray(power_kw, dtype=np.float64)
     d = tab.demand_interval_s
-    if 3600 % interval_s or d % interval_s:
+    if SECONDS_PER_HOUR % interval_s or d % interval_s:
         raise ConfigError(
             f"the power series interval ({interval_s} s) must divide 3600 s and the tariff's demand interval "
             f"({d} s): set output.timeseries_interval_s to a divisor of both (e.g. {min(900, d)})"
@@ -192,7 +193,7 @@ def bill(tab: TariffTable, time_s: npt.ArrayLike, power_kw: npt.ArrayLike, inter
         return Bill(np.zeros(0, np.int64), z, z, z, z, np.zeros((0, nc)), z, z, np.zeros(0, np.int64),
                     np.zeros(0, np.int64))
     cal = calendar(t, start_epoch_s)
-    h = interval_s / 3600.0
+    h = interval_s / SECONDS_PER_HOUR
     imp = np.maximum(p, 0.0) * h
     exp = np.maximum(-p, 0.0) * h
     periods, inv = np.unique(cal.period, return_inverse=True)
@@ -261,7 +262,7 @@ def station_tariff_tables(scenario: Scenario) -> list[TariffTable] | None:
         assert ref is not None
         if ref not in cache:
             cfg = load_tariff(ref)
-            if 3600 % ts or cfg.demand_interval_s % ts:
+            if SECONDS_PER_HOUR % ts or cfg.demand_interval_s % ts:
                 raise ConfigError(
                     f"stations {name!r}: tariff {ref!r} bills demand on {cfg.demand_interval_s}-s averages, but "
                     f"output.timeseries_interval_s = {ts}; set it to a divisor of 3600 and {cfg.demand_interval_s} "

@@ -34,7 +34,7 @@ import numpy.typing as npt
 
 from evfleet.battery.state import make_params
 from evfleet.config import Scenario, load_scenario
-from evfleet.units import SECONDS_PER_DAY
+from evfleet.units import SECONDS_PER_DAY, SECONDS_PER_HOUR
 
 _DRIVING = ("n_to_pickup", "n_with_passenger", "n_to_charger")
 _HOURS_PER_DAY = 24
@@ -110,7 +110,7 @@ def _peak_bound(sc: Scenario, ts: dict[str, npt.NDArray[Any]], drive: npt.NDArra
                 strand_s: npt.NDArray[Any], days: int) -> tuple[float, int]:
     from scipy.optimize import linprog
 
-    if sc.output.timeseries_interval_s != 3600:
+    if sc.output.timeseries_interval_s != SECONDS_PER_HOUR:
         raise ValueError("hindsight bound: the run's timeseries must be hourly (output.timeseries_interval_s = 3600)")
     site_kw, port_kw = _station_power_kw(sc)
     eta = max(s.efficiency for s in sc.stations)

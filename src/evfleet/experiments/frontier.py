@@ -35,6 +35,7 @@ from evfleet.errors import DependencyNotInstalled, EvfleetError
 from evfleet.experiments.pareto import pareto_mask
 from evfleet.experiments.rundir import policy_label
 from evfleet.io import check_out_dir_writable, write_bytes, write_rows, write_text
+from evfleet.units import DAYS_PER_YEAR
 
 RETIRE_SOH = 0.80
 KEYS = ("revenue_total", "revenue_retired", "soh_median_end", "grid_peak_kw", "grid_p95_kw", "strandings",
@@ -67,7 +68,7 @@ def run_row(run_dir: Path, bound: bool = False) -> dict[str, Any]:
         label = f"threshold {p.low_soc:.2f}/{p.high_soc:.2f} {rate}{w}"
     thr = sc.battery.retire_below_soh or RETIRE_SOH
     row: dict[str, Any] = {"city": sc.name, "policy": p.name, "label": label, "seed": sc.seed,
-                           "years": round(sc.clock.horizon_days / 365.0, 2), "run_dir": str(run_dir)}
+                           "years": round(sc.clock.horizon_days / DAYS_PER_YEAR, 2), "run_dir": str(run_dir)}
     row.update({k: float(s[k]) for k in KEYS if k != "revenue_retired"})
     row["revenue_retired"] = revenue_until_retirement(run_dir, thr)
     if bound:

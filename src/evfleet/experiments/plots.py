@@ -35,6 +35,7 @@ from evfleet.errors import DataError, DependencyNotInstalled
 from evfleet.experiments.figures import FIGURE_NAMES
 from evfleet.experiments.rundir import SECONDS_PER_YEAR, RunDir, Timeseries
 from evfleet.io import atomic_path, write_csv
+from evfleet.units import SECONDS_PER_DAY, SECONDS_PER_HOUR, SECONDS_PER_WEEK
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -45,9 +46,6 @@ RETIREMENT_SOH = 0.80
 
 _PALETTE = ("tab:orange", "tab:blue", "tab:green", "tab:red", "tab:purple", "tab:brown", "tab:pink",
             "tab:gray", "tab:olive", "tab:cyan")
-_DAY_S = 86_400
-_WEEK_S = 7 * _DAY_S
-_HOUR_S = 3600
 
 
 @dataclass(frozen=True)
@@ -101,7 +99,7 @@ class SohBand:
     @property
     def year(self) -> npt.NDArray[np.float64]:
         """Elapsed simulated time at the end of each sampled day, years."""
-        return (self.day + 1.0) * _DAY_S / SECONDS_PER_YEAR
+        return (self.day + 1.0) * SECONDS_PER_DAY / SECONDS_PER_YEAR
 
 
 @dataclass(frozen=True)
@@ -121,7 +119,7 @@ class RevenueCurve:
     @property
     def year(self) -> npt.NDArray[np.float64]:
         """Elapsed simulated time at the end of each sampled day, years."""
-        return (self.day + 1.0) * _DAY_S / SECONDS_PER_YEAR
+        return (self.day + 1.0) * SECONDS_PER_DAY / SECONDS_PER_YEAR
 
 
 @dataclass(frozen=True)
@@ -169,7 +167,7 @@ def soh_band(run: RunDir) -> SohBand:
         if not yearly:
             raise DataError(f"{run.path}: neither vehicles_daily.parquet nor summary soh_yearly to draw SoH from")
         years = np.array([y.year for y in yearly], dtype=np.float64)
-        day = np.round(years * SECONDS_PER_YEAR / _DAY_S) - 1.0
+        day = np.round(years * SECONDS_PER_YEAR / SECONDS_PER_DAY) - 1.0
         return SohBand(
             day=day,
             q25=np.array([y.q25 for y in yearly]),
@@ -211,8 +209,8 @@ def revenue_daily(ts: Timeseries) -> RevenueCurve:
     """
     if ts.time_s.size == 0:
         return RevenueCurve(np.zeros(0), np.zeros(0), np.zeros(0, dtype=np.int64))
-    step = ts.interval_s or _HOUR_S
-    day_of_end = (ts.time_s + step - 1) // _DAY_S
+    step = ts.interval_s or SECONDS_PER_HOUR
+    day_of_end = (ts.time_s + step - 1) // SECONDS_PER_DAY
     last = np.flatnonzero(np.r_[day_of_end[1:] != day_of_end[:-1], True])
     return RevenueCurve(
         day=day_of_end[last].astype(np.float64),
@@ -227,14 +225,14 @@ def hourly(ts: Timeseries) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.float6
     A coarser or irregular series is returned as it is.
     """
     step = ts.interval_s
-    if step <= 0 or step >= _HOUR_S or _HOUR_S % step:
+    if step <= 0 or step >= SECONDS_PER_HOUR or SECONDS_PER_HOUR % step:
         return ts.time_s, ts.grid_kw, ts.grid_kw_peak
-    hour = ts.time_s // _HOUR_S
+    hour = ts.time_s // SECONDS_PER_HOUR
     starts = np.flatnonzero(np.r_[True, hour[1:] != hour[:-1]])
     counts = np.diff(np.r_[starts, hour.size])
     mean_kw = np.add.reduceat(ts.grid_kw, starts) / counts
     peak_kw = np.maximum.reduceat(ts.grid_kw_peak, starts)
-    return hour[starts] * _HOUR_S, mean_kw, peak_kw
+    return hour[starts] * SECONDS_PER_HOUR, mean_kw, peak_kw
 
 
 def typical_week_start(ts: Timeseries) -> int:
@@ -246,24 +244,24 @@ def typical_week_start(ts: Timeseries) -> int:
     """
     if ts.time_s.size == 0:
         return 0
-    end_s = int(ts.time_s[-1]) + (ts.interval_s or _HOUR_S)
-    n_weeks = end_s // _WEEK_S
+    end_s = int(ts.time_s[-1]) + (ts.interval_s or SECONDS_PER_HOUR)
+    n_weeks = end_s // SECONDS_PER_WEEK
     if n_weeks < 1:
         return 0
     first = 1 if n_weeks >= 3 else 0
-    week = ts.time_s // _WEEK_S
+    week = ts.time_s // SECONDS_PER_WEEK
     means = np.array([ts.grid_kw[week == w].mean() for w in range(first, n_weeks)])
     target = np.median(means)
-    return int((first + int(np.argmin(np.abs(means - target)))) * _WEEK_S)
+    return int((first + int(np.argmin(np.abs(means - target)))) * SECONDS_PER_WEEK)
 
 
 def week_power(ts: Timeseries, start_s: int) -> WeekPower:
     """The hourly power of the week beginning at `start_s` (s from scenario start)."""
     t, mean_kw, peak_kw = hourly(ts)
-    sel = (t >= start_s) & (t < start_s + _WEEK_S)
+    sel = (t >= start_s) & (t < start_s + SECONDS_PER_WEEK)
     return WeekPower(
         start_s=start_s,
-        hour=(t[sel] - start_s) / _HOUR_S,
+        hour=(t[sel] - start_s) / SECONDS_PER_HOUR,
         grid_kw=mean_kw[sel],
         grid_kw_peak=peak_kw[sel],
     )
@@ -485,17 +483,17 @@ def plot_week_power(series: Sequence[Series], png: Path, data: Path, *, title: s
         ax.step(w.hour, w.grid_kw, where="post", color=colors[s.label], label=f"{s.label} (hourly mean)")
     for lim, lab in sorted({limit_line(s.run) for s in series}):
         ax.axhline(lim, color="black", linestyle="--", linewidth=1, label=lab)
-    ax.set_xlabel(f"hour of the week (week starting day {start // _DAY_S})")
+    ax.set_xlabel(f"hour of the week (week starting day {start // SECONDS_PER_DAY})")
     ax.set_ylabel("fleet charging power from the grid (kW)")
     ax.set_xlim(0, 168)
     ax.set_title(title or "Total fleet charging power over a typical week")
     ax.grid(True, alpha=0.3)
     ax.legend(loc="best", fontsize="small")
     _save(fig, png)
+    day0 = start // SECONDS_PER_DAY
     return FigureFiles(
         "week_power", png, data,
-        f"Hourly fleet charging power over a typical week (days {start // _DAY_S}-{start // _DAY_S + 6}), "
-        "limit dashed.",
+        f"Hourly fleet charging power over a typical week (days {day0}-{day0 + 6}), limit dashed.",
     )
 
 
@@ -525,7 +523,7 @@ def plot_chicago(series: Sequence[Series], png: Path, data: Path, *, title: str 
             by_day[int(d)] = [lo, med, hi, math.nan]
         for d, r in zip(curve.day, curve.revenue_cum, strict=True):
             by_day.setdefault(int(d), [math.nan] * 4)[3] = r
-        rows += [[s.label, d, (d + 1) * _DAY_S / SECONDS_PER_YEAR, *v] for d, v in sorted(by_day.items())]
+        rows += [[s.label, d, (d + 1) * SECONDS_PER_DAY / SECONDS_PER_YEAR, *v] for d, v in sorted(by_day.items())]
     _write_csv(data, ["series", "day", "year", "soh_q25", "soh_median", "soh_q75", "revenue_cum"], rows)
     fig, (ax_soh, ax_rev) = _new_figure(2, width_in=6.0)
     colors = _colors(series)

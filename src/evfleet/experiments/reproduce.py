@@ -67,6 +67,7 @@ from evfleet.io import (
     write_json,
     write_text,
 )
+from evfleet.units import SECONDS_PER_HOUR
 
 INDEX_FILE = "reproduce.json"
 
@@ -79,7 +80,7 @@ QUICK_FLEET = 10
 RETIRE_SOH = 0.80
 #: The authors' battery calculation is only unit-correct at 1-h ticks (specs/battery-degradation.md §2.1).
 REFERENCE_MODEL = "yuhas2025_reference"
-REFERENCE_TICK_S = 3600
+REFERENCE_TICK_S = SECONDS_PER_HOUR
 #: The chemistry-matched second opinion (issue 15): BLAST-Lite's large-format LFP cell, at 25 C and with
 #: the NYC climate normals (the paper scenarios themselves keep 25 C).
 LFP_MODEL = "nrel_lfp_250ah"

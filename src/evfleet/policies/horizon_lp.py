@@ -42,10 +42,10 @@ from scipy.optimize import linprog
 from evfleet.config.sim import LPConfig, PolicyConfig
 from evfleet.fleet.status import VehicleStatus
 from evfleet.sim.api import OrderKind, Orders, SimView
+from evfleet.units import SECONDS_PER_HOUR
 
 _BUSY = (int(VehicleStatus.TO_PICKUP), int(VehicleStatus.WITH_PASSENGER))
 _OUT = (int(VehicleStatus.RECOVERY), int(VehicleStatus.RETIRED))
-_HOUR_S = 3600
 _WEEK_H = 168
 #: Depth breakpoints of the degradation segments, fraction of capacity below soc_high.
 _DEPTH_STEP = 0.1
@@ -161,7 +161,7 @@ class RollingHorizonLPPolicy:
     # ------------------------------------------------------------------------------------------ forecast
 
     def _hour_of_week(self, view: SimView, t_s: int) -> int:
-        return (t_s // _HOUR_S + 24 * view.start_weekday) % _WEEK_H
+        return (t_s // SECONDS_PER_HOUR + 24 * view.start_weekday) % _WEEK_H
 
     def _observe(self, view: SimView) -> None:
         """Record what happened since the previous decision (one slot per hour)."""
@@ -170,7 +170,7 @@ class RollingHorizonLPPolicy:
         st = view.status
         if self._last is not None:
             t0, done0, rev0, odo0 = self._last
-            hours = max((t - t0) / _HOUR_S, 1e-9)
+            hours = max((t - t0) / SECONDS_PER_HOUR, 1e-9)
             busy = float(np.isin(st, _BUSY).sum())
             on_road = float(((view.station < 0) & ~np.isin(st, _OUT)).sum())
             self.forecast.observe(self._hour_of_week(view, t0), [
@@ -186,12 +186,12 @@ class RollingHorizonLPPolicy:
         orders = Orders.keep(view.n_vehicles)
         if np.isin(view.status, _OUT).all():
             return orders
-        if self._plan is None or (view.t_s - self._plan.t_s) // _HOUR_S >= self.lp.replan_every_h:
+        if self._plan is None or (view.t_s - self._plan.t_s) // SECONDS_PER_HOUR >= self.lp.replan_every_h:
             t0, c0 = time.perf_counter(), time.process_time()
             self._plan = self.plan(view)
             self.solve_times_s.append(time.perf_counter() - t0)
             self.solve_cpu_s.append(time.process_time() - c0)
-        k = int((view.t_s - self._plan.t_s) // _HOUR_S)
+        k = int((view.t_s - self._plan.t_s) // SECONDS_PER_HOUR)
         return self._orders(view, self._plan.x_kwh[:, k:], orders)
 
     def station_of(self, view: SimView) -> npt.NDArray[np.int64]:
@@ -208,7 +208,7 @@ class RollingHorizonLPPolicy:
         act = np.flatnonzero(~np.isin(view.status, _OUT))
         n = act.size
         status = view.status[act]
-        hours = np.arange(H * L) + view.t_s // _HOUR_S + 24 * view.start_weekday
+        hours = np.arange(H * L) + view.t_s // SECONDS_PER_HOUR + 24 * view.start_weekday
         if self.forecast.n:
             fc = self.forecast.predict(hours).reshape(H, L, -1).mean(axis=1)
             rev_h, busy, drive_kwh, on_road = fc[:, 0], fc[:, 1], fc[:, 2], fc[:, 3]
@@ -230,13 +230,13 @@ class RollingHorizonLPPolicy:
         port = L * np.minimum(view.station_port_max_kw[st], view.vehicle_max_charge_kw / eta)  # kWh per step
         avail = np.ones((n, H))  # a vehicle on a job can only charge after its drop-off
         on_job = np.isin(status, _BUSY)
-        left = np.where(on_job, np.clip((view.busy_until_s[act] - view.t_s) / (_HOUR_S * L), 0.0, H), 0.0)
+        left = np.where(on_job, np.clip((view.busy_until_s[act] - view.t_s) / (SECONDS_PER_HOUR * L), 0.0, H), 0.0)
         for t in range(int(np.ceil(left.max()))):
             avail[:, t] = np.clip(1.0 - (left - t), 0.0, 1.0)
         # a session away from a station costs the round trip to it (spread over a typical session's energy)
         plugged = view.station[act] >= 0
         zone = np.where(on_job, view.dest_zone[act], view.zone[act])
-        trip_h = 2.0 * view.expected_duration_s()[zone, view.station_zone[st]] / _HOUR_S
+        trip_h = 2.0 * view.expected_duration_s()[zone, view.station_zone[st]] / SECONDS_PER_HOUR
         travel = np.where(plugged, 0.0, trip_h * unit / max(lp.min_session_kwh, 1.0))
         soh = float(np.median(view.soh[act]))
         stage = 0 if soh > self.soh_above[0] else 1 if soh > self.soh_above[1] else 2

@@ -13,13 +13,14 @@ import numpy.typing as npt
 from evfleet.config.sim import PolicyConfig
 from evfleet.fleet.status import VehicleStatus
 from evfleet.sim.api import OrderKind, Orders, SimView
+from evfleet.units import HOURS_PER_DAY, SECONDS_PER_HOUR
 
 _OUT = (VehicleStatus.RECOVERY, VehicleStatus.RETIRED)
 
 
 def day_price_rank(view: SimView) -> npt.NDArray[np.float64]:
     """Where the price of each station now lies between the next 24 h's cheapest (0) and dearest (1) hour."""
-    hours = view.energy_price_per_kwh(view.t_s + 3600 * np.arange(24))  # (24, n_stations)
+    hours = view.energy_price_per_kwh(view.t_s + SECONDS_PER_HOUR * np.arange(HOURS_PER_DAY))  # (24, n_stations)
     lo, hi = hours.min(axis=0), hours.max(axis=0)
     span = np.where(hi > lo, hi - lo, 1.0)
     return np.where(hi > lo, (hours[0] - lo) / span, 0.0)

@@ -19,6 +19,7 @@ from evfleet.rl.encoders import ObservationEncoder, OrderBuffer, decode_action, 
 from evfleet.rl.reward import DualAscent, RewardTerms, step_reward_terms
 from evfleet.sim.api import SimView, StepStats
 from evfleet.sim.engine import Simulator
+from evfleet.units import SECONDS_PER_HOUR
 
 ENV_ID = "evfleet/FleetCharging-v0"
 PER_VEHICLE_ENV_ID = "evfleet/FleetChargingPerVehicle-v0"
@@ -170,7 +171,7 @@ class FleetChargingEnv(gym.Env[Obs, Act]):
         counts = np.bincount(v.status, minlength=len(VehicleStatus))
         status = " ".join(f"{s.name.lower()}={int(counts[s])}" for s in VehicleStatus if counts[s])
         return (
-            f"t={v.t_s / 3600.0:.0f}h soc[min/med]={v.soc.min():.2f}/{np.median(v.soc):.2f} "
+            f"t={v.t_s / SECONDS_PER_HOUR:.0f}h soc[min/med]={v.soc.min():.2f}/{np.median(v.soc):.2f} "
             f"soh[med]={np.median(v.soh):.4f} grid={v.grid_power_kw:.0f}kW waiting={v.n_waiting} {status}"
         )
 

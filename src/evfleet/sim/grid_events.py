@@ -11,6 +11,7 @@ from evfleet.charging.schedule import GridSchedule, Interval, grid_schedule, ran
 from evfleet.config.grid_events import FLEET, check_grid_events
 from evfleet.config.scenario import Scenario
 from evfleet.rng import stream
+from evfleet.units import SECONDS_PER_DAY, SECONDS_PER_HOUR
 
 
 class GridEvents(NamedTuple):
@@ -50,6 +51,6 @@ def resolve_grid_events(scenario: Scenario, station_max_kw: npt.NDArray[np.float
     outages = [Interval(names.index(o.station), o.start_s, o.end_s, float("nan")) for o in windows]
     dt = scenario.downtime
     if dt is not None and dt.station_mtbf_days is not None:
-        outages += random_outages(stream(seed, "downtime"), len(names), dt.station_mtbf_days * 86_400.0,
-                                  dt.station_mttr_h * 3600.0, start_s, end_s, tick)
+        outages += random_outages(stream(seed, "downtime"), len(names), dt.station_mtbf_days * SECONDS_PER_DAY,
+                                  dt.station_mttr_h * SECONDS_PER_HOUR, start_s, end_s, tick)
     return GridEvents(caps, notices, outages, grid_schedule(caps, outages, len(names)))

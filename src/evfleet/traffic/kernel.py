@@ -30,15 +30,12 @@ import numpy as np
 import numpy.typing as npt
 
 from evfleet.rng import next_double
+from evfleet.units import DAYS_PER_YEAR, SECONDS_PER_DAY, SECONDS_PER_HOUR
 
 #: `entry` code of a pair composed along its forward least-expected-time path.
 PATH = -1
 #: `entry` code of a pair drawn as the pair of its zones' stand-ins `alias[o], alias[d]`.
 ALIAS = -2
-
-SECONDS_PER_DAY = 86_400
-SECONDS_PER_HOUR = 3_600
-DAYS_PER_YEAR = 365
 
 
 class TravelKernel(NamedTuple):

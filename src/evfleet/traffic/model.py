@@ -16,6 +16,7 @@ from evfleet.errors import DataError, ModelFileError
 from evfleet.io import atomic_path
 from evfleet.rng import kernel_state
 from evfleet.traffic.kernel import ALIAS, PATH, TravelKernel, buckets_many, sample_many
+from evfleet.units import DAYS_PER_YEAR
 
 #: Version of the model file layout; bump on any change of arrays or their meaning.
 FORMAT_VERSION = 1
@@ -150,10 +151,10 @@ class KdeTravelModel:
         Args:
             start_day_of_year: day of year (0 = Jan 1) of sim time 0; matters only for seasonal models.
         """
-        if not 0 <= start_day_of_year < 366:
+        if not 0 <= start_day_of_year < DAYS_PER_YEAR + 1:  # 365 = Dec 31 of a leap year
             raise DataError(f"start_day_of_year = {start_day_of_year} must be in [0, 365]")
         kernels: dict[int, TravelKernel] = self._kernels  # type: ignore[attr-defined]
-        key = int(start_day_of_year) % 365 if self.n_seasons > 1 else 0
+        key = int(start_day_of_year) % DAYS_PER_YEAR if self.n_seasons > 1 else 0
         if key not in kernels:
             kernels[key] = TravelKernel(
                 n_zones=self.n_zones,
