@@ -3,18 +3,19 @@
 from __future__ import annotations
 
 import datetime as dt
-from collections.abc import Callable
+import sys
 from pathlib import Path
 
 import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
-from evfleet.cli import main
-from evfleet.data import load_trips
-from evfleet.errors import DataError
+sys.path.insert(0, str(Path(__file__).parent))
+from trip_files import write_chicago, write_green  # noqa: E402
 
-GREEN = "nyc/green/green_tripdata_2024-01.parquet"
+from evfleet.cli import main  # noqa: E402
+from evfleet.data import load_trips  # noqa: E402
+from evfleet.errors import DataError  # noqa: E402
 
 
 def _err(path: Path, **kw: object) -> str:
@@ -25,9 +26,9 @@ def _err(path: Path, **kw: object) -> str:
     return msg
 
 
-def test_truncated_parquet(shared_file: Callable[[str], Path], tmp_path: Path) -> None:
+def test_truncated_parquet(tmp_path: Path) -> None:
     """A Parquet file cut in half is reported as truncated or corrupt."""
-    data = shared_file(GREEN).read_bytes()
+    data = write_green(tmp_path / "src").read_bytes()
     bad = tmp_path / "green_tripdata_2024-01.parquet"
     bad.write_bytes(data[: len(data) // 2])
     assert "truncated or corrupt" in _err(bad)
@@ -47,10 +48,10 @@ def test_header_only_csv(tmp_path: Path) -> None:
     assert "no data rows" in _err(bad)
 
 
-def test_parquet_without_rows(shared_file: Callable[[str], Path], tmp_path: Path) -> None:
+def test_parquet_without_rows(tmp_path: Path) -> None:
     """A Parquet file with the TLC schema and zero rows is reported as having no data rows."""
     bad = tmp_path / "green_tripdata_2024-01.parquet"
-    pq.write_table(pq.read_table(shared_file(GREEN)).slice(0, 0), bad)
+    pq.write_table(pq.read_table(write_green(tmp_path / "src")).slice(0, 0), bad)
     assert "no data rows" in _err(bad)
 
 
@@ -125,9 +126,9 @@ def test_csv_unparseable_time(tmp_path: Path) -> None:
     assert "'tpep_pickup_datetime'" in _err(bad)
 
 
-def test_parquet_wrong_types(shared_file: Callable[[str], Path], tmp_path: Path) -> None:
+def test_parquet_wrong_types(tmp_path: Path) -> None:
     """Parquet columns of the wrong type (text distance, integer times) name the column."""
-    raw = pq.read_table(shared_file(GREEN)).slice(0, 100)
+    raw = pq.read_table(write_green(tmp_path / "src", n=100))
     text = raw.set_column(raw.column_names.index("trip_distance"), "trip_distance",
                           pa.array(["x"] * 100, pa.string()))
     bad = tmp_path / "green_tripdata_2024-01.parquet"
@@ -152,21 +153,20 @@ def test_text_community_area_not_a_number(tmp_path: Path) -> None:
     assert "'pickup_community_area'" in _err(bad)
 
 
-def test_city_mismatch(shared_file: Callable[[str], Path]) -> None:
+def test_city_mismatch(tmp_path: Path) -> None:
     """A NYC file read as Chicago (and vice versa) is a city mismatch naming both cities."""
-    msg = _err(shared_file(GREEN), city="chicago")
+    msg = _err(write_green(tmp_path), city="chicago")
     assert "'nyc'" in msg and "'chicago'" in msg
-    chi = shared_file("chicago/trips/Taxi_Trips_2022-03-01_full_day.parquet")
-    assert "city 'nyc' was requested" in _err(chi, city="nyc")
+    assert "city 'nyc' was requested" in _err(write_chicago(tmp_path), city="nyc")
 
 
-def test_mixed_cities_in_one_import(shared_file: Callable[[str], Path]) -> None:
+def test_mixed_cities_in_one_import(tmp_path: Path) -> None:
     """Files of two cities cannot be imported together."""
     with pytest.raises(DataError, match="one city"):
-        load_trips([shared_file(GREEN), shared_file("chicago/trips/Taxi_Trips_2022-03-01_full_day.parquet")])
+        load_trips([write_green(tmp_path), write_chicago(tmp_path)])
 
 
-def test_unknown_format(tmp_path: Path, shared_file: Callable[[str], Path]) -> None:
+def test_unknown_format(tmp_path: Path) -> None:
     """A CSV whose columns match no reader lists the known formats; a non-data file is an unknown format."""
     bad = tmp_path / "other.csv"
     bad.write_text("a,b\n1,2\n")
@@ -175,8 +175,15 @@ def test_unknown_format(tmp_path: Path, shared_file: Callable[[str], Path]) -> N
     prov = tmp_path / "notes.md"
     prov.write_text("# not data\n")
     assert "unknown file format" in _err(prov)
-    # The cleaned seaborn file has zone names instead of ids: no reader claims it.
-    assert "unrecognised" in _err(shared_file("nyc/samples/seaborn/taxis.csv"))
+    # The cleaned seaborn sample (nyc/samples/seaborn/taxis.csv) has zone names instead of ids: no reader claims it.
+    seaborn = tmp_path / "taxis.csv"
+    seaborn.write_text(
+        "pickup,dropoff,passengers,distance,fare,tip,tolls,total,color,payment,pickup_zone,dropoff_zone,"
+        "pickup_borough,dropoff_borough\n"
+        "2019-03-23 20:21:09,2019-03-23 20:27:24,1,1.6,7.0,2.15,0.0,12.95,yellow,credit card,Lenox Hill West,"
+        "UN/Turtle Bay South,Manhattan,Manhattan\n"
+    )
+    assert "unrecognised" in _err(seaborn)
 
 
 def test_missing_file(tmp_path: Path) -> None:
@@ -197,12 +204,13 @@ def test_cli_failure_leaves_no_output(tmp_path: Path, capsys: pytest.CaptureFixt
     assert list(out.iterdir()) == []
 
 
-def test_write_failure_leaves_no_partial_file(shared_file: Callable[[str], Path], tmp_path: Path) -> None:
+def test_write_failure_leaves_no_partial_file(tmp_path: Path) -> None:
     """When the table cannot be renamed into place (a folder is in the way) no file or temp file is left."""
+    src = write_green(tmp_path / "src")
     out = tmp_path / "out"
     (out / "trips.parquet").mkdir(parents=True)
     (out / "trips.parquet" / "keep").write_text("x")
-    rc = main(["data", "import", str(shared_file(GREEN)), "--city", "nyc", "--out", str(out / "trips.parquet")])
+    rc = main(["data", "import", str(src), "--city", "nyc", "--out", str(out / "trips.parquet")])
     assert rc == 1
     assert sorted(p.name for p in out.iterdir()) == ["trips.parquet"]
     assert (out / "trips.parquet").is_dir()

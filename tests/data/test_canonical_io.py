@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import json
-from collections.abc import Callable
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -11,19 +11,26 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
-from evfleet.cli import main
-from evfleet.data import DataQualityReport, load_trips, quality_report_path, read_canonical, write_trips
-from evfleet.data.quality import REASON_KEYS
-from evfleet.data.schema import get_metadata
-from evfleet.errors import DataError
+sys.path.insert(0, str(Path(__file__).parent))
+from trip_files import N_UNKNOWN_PICKUP, write_chicago, write_green  # noqa: E402
 
-GREEN = "nyc/green/green_tripdata_2024-01.parquet"
-CHICAGO = "chicago/trips/Taxi_Trips_2022-03-01_full_day.parquet"
+from evfleet.cli import main  # noqa: E402
+from evfleet.data import (  # noqa: E402
+    DataQualityReport,
+    load_trips,
+    quality_report_path,
+    read_canonical,
+    write_trips,
+)
+from evfleet.data.quality import REASON_KEYS  # noqa: E402
+from evfleet.data.schema import get_metadata  # noqa: E402
+from evfleet.errors import DataError  # noqa: E402
 
 
-def test_write_then_load_returns_table_unchanged(shared_file: Callable[[str], Path], tmp_path: Path) -> None:
+def test_write_then_load_returns_table_unchanged(tmp_path: Path) -> None:
     """A canonical Parquet written by write_trips loads back unchanged (values, schema, metadata) with its report."""
-    table, report = load_trips(shared_file(GREEN), "nyc")
+    table, report = load_trips(write_green(tmp_path / "raw"), "nyc")
+    assert table.num_rows == 200 - N_UNKNOWN_PICKUP
     out = tmp_path / "trips.parquet"
     side = write_trips(table, out, report)
     assert side == quality_report_path(out) == tmp_path / "trips.parquet.quality.json"
@@ -42,18 +49,18 @@ def test_write_then_load_returns_table_unchanged(shared_file: Callable[[str], Pa
     assert load_trips(out, cleaning=CleaningConfig(max_speed_kmh=5.0))[0].num_rows == table.num_rows
 
 
-def test_canonical_city_mismatch(shared_file: Callable[[str], Path], tmp_path: Path) -> None:
+def test_canonical_city_mismatch(tmp_path: Path) -> None:
     """A canonical NYC table loaded as Chicago is an error naming the file."""
-    table, report = load_trips(shared_file(GREEN))
+    table, report = load_trips(write_green(tmp_path / "raw"))
     out = tmp_path / "trips.parquet"
     write_trips(table, out, report)
     with pytest.raises(DataError, match=r"trips\.parquet.*'nyc'.*'chicago'"):
         load_trips(out, "chicago")
 
 
-def test_canonical_without_report_gets_one(shared_file: Callable[[str], Path], tmp_path: Path) -> None:
+def test_canonical_without_report_gets_one(tmp_path: Path) -> None:
     """A canonical table written by other tools (metadata city, no report) loads with a no-cleaning report."""
-    table, _ = load_trips(shared_file(CHICAGO))
+    table, _ = load_trips(write_chicago(tmp_path / "raw"))
     out = tmp_path / "plain.parquet"
     md = {k: v for k, v in (table.schema.metadata or {}).items() if k != b"evfleet.quality"}
     pq.write_table(table.replace_schema_metadata(md), out)
@@ -62,34 +69,38 @@ def test_canonical_without_report_gets_one(shared_file: Callable[[str], Path], t
     assert rep.city == "chicago" and rep.sources[0].format == "canonical"
 
 
-def test_write_rejects_non_canonical_table(tmp_path: Path, shared_file: Callable[[str], Path]) -> None:
+def test_write_rejects_non_canonical_table(tmp_path: Path) -> None:
     """write_trips refuses a table that is not of TRIP_SCHEMA and writes nothing."""
-    table, report = load_trips(shared_file(CHICAGO))
+    table, report = load_trips(write_chicago(tmp_path / "raw"))
+    out = tmp_path / "out"
+    out.mkdir()
     with pytest.raises(DataError, match="distance_km"):
         write_trips(table.set_column(4, "distance_km", table["distance_km"].cast(pa.float32())),
-                    tmp_path / "x.parquet", report)
-    assert list(tmp_path.iterdir()) == []
+                    out / "x.parquet", report)
+    assert list(out.iterdir()) == []
 
 
-def test_canonical_mixed_with_raw_is_an_error(shared_file: Callable[[str], Path], tmp_path: Path) -> None:
+def test_canonical_mixed_with_raw_is_an_error(tmp_path: Path) -> None:
     """A canonical file cannot be imported together with raw files."""
-    table, report = load_trips(shared_file(GREEN))
+    raw = write_green(tmp_path / "raw")
+    table, report = load_trips(raw)
     out = tmp_path / "trips.parquet"
     write_trips(table, out, report)
     with pytest.raises(DataError, match="already a canonical trip table"):
-        load_trips([shared_file(GREEN), out])
+        load_trips([raw, out])
 
 
-def test_report_round_trip_and_summary(shared_file: Callable[[str], Path]) -> None:
+def test_report_round_trip_and_summary(tmp_path: Path) -> None:
     """The report survives to_json/from_json, counts every reason, and its summary names non-zero reasons."""
-    _, report = load_trips(shared_file(CHICAGO))
+    _, report = load_trips(write_chicago(tmp_path))
     again = DataQualityReport.from_json(report.to_json())
     assert again == report
     d = report.to_dict()
     assert list(d["dropped"]) == list(REASON_KEYS)
     assert d["rows_read"] - d["rows_kept"] == sum(d["dropped"].values()) == d["rows_dropped"]
     text = "\n".join(report.summary_lines())
-    assert "14,636 rows read" in text and "unknown_pickup_zone" in text and "sha256" in text
+    assert "200 rows read" in text and "unknown_pickup_zone" in text and "sha256" in text
+    assert d["dropped"]["unknown_pickup_zone"] == d["rows_dropped"] == N_UNKNOWN_PICKUP
     assert "negative_fare" not in text  # zero counts are not printed
     with pytest.raises(DataError, match="inconsistent"):
         DataQualityReport(city="nyc", rows_read=10, rows_kept=9, dropped={}, null_fare_kept=0,
@@ -98,10 +109,9 @@ def test_report_round_trip_and_summary(shared_file: Callable[[str], Path]) -> No
         DataQualityReport.from_dict({"city": "nyc"})
 
 
-def test_cli_import_several_files(shared_file: Callable[[str], Path], tmp_path: Path,
-                                  capsys: pytest.CaptureFixture[str]) -> None:
+def test_cli_import_several_files(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     """`evfleet data import A B --json` concatenates, re-sorts, writes table + report and prints the JSON report."""
-    a, b = shared_file("nyc/green/green_tripdata_2024-07.parquet"), shared_file(GREEN)
+    a, b = write_green(tmp_path / "raw", month=7, seed=1), write_green(tmp_path / "raw")
     out = tmp_path / "trips.parquet"
     rc = main(["data", "import", str(a), str(b), "--city", "nyc", "--out", str(out), "--json"])
     assert rc == 0
@@ -116,18 +126,18 @@ def test_cli_import_several_files(shared_file: Callable[[str], Path], tmp_path: 
     assert (printed["period_start"], printed["period_end"]) == ("2024-01-01", "2024-08-01")
 
 
-def test_cli_import_text_and_overrides(shared_file: Callable[[str], Path], tmp_path: Path,
-                                       capsys: pytest.CaptureFixture[str]) -> None:
+def test_cli_import_text_and_overrides(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     """The text report is printed; --set and --missing-fare reach the cleaning config; a bad key is an error."""
+    raw = write_green(tmp_path / "raw")
     out = tmp_path / "t.parquet"
-    rc = main(["data", "import", str(shared_file(GREEN)), "--city", "nyc", "--out", str(out),
+    rc = main(["data", "import", str(raw), "--city", "nyc", "--out", str(out),
                "--set", "max_speed_kmh=30", "--missing-fare", "drop"])
     assert rc == 0
     text = capsys.readouterr().out
     assert "speed_too_high" in text and f"wrote {out}" in text
     _, report = load_trips(out)
     assert report.cleaning["max_speed_kmh"] == 30.0 and report.cleaning["missing_fare"] == "drop"
-    rc = main(["data", "import", str(shared_file(GREEN)), "--city", "nyc", "--out", str(out), "--set", "speed=3"])
+    rc = main(["data", "import", str(raw), "--city", "nyc", "--out", str(out), "--set", "speed=3"])
     assert rc == 1 and "unknown key cleaning.speed" in capsys.readouterr().err
 
 

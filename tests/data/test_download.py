@@ -1,4 +1,4 @@
-"""The downloader end to end against a local HTTP server on 127.0.0.1 serving files from shared/data.
+"""The downloader end to end against a local HTTP server on 127.0.0.1 serving files from shared/data or built here.
 
 The server (a thread in the test) speaks just enough HTTP/1.0 for the client: Range requests (206 / 416),
 ETag, a one-shot dropped connection halfway through a body, a lying Content-Length, 404, and a minimal
@@ -11,6 +11,7 @@ import datetime as dt
 import hashlib
 import json
 import re
+import sys
 import threading
 from collections.abc import Iterator
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
@@ -24,9 +25,18 @@ import pyarrow.csv as pacsv
 import pyarrow.parquet as pq
 import pytest
 
-from evfleet.cli import main
-from evfleet.data import load_trips
-from evfleet.data.download import DownloadError, download_chicago, download_nyc, fetch_file, read_manifest
+sys.path.insert(0, str(Path(__file__).parent))
+from trip_files import write_green  # noqa: E402
+
+from evfleet.cli import main  # noqa: E402
+from evfleet.data import load_trips  # noqa: E402
+from evfleet.data.download import (  # noqa: E402
+    DownloadError,
+    download_chicago,
+    download_nyc,
+    fetch_file,
+    read_manifest,
+)
 
 GREEN = "nyc/green/green_tripdata_2024-01.parquet"
 ZONES = "nyc/zones/taxi_zone_lookup.csv"
@@ -156,6 +166,17 @@ def tlc(server: Server, shared_data: Path) -> Server:
     return server
 
 
+@pytest.fixture
+def fake_tlc(server: Server, tmp_path_factory: pytest.TempPathFactory) -> Server:
+    """The server with the TLC routes of a green 2024-01 month built here (no real data) and a 2-zone lookup."""
+    server.routes[TRIP_PATH] = write_green(tmp_path_factory.mktemp("src"), n=2000).read_bytes()
+    server.routes["/misc/taxi_zone_lookup.csv"] = (
+        b'"LocationID","Borough","Zone","service_zone"\n1,"EWR","Newark Airport","EWR"\n'
+        b'2,"Queens","Jamaica Bay","Boro Zone"\n'
+    )
+    return server
+
+
 def official_sha256(shared_data: Path, rel: str) -> str:
     """The checksum listed in shared/data/SHA256SUMS (computed independently of evfleet)."""
     for line in (shared_data / "SHA256SUMS").read_text().splitlines():
@@ -187,8 +208,9 @@ def test_nyc_download_end_to_end(tlc: Server, shared_data: Path, tmp_path: Path)
     assert all(r.cached for r in again) and len(tlc.requests) == n
 
 
-def test_dropped_connection_then_resume(tlc: Server, shared_data: Path, tmp_path: Path) -> None:
+def test_dropped_connection_then_resume(fake_tlc: Server, tmp_path: Path) -> None:
     """A connection dropped halfway leaves a .part file; the next run resumes with a Range request and completes."""
+    tlc = fake_tlc
     size = len(tlc.routes[TRIP_PATH])
     tlc.drop_after[TRIP_PATH] = size // 2
     url = tlc.url + TRIP_PATH
@@ -200,27 +222,31 @@ def test_dropped_connection_then_resume(tlc: Server, shared_data: Path, tmp_path
     result = fetch_file(url, tmp_path, GREEN, progress=False, retries=0)
     assert result.resumed
     assert tlc.requests[-1] == (TRIP_PATH, f"bytes={size // 2}-")
-    assert result.sha256 == official_sha256(shared_data, GREEN) == hashlib.sha256(result.path.read_bytes()).hexdigest()
+    want = hashlib.sha256(tlc.routes[TRIP_PATH]).hexdigest()
+    assert result.sha256 == want == hashlib.sha256(result.path.read_bytes()).hexdigest()
     assert not part.exists()
 
 
-def test_dropped_connection_resumed_within_one_call(tlc: Server, shared_data: Path, tmp_path: Path) -> None:
+def test_dropped_connection_resumed_within_one_call(fake_tlc: Server, tmp_path: Path) -> None:
     """With retries the same call resumes after the drop and the checksum matches."""
+    tlc = fake_tlc
     tlc.drop_after[TRIP_PATH] = 12_345
     result = fetch_file(tlc.url + TRIP_PATH, tmp_path, GREEN, progress=False, retries=2)
-    assert result.resumed and result.sha256 == official_sha256(shared_data, GREEN)
+    assert result.resumed and result.sha256 == hashlib.sha256(tlc.routes[TRIP_PATH]).hexdigest()
+    assert result.path.read_bytes() == tlc.routes[TRIP_PATH]
     assert [r for _, r in tlc.requests] == [None, "bytes=12345-"]
 
 
-def test_not_found(tlc: Server, tmp_path: Path) -> None:
+def test_not_found(fake_tlc: Server, tmp_path: Path) -> None:
     """A 404 is a DownloadError naming the URL and the status, leaving nothing behind."""
     with pytest.raises(DownloadError, match=r"green_tripdata_2031-01\.parquet: HTTP 404"):
-        download_nyc("green", "2031-01", cache_dir=tmp_path, base_url=tlc.url, progress=False)
+        download_nyc("green", "2031-01", cache_dir=tmp_path, base_url=fake_tlc.url, progress=False)
     assert not [p for p in tmp_path.rglob("*") if p.is_file()]
 
 
-def test_size_mismatch(tlc: Server, tmp_path: Path) -> None:
+def test_size_mismatch(fake_tlc: Server, tmp_path: Path) -> None:
     """A server whose Content-Length over-states the body never yields a file: the size check fails."""
+    tlc = fake_tlc
     tlc.extra_length[TRIP_PATH] = 100
     size = len(tlc.routes[TRIP_PATH])
     with pytest.raises(DownloadError, match=f"received {size:,} of {size + 100:,} bytes"):
@@ -229,12 +255,14 @@ def test_size_mismatch(tlc: Server, tmp_path: Path) -> None:
     assert GREEN not in read_manifest(tmp_path)
 
 
-def test_remote_file_changed_restarts(tlc: Server, tmp_path: Path, shared_data: Path) -> None:
+def test_remote_file_changed_restarts(fake_tlc: Server, tmp_path: Path) -> None:
     """If the remote file's size changed since a partial download, the stale part is discarded and refetched."""
+    tlc = fake_tlc
     tlc.drop_after[TRIP_PATH] = 1000
     with pytest.raises(DownloadError):
         fetch_file(tlc.url + TRIP_PATH, tmp_path, GREEN, progress=False, retries=0)
-    new = (shared_data / "nyc/green/green_tripdata_2024-07.parquet").read_bytes()
+    new = write_green(tmp_path / "other", month=7, n=300, seed=1).read_bytes()
+    assert len(new) != len(tlc.routes[TRIP_PATH])
     tlc.routes[TRIP_PATH] = new
     result = fetch_file(tlc.url + TRIP_PATH, tmp_path, GREEN, progress=False, retries=2)
     assert result.path.read_bytes() == new
@@ -274,14 +302,14 @@ def test_chicago_download_pages_resume_and_match(server: Server, shared_data: Pa
 
 
 def test_cli_download_into_default_cache_found_by_scenario(
-    tlc: Server, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+    fake_tlc: Server, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
     """`evfleet data download nyc` (base URL from the env var) fills the default cache where paper-nyc looks."""
     from evfleet.config import load_builtin, resolve_data_path
 
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
     monkeypatch.delenv("EVFLEET_DATA", raising=False)
-    monkeypatch.setenv("EVFLEET_TLC_BASE_URL", tlc.url)
+    monkeypatch.setenv("EVFLEET_TLC_BASE_URL", fake_tlc.url)
     assert main(["data", "download", "nyc", "--service", "green", "--month", "2024-01", "--no-progress"]) == 0
     out = capsys.readouterr().out
     assert out.count("downloaded") == 2 and "nyc/green/green_tripdata_2024-01.parquet" in out
