@@ -16,8 +16,9 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from evfleet.config import load_builtin
+from evfleet.units import DAYS_PER_YEAR, SECONDS_PER_DAY
 
-DAY_S = 86_400
+DAY_S = SECONDS_PER_DAY
 
 
 def write_run(
@@ -141,7 +142,7 @@ def write_run(
     yearly = [
         {"year": y, "median": float(np.median(soh[day == d])), "q25": float(np.quantile(soh[day == d], 0.25)),
          "q75": float(np.quantile(soh[day == d], 0.75))}
-        for y, d in ((y, round(y * 365.25) - 1) for y in range(1, 11)) if d < days
+        for y, d in ((y, DAYS_PER_YEAR * y - 1) for y in range(1, 11)) if d < days  # as run_outputs: 365-day years
     ]
     manifest = {
         "evfleet_version": "0.1.0", "git_rev": None, "seed": seed, "scenario_hash": scenario.hash(),

@@ -16,7 +16,7 @@ from synthetic_rundir import write_run  # noqa: E402
 
 from evfleet.errors import DataError  # noqa: E402
 from evfleet.experiments import plots  # noqa: E402
-from evfleet.experiments.rundir import read_run  # noqa: E402
+from evfleet.experiments.rundir import Timeseries, read_run  # noqa: E402
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
@@ -77,15 +77,22 @@ def test_hourly_resampling_means_and_peaks(tmp_path: Path) -> None:
     assert peak_kw[5] == ts.grid_kw_peak[20:24].max()
 
 
-def test_typical_week_is_median_week_and_skips_warmup(pair: list[plots.Series]) -> None:
+def test_typical_week_is_median_week_and_skips_warmup() -> None:
     """The typical week is a full week after the first whose mean power is closest to the median week."""
-    ts = pair[0].run.timeseries()
+    # Ten hourly weeks at mean levels 1 kW (the warm-up week), then 10, 20, ..., 90 kW in a shuffled order,
+    # each with a zero-mean daily swing. The median of weeks 1-9 is 50 kW, held by week 7; counting the
+    # warm-up week the median would be 45 kW and the answer week 5 (40 kW, the first of the tie).
+    levels = np.array([1.0, 30, 70, 90, 10, 40, 20, 50, 80, 60])
+    t = np.arange(10 * 168, dtype=np.int64) * 3600
+    kw = levels[t // (7 * 86_400)] + 5.0 * np.sin(2 * np.pi * (t % 86_400) / 86_400)
+    n = t.size
+    ts = Timeseries(time_s=t, grid_kw=kw, grid_kw_peak=kw, revenue_cum=np.zeros(n), soh_median=np.ones(n),
+                    n_retired=np.zeros(n, dtype=np.int64), station_kw={})
     start = plots.typical_week_start(ts)
-    weeks = [ts.grid_kw[(ts.time_s // (7 * 86400)) == w].mean() for w in range(1, 10)]
-    expected = 1 + int(np.argmin(np.abs(np.array(weeks) - np.median(weeks))))
-    assert start == expected * 7 * 86400
+    assert start == 7 * 7 * 86_400
     w = plots.week_power(ts, start)
     assert w.hour.tolist() == list(range(168))
+    np.testing.assert_allclose(w.grid_kw.mean(), 50.0, atol=1e-9)
 
 
 def test_typical_week_of_short_run_is_its_start(tmp_path: Path) -> None:

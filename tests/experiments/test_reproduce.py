@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pyarrow.parquet as pq
 import pytest
 
 sys.path.insert(0, str(Path(__file__).parent))
@@ -131,23 +132,64 @@ def test_paper_figures_use_the_right_runs(full: Path) -> None:
     assert {r["series"] for r in chi} == {"80-20", "PPO-RL (NYC-trained)"}
 
 
-def test_headline_values_and_status_are_consistent(full: Path) -> None:
-    """Each SoH row shows the run's year-5 value and agrees exactly when within 0.03 of the paper's."""
-    paper = load_paper_runs(full)
-    rows = {h.quantity: h for h in headline_rows(paper)}
-    nyc = rows["NYC median SoH at year 5, 80-20"]
-    y5 = paper.runs["nyc_baseline_soh"].summary.soh_yearly[4]
-    assert y5.year == 5 and nyc.ours == pytest.approx(y5.median)
-    assert (nyc.status == "agrees") == (abs(y5.median - 0.75) <= 0.03)
-    assert nyc.status == "agrees" or "wan_rainflow" in nyc.reason
-    ref = rows["NYC median SoH at year 5, 80-20, yuhas2025_reference 1-h"]
-    assert ref.status == "agrees" or "per-call" in ref.reason
-    chi = rows["Chicago mean SoH at year 5, 80-20"]
-    assert chi.ours == pytest.approx(plots.soh_mean_end(paper.runs["chicago_baseline_soh"]))
+def _fixed_soh(full: Path, role: str, day: int, *, mean: bool = False) -> float:
+    """SoH the synthetic run `role` was built to have on `day`, from its seed and fade (see write_run).
+
+    write_run draws each vehicle's fade rate as fade_per_day * U(0.6, 1.4) from default_rng(seed), the
+    first draw, and SoH falls linearly: 1 - rate * (day + 1). This recomputes that, independently of the
+    readers and figure functions the headline table uses.
+    """
+    plan = paper_plan(learned_policy="ppo:/x/m.zip")
+    i = [r.role for r in plan].index(role)
+    r = plan[i]
+    fade = {"baseline": 0.25 / 1826, "learned": 0.15 / 1826}[r.policy_kind] * (0.5 if r.city == "chicago" else 1.0)
+    soh = 1.0 - fade * np.random.default_rng(i).uniform(0.6, 1.4, 50) * (day + 1)
+    return float(soh.mean() if mean else np.median(soh))
+
+
+def _fixed_crossover_year(full: Path, purpose: str) -> float | None:
+    """When PPO-RL's cumulative revenue overtakes 80-20's for good, from the per-vehicle daily revenue table."""
+    cum = {}
+    for kind in ("baseline", "learned"):
+        vd = pq.read_table(full / "runs" / f"nyc_{kind}_{purpose}" / "vehicles_daily.parquet",
+                           columns=["day", "revenue"]).to_pydict()
+        cum[kind] = np.cumsum(np.bincount(np.asarray(vd["day"]), weights=np.asarray(vd["revenue"])))
+    ahead = cum["learned"] - cum["baseline"]
+    if ahead[-1] < 0:
+        return None
+    behind = np.flatnonzero(ahead < 0)
+    return 0.0 if behind.size == 0 else (behind[-1] + 2) / 365.0  # the day after the last one behind, at its end
+
+
+def test_headline_values_and_status_follow_from_the_synthetic_fades(full: Path) -> None:
+    """The synthetic fades fix the headline: 80-20 at ~0.75 (NYC) and ~0.875 (Chicago) agrees, PPO-RL differs."""
+    rows = {h.quantity: h for h in headline_rows(load_paper_runs(full))}
+    year5 = 5 * 365 - 1  # last day of year 5 (365-day years)
+    expected = {  # quantity: (value the fades give, status, text the reason must hold)
+        "NYC median SoH at year 5, 80-20": (_fixed_soh(full, "nyc_baseline_soh", year5), "agrees", ""),
+        "NYC median SoH at year 5, PPO-RL": (_fixed_soh(full, "nyc_learned_soh", year5), "differs", "wan_rainflow"),
+        "Chicago mean SoH at year 5, 80-20": (
+            _fixed_soh(full, "chicago_baseline_soh", 1825, mean=True), "agrees", ""),
+        "Chicago mean SoH at year 5, PPO-RL (NYC-trained)": (
+            _fixed_soh(full, "chicago_learned_soh", 1825, mean=True), "differs", "Chicago demand here is"),
+        "NYC median SoH at year 5, 80-20, yuhas2025_reference 1-h": (
+            _fixed_soh(full, "nyc_baseline_yuhas", year5), "agrees", ""),
+        "NYC median SoH at year 5, PPO-RL, yuhas2025_reference 1-h": (
+            _fixed_soh(full, "nyc_learned_yuhas", year5), "differs", "per-call"),
+    }
+    for quantity, (value, status, reason) in expected.items():
+        h = rows[quantity]
+        assert h.ours == pytest.approx(value, abs=1e-12), quantity
+        assert (h.status, reason in h.reason) == (status, True), (quantity, h.status, h.reason)
+    # The fades were chosen so: 80-20 within 0.03 of the paper's 0.75 / 0.85, PPO-RL 0.05 or more away.
+    assert 0.72 < rows["NYC median SoH at year 5, 80-20"].ours < 0.78
+    assert rows["NYC median SoH at year 5, PPO-RL"].ours > 0.83
     xo = rows["NYC revenue crossover (PPO-RL overtakes 80-20), with retirement"]
-    a, b = paper.runs["nyc_baseline_revenue"], paper.runs["nyc_learned_revenue"]
-    ca, cb = plots.revenue_daily(a.timeseries()), plots.revenue_daily(b.timeseries())
-    assert xo.ours == plots.crossover_year(ca.year, ca.revenue_cum, cb.year, cb.revenue_cum)
+    want = _fixed_crossover_year(full, "revenue")
+    # 80-20 vehicles cross SoH 0.8 and retire after ~2.9-5.6 years, PPO-RL's after ~4.8 or more: PPO-RL pulls
+    # ahead at ~2.9 years, more than half a year before the paper's 4.5, so the row differs.
+    assert want is not None and 2.5 < want < 3.5 and xo.ours == pytest.approx(want)
+    assert xo.status == "differs" and "vehicles retired below 80% SoH" in xo.reason
     for h in rows.values():
         assert h.status in {"agrees", "differs", "n/a"} and (h.status == "agrees") == (h.reason == "")
 

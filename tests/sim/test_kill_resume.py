@@ -7,32 +7,44 @@ import os
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pyarrow.parquet as pq
 import pytest
+
+#: Child process: `evfleet run` that SIGKILLs itself right after writing its first checkpoint at or past day
+#: 100, so the kill always lands mid-run, whatever the machine's speed (a timed kill from outside can miss).
+_KILL_AFTER_CHECKPOINT = """
+import os, signal, sys
+import evfleet.experiments.runner as runner
+from evfleet.cli import main
+from evfleet.units import SECONDS_PER_DAY
+
+write = runner.write_checkpoint
+
+def write_then_die(out_dir, sim, meta):
+    write(out_dir, sim, meta)
+    if sim.t_s - sim.start_s >= 100 * SECONDS_PER_DAY:
+        os.kill(os.getpid(), signal.SIGKILL)
+
+runner.write_checkpoint = write_then_die
+sys.exit(main(sys.argv[1:]))
+"""
 
 
 @pytest.mark.slow
 def test_killed_run_resumes_identically(tmp_path: Path) -> None:
     """SIGKILL after a checkpoint, then --resume: the summary (but wall time) and every table match a full run."""
     env = dict(os.environ, XDG_CACHE_HOME=str(tmp_path / "cache"))
-    base = [sys.executable, "-m", "evfleet", "run", "--scenario", "demo", "--years", "1", "--checkpoint-every",
-            "20", "--no-progress"]
+    args = ["run", "--scenario", "demo", "--years", "1", "--checkpoint-every", "20", "--no-progress"]
     full, cut = tmp_path / "full", tmp_path / "cut"
-    subprocess.run([*base, "--out", str(full)], env=env, check=True, capture_output=True, timeout=600)
-    proc = subprocess.Popen([*base, "--out", str(cut)], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    meta = cut / "checkpoint" / "meta.json"
-    t0 = time.time()
-    while time.time() - t0 < 300:
-        if meta.is_file() and json.loads(meta.read_text())["t_s"] >= 100 * 86_400:
-            break
-        time.sleep(0.05)
-    proc.send_signal(signal.SIGKILL)
-    proc.wait()
-    if (cut / "summary.json").exists():
-        pytest.skip("the run finished before it could be killed (machine too fast for this horizon)")
+    subprocess.run([sys.executable, "-m", "evfleet", *args, "--out", str(full)], env=env, check=True,
+                   capture_output=True, timeout=600)
+    proc = subprocess.run([sys.executable, "-c", _KILL_AFTER_CHECKPOINT, *args, "--out", str(cut)], env=env,
+                          capture_output=True, timeout=600)
+    assert proc.returncode == -signal.SIGKILL, proc.stderr.decode()
+    assert not (cut / "summary.json").exists()
+    assert json.loads((cut / "checkpoint" / "meta.json").read_text())["t_s"] >= 100 * 86_400
     subprocess.run([sys.executable, "-m", "evfleet", "run", "--resume", str(cut), "--no-progress"], env=env,
                    check=True, capture_output=True, timeout=600)
     a = json.loads((full / "summary.json").read_text())
