@@ -196,21 +196,54 @@ def evaluate_model(
     rep.ks_distance_overall = ks_statistic(dist, s_dist)
 
     pair = oi * n + di
+    plots = _per_pair_ks(rep, model, pair, dur, dist, s_dur.reshape(-1, k), s_dist.reshape(-1, k), n_plot_pairs)
+    ape, cell_bucket = _cell_duration_errors(model, pair, bucket, dur, min_cell_trips)
+    _pair_errors_by_kind(rep, model, pair, bucket, oi, di, dur, min_cell_trips)
+    if ape.size:
+        rep.mape_expected_duration = float(np.median(ape))
+    for b, label in enumerate(model.bucket_labels):
+        sel = ape[cell_bucket == b]
+        rep.mape_by_bucket[label] = float(np.median(sel)) if sel.size else None
+        rep.n_cells_by_bucket[label] = int(sel.size)
+    return rep, plots
+
+
+def _per_pair_ks(
+    rep: EvaluationReport,
+    model: KdeTravelModel,
+    pair: npt.NDArray[np.int64],
+    dur: npt.NDArray[np.float64],
+    dist: npt.NDArray[np.float64],
+    s_dur: npt.NDArray[np.float64],
+    s_dist: npt.NDArray[np.float64],
+    n_plot_pairs: int,
+) -> list[PairSamples]:
+    """KS statistics of every pair with `rep.min_trips` held-out trips, busiest first, into `rep`.
+
+    Args:
+        rep: the report to fill (pairs, n_pairs_evaluated, KS medians and p90s).
+        model: the evaluated model.
+        pair: flat pair index o * n_zones + d of each held-out trip, shape (m,).
+        dur: observed durations, s, shape (m,).
+        dist: observed distances, km, shape (m,).
+        s_dur: sampled durations, s, shape (m, samples_per_trip).
+        s_dist: sampled distances, km, shape (m, samples_per_trip).
+        n_plot_pairs: how many of the busiest pairs to return with their samples.
+    """
+    n = model.n_zones
     order = np.argsort(pair, kind="stable")
     ps = pair[order]
     starts = np.flatnonzero(np.r_[True, ps[1:] != ps[:-1]])
     counts = np.diff(np.r_[starts, ps.size])
-    big = np.flatnonzero(counts >= min_trips)
+    big = np.flatnonzero(counts >= rep.min_trips)
     big = big[np.argsort(-counts[big], kind="stable")]
     ks_d: list[float] = []
     ks_x: list[float] = []
     plots: list[PairSamples] = []
-    s_dur2 = s_dur.reshape(-1, k)
-    s_dist2 = s_dist.reshape(-1, k)
     for g in big:
         rows = order[starts[g]:starts[g] + counts[g]]
-        kd = ks_statistic(dur[rows], s_dur2[rows].ravel())
-        kx = ks_statistic(dist[rows], s_dist2[rows].ravel())
+        kd = ks_statistic(dur[rows], s_dur[rows].ravel())
+        kx = ks_statistic(dist[rows], s_dist[rows].ravel())
         ks_d.append(kd)
         ks_x.append(kx)
         o, d = divmod(int(ps[starts[g]]), n)
@@ -226,7 +259,7 @@ def evaluate_model(
         )
         if len(plots) < n_plot_pairs:
             plots.append(PairSamples(int(model.zone_ids[o]), int(model.zone_ids[d]), dur[rows],
-                                     s_dur2[rows].ravel(), kd))
+                                     s_dur[rows].ravel(), kd))
     rep.n_pairs_evaluated = int(big.size)
     rep.n_trips_in_evaluated_pairs = int(counts[big].sum())
     if ks_d:
@@ -234,9 +267,22 @@ def evaluate_model(
         rep.ks_distance_median = float(np.median(ks_x))
         rep.ks_duration_p90 = float(np.quantile(ks_d, 0.9))
         rep.ks_distance_p90 = float(np.quantile(ks_x, 0.9))
+    return plots
 
-    # Expected-duration error per (pair, bucket) cell.
-    nb = model.n_buckets
+
+def _cell_duration_errors(
+    model: KdeTravelModel,
+    pair: npt.NDArray[np.int64],
+    bucket: npt.NDArray[np.int64],
+    dur: npt.NDArray[np.float64],
+    min_cell_trips: int,
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.int64]]:
+    """Absolute relative error of the expected duration per (pair, bucket) cell with enough trips.
+
+    Returns:
+        (error of each such cell, fraction; its time bucket), both shape (cells,).
+    """
+    n, nb = model.n_zones, model.n_buckets
     cell = pair * nb + bucket
     ccount = np.bincount(cell, minlength=n * n * nb)
     csum = np.bincount(cell, weights=dur, minlength=n * n * nb)
@@ -245,8 +291,21 @@ def evaluate_model(
     cp, cb = np.divmod(ok, nb)
     co, cd = np.divmod(cp, n)
     pred = model.expected_duration_s[cb, co, cd]
-    ape = np.abs(pred - obs_mean) / obs_mean
-    # Pair-level error by pair kind (how good composed and fallback pairs are, not only observed ones).
+    return np.abs(pred - obs_mean) / obs_mean, cb
+
+
+def _pair_errors_by_kind(
+    rep: EvaluationReport,
+    model: KdeTravelModel,
+    pair: npt.NDArray[np.int64],
+    bucket: npt.NDArray[np.int64],
+    oi: npt.NDArray[np.int64],
+    di: npt.NDArray[np.int64],
+    dur: npt.NDArray[np.float64],
+    min_cell_trips: int,
+) -> None:
+    """Pair-level expected-duration error by pair kind into `rep.by_kind` (composed and fallback pairs too)."""
+    n = model.n_zones
     pcount = np.bincount(pair, minlength=n * n)
     pexp = np.bincount(pair, weights=model.expected_duration_s[bucket, oi, di], minlength=n * n)
     pobs = np.bincount(pair, weights=dur, minlength=n * n)
@@ -262,11 +321,3 @@ def evaluate_model(
             "pairs": int(ps_ok.size),
             "mape": float(np.median(pape)) if ps_ok.size else None,
         }
-    labels = model.bucket_labels
-    if ape.size:
-        rep.mape_expected_duration = float(np.median(ape))
-    for b, label in enumerate(labels):
-        sel = ape[cb == b]
-        rep.mape_by_bucket[label] = float(np.median(sel)) if sel.size else None
-        rep.n_cells_by_bucket[label] = int(sel.size)
-    return rep, plots
