@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import numpy.typing as npt
@@ -195,10 +195,10 @@ def evaluate_model(
     rep.ks_duration_overall = ks_statistic(dur, s_dur)
     rep.ks_distance_overall = ks_statistic(dist, s_dist)
 
-    pair = oi * n + di
-    plots = _per_pair_ks(rep, model, pair, dur, dist, s_dur.reshape(-1, k), s_dist.reshape(-1, k), n_plot_pairs)
-    ape, cell_bucket = _cell_duration_errors(model, pair, bucket, dur, min_cell_trips)
-    _pair_errors_by_kind(rep, model, pair, bucket, oi, di, dur, min_cell_trips)
+    held = _HeldOut(oi, di, oi * n + di, bucket, dur, dist)
+    plots = _per_pair_ks(rep, model, held, s_dur.reshape(-1, k), s_dist.reshape(-1, k), n_plot_pairs)
+    ape, cell_bucket = _cell_duration_errors(model, held, min_cell_trips)
+    _pair_errors_by_kind(rep, model, held, min_cell_trips)
     if ape.size:
         rep.mape_expected_duration = float(np.median(ape))
     for b, label in enumerate(model.bucket_labels):
@@ -208,12 +208,21 @@ def evaluate_model(
     return rep, plots
 
 
+class _HeldOut(NamedTuple):
+    """The cleaned held-out trips, each array of shape (m,)."""
+
+    oi: npt.NDArray[np.int64]  #: origin zone index
+    di: npt.NDArray[np.int64]  #: destination zone index
+    pair: npt.NDArray[np.int64]  #: flat pair index oi * n_zones + di
+    bucket: npt.NDArray[np.int64]  #: time bucket of the pickup
+    dur: npt.NDArray[np.float64]  #: observed duration, s
+    dist: npt.NDArray[np.float64]  #: observed distance, km
+
+
 def _per_pair_ks(
     rep: EvaluationReport,
     model: KdeTravelModel,
-    pair: npt.NDArray[np.int64],
-    dur: npt.NDArray[np.float64],
-    dist: npt.NDArray[np.float64],
+    held: _HeldOut,
     s_dur: npt.NDArray[np.float64],
     s_dist: npt.NDArray[np.float64],
     n_plot_pairs: int,
@@ -223,14 +232,13 @@ def _per_pair_ks(
     Args:
         rep: the report to fill (pairs, n_pairs_evaluated, KS medians and p90s).
         model: the evaluated model.
-        pair: flat pair index o * n_zones + d of each held-out trip, shape (m,).
-        dur: observed durations, s, shape (m,).
-        dist: observed distances, km, shape (m,).
+        held: the held-out trips.
         s_dur: sampled durations, s, shape (m, samples_per_trip).
         s_dist: sampled distances, km, shape (m, samples_per_trip).
         n_plot_pairs: how many of the busiest pairs to return with their samples.
     """
     n = model.n_zones
+    pair, dur, dist = held.pair, held.dur, held.dist
     order = np.argsort(pair, kind="stable")
     ps = pair[order]
     starts = np.flatnonzero(np.r_[True, ps[1:] != ps[:-1]])
@@ -271,11 +279,7 @@ def _per_pair_ks(
 
 
 def _cell_duration_errors(
-    model: KdeTravelModel,
-    pair: npt.NDArray[np.int64],
-    bucket: npt.NDArray[np.int64],
-    dur: npt.NDArray[np.float64],
-    min_cell_trips: int,
+    model: KdeTravelModel, held: _HeldOut, min_cell_trips: int
 ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.int64]]:
     """Absolute relative error of the expected duration per (pair, bucket) cell with enough trips.
 
@@ -283,6 +287,7 @@ def _cell_duration_errors(
         (error of each such cell, fraction; its time bucket), both shape (cells,).
     """
     n, nb = model.n_zones, model.n_buckets
+    pair, bucket, dur = held.pair, held.bucket, held.dur
     cell = pair * nb + bucket
     ccount = np.bincount(cell, minlength=n * n * nb)
     csum = np.bincount(cell, weights=dur, minlength=n * n * nb)
@@ -294,18 +299,10 @@ def _cell_duration_errors(
     return np.abs(pred - obs_mean) / obs_mean, cb
 
 
-def _pair_errors_by_kind(
-    rep: EvaluationReport,
-    model: KdeTravelModel,
-    pair: npt.NDArray[np.int64],
-    bucket: npt.NDArray[np.int64],
-    oi: npt.NDArray[np.int64],
-    di: npt.NDArray[np.int64],
-    dur: npt.NDArray[np.float64],
-    min_cell_trips: int,
-) -> None:
+def _pair_errors_by_kind(rep: EvaluationReport, model: KdeTravelModel, held: _HeldOut, min_cell_trips: int) -> None:
     """Pair-level expected-duration error by pair kind into `rep.by_kind` (composed and fallback pairs too)."""
     n = model.n_zones
+    pair, bucket, oi, di, dur = held.pair, held.bucket, held.oi, held.di, held.dur
     pcount = np.bincount(pair, minlength=n * n)
     pexp = np.bincount(pair, weights=model.expected_duration_s[bucket, oi, di], minlength=n * n)
     pobs = np.bincount(pair, weights=dur, minlength=n * n)
