@@ -284,13 +284,19 @@ def _check_records(root: Path) -> dict[str, Any]:
     return index
 
 
+#: The quick runs (10 vehicles, 14 days) use the LFP cell outside its tested depth and temperature range,
+#: which the run reports as a UserWarning (the parameter set's validity range, STYLE 3).
+LFP_OUT_OF_RANGE = r"nrel_lfp_250ah .* leaves the tested"
+
+
 @pytest.fixture(scope="module")
 def quick(shared_data: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
     from evfleet.cli import main
 
     out = tmp_path_factory.mktemp("quick") / "paper"
-    assert main(["reproduce", "paper", "--quick", "--out", str(out), "--data-dir", str(shared_data),
-                 "--workers", "0"]) == 0
+    with pytest.warns(UserWarning, match=LFP_OUT_OF_RANGE):
+        assert main(["reproduce", "paper", "--quick", "--out", str(out), "--data-dir", str(shared_data),
+                     "--workers", "0"]) == 0
     return out
 
 
@@ -326,8 +332,9 @@ def test_quick_reproduction_baseline_only_on_shared_data(shared_data: Path, tmp_
     from evfleet.cli import main
 
     out = tmp_path / "paper"
-    assert main(["reproduce", "paper", "--quick", "--no-train", "--out", str(out), "--data-dir", str(shared_data),
-                 "--workers", "0"]) == 0
+    with pytest.warns(UserWarning, match=LFP_OUT_OF_RANGE):
+        assert main(["reproduce", "paper", "--quick", "--no-train", "--out", str(out), "--data-dir",
+                     str(shared_data), "--workers", "0"]) == 0
     _check_figure_data(out, {"80-20"})
     index = _check_records(out)
     assert index["learned_policy"] is None and "training was switched off" in index["notes"][0]
