@@ -6,7 +6,6 @@ import argparse
 import datetime as dt
 import json
 import sys
-import tomllib
 from typing import Any
 
 
@@ -70,24 +69,11 @@ def _date(text: str) -> dt.date:
         raise argparse.ArgumentTypeError(f"{text!r} is not a date (YYYY-MM-DD)") from None
 
 
-def _parse_value(text: str) -> Any:
-    """A --set value as TOML (numbers, booleans, quoted strings); bare words are strings."""
-    try:
-        return tomllib.loads(f"v = {text}")["v"]
-    except tomllib.TOMLDecodeError:
-        return text
-
-
 def _cleaning(args: argparse.Namespace) -> Any:
+    from evfleet.cli.options import parse_sets
     from evfleet.config import CleaningConfig, from_dict
-    from evfleet.errors import ConfigError
 
-    values: dict[str, Any] = {}
-    for item in args.set:
-        key, sep, value = item.partition("=")
-        if not sep or not key.strip():
-            raise ConfigError(f"--set {item!r}: expected KEY=VALUE")
-        values[key.strip()] = _parse_value(value.strip())
+    values = parse_sets(args.set, key="KEY")
     if args.missing_fare:
         values["missing_fare"] = args.missing_fare
     return from_dict(CleaningConfig, values, "cleaning")

@@ -53,20 +53,9 @@ def register(sub: Any) -> None:
 
 
 def _overrides(pairs: list[str]) -> dict[str, Any]:
-    import tomllib
+    from evfleet.cli.options import parse_sets
 
-    from evfleet.errors import ConfigError
-
-    out: dict[str, Any] = {}
-    for item in pairs:
-        path, sep, text = item.partition("=")
-        if not sep or not path:
-            raise ConfigError(f"--set {item!r}: expected PATH=VALUE, e.g. rl.reward_mu=2.0")
-        try:
-            out[path.strip()] = tomllib.loads(f"v = {text}")["v"]
-        except tomllib.TOMLDecodeError:
-            out[path.strip()] = text
-    return out
+    return parse_sets(pairs, example="rl.reward_mu=2.0")
 
 
 def _train(args: argparse.Namespace) -> int:

@@ -39,16 +39,8 @@ def register(sub: Any) -> None:
     p.set_defaults(func=_run)
 
 
-def _parse_value(text: str) -> Any:
-    import tomllib
-
-    try:
-        return tomllib.loads(f"v = {text}")["v"]
-    except tomllib.TOMLDecodeError:
-        return text
-
-
 def _run(args: argparse.Namespace) -> int:
+    from evfleet.cli.options import parse_sets
     from evfleet.config import load_scenario
     from evfleet.errors import ConfigError
     from evfleet.experiments.runner import format_summary, resume_run, run_scenario
@@ -97,11 +89,7 @@ def _run(args: argparse.Namespace) -> int:
         over["output.checkpoint_every_days"] = args.checkpoint_every
     if args.event_log:
         over["output.event_log"] = True
-    for item in args.set:
-        if "=" not in item:
-            raise ConfigError(f"--set {item!r}: expected PATH=VALUE")
-        k, v = item.split("=", 1)
-        over[k.strip()] = _parse_value(v.strip())
+    over |= parse_sets(args.set)
     if over:
         sc = sc.with_overrides(over)
     if out is None:

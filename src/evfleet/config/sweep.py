@@ -305,6 +305,21 @@ class SweepConfig:
         return tuple(runs)
 
 
+def _common_fields(data: Mapping[str, Any], source: str, base_dir: str | None, kind: str) -> dict[str, Any]:
+    """The fields a sweep and a search file share: name, description, base (required), data_dir, overrides."""
+    base = _opt_str(data, "base", source)
+    if not base:
+        raise ConfigError(f"{source}: base is required (a built-in scenario name or a scenario file)")
+    return {
+        "name": _opt_str(data, "name", source, kind) or "",
+        "description": _opt_str(data, "description", source, "") or "",
+        "base": base,
+        "base_dir": base_dir,
+        "data_dir": _opt_str(data, "data_dir", source),
+        "overrides": tuple(flatten_table(_table(data, "overrides", source), section="overrides", lists=False).items()),
+    }
+
+
 def _fmt_overrides(ov: Mapping[str, Any]) -> str:
     return "{" + ", ".join(f"{k}={v!r}" for k, v in ov.items()) + "}"
 
@@ -312,19 +327,12 @@ def _fmt_overrides(ov: Mapping[str, Any]) -> str:
 def sweep_from_dict(data: Mapping[str, Any], source: str = "<sweep>", base_dir: str | None = None) -> SweepConfig:
     """Build a SweepConfig from a parsed SWEEP.toml mapping (see the module doc for the layout)."""
     _check_keys(data, ("name", "description", "base", "data_dir", "overrides", "grid", "zip", "runs"), source)
-    base = _opt_str(data, "base", source)
-    if not base:
-        raise ConfigError(f"{source}: base is required (a built-in scenario name or a scenario file)")
+    common = _common_fields(data, source, base_dir, "sweep")
     runs_raw = data.get("runs", [])
     if not isinstance(runs_raw, list) or not all(isinstance(r, dict) for r in runs_raw):
         raise ConfigError(f"{source}: runs must be an array of tables ([[runs]])")
     return SweepConfig(
-        name=_opt_str(data, "name", source, "sweep") or "",
-        description=_opt_str(data, "description", source, "") or "",
-        base=base,
-        base_dir=base_dir,
-        data_dir=_opt_str(data, "data_dir", source),
-        overrides=tuple(flatten_table(_table(data, "overrides", source), section="overrides", lists=False).items()),
+        **common,
         grid=tuple((p, tuple(v)) for p, v in
                    flatten_table(_table(data, "grid", source), section="grid", lists=True).items()),
         zip=tuple((p, tuple(v)) for p, v in
@@ -577,9 +585,7 @@ def search_from_dict(data: Mapping[str, Any], source: str = "<search>", base_dir
     _check_keys(data, ("name", "description", "base", "data_dir", "overrides", "param", "window", "objective",
                        "trials", "sampler", "sampler_seed", "population_size", "batch_size", "references", "seeds",
                        "initial"), source)
-    base = _opt_str(data, "base", source)
-    if not base:
-        raise ConfigError(f"{source}: base is required (a built-in scenario name or a scenario file)")
+    common = _common_fields(data, source, base_dir, "search")
     raw_params = data.get("param", [])
     if not isinstance(raw_params, list):
         raise ConfigError(f"{source}: param must be an array of tables ([[param]])")
@@ -604,12 +610,7 @@ def search_from_dict(data: Mapping[str, Any], source: str = "<search>", base_dir
                                     "references", "seeds") if k in data}
     typed = from_dict(_SearchScalars, scalars)
     return SearchConfig(
-        name=_opt_str(data, "name", source, "search") or "",
-        description=_opt_str(data, "description", source, "") or "",
-        base=base,
-        base_dir=base_dir,
-        data_dir=_opt_str(data, "data_dir", source),
-        overrides=tuple(flatten_table(_table(data, "overrides", source), section="overrides", lists=False).items()),
+        **common,
         params=params,
         window=window,
         objectives=objectives,

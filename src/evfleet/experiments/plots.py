@@ -80,6 +80,11 @@ class FigureFiles:
     caption: str
 
 
+def _end_of_day_years(day: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+    """Elapsed simulated time at the end of 0-based day `day`, years of 365 days."""
+    return (day + 1.0) * SECONDS_PER_DAY / SECONDS_PER_YEAR
+
+
 @dataclass(frozen=True)
 class SohBand:
     """SoH quantiles across vehicles per sampled day (fractions of nameplate).
@@ -99,7 +104,7 @@ class SohBand:
     @property
     def year(self) -> npt.NDArray[np.float64]:
         """Elapsed simulated time at the end of each sampled day, years."""
-        return (self.day + 1.0) * SECONDS_PER_DAY / SECONDS_PER_YEAR
+        return _end_of_day_years(self.day)
 
 
 @dataclass(frozen=True)
@@ -119,7 +124,7 @@ class RevenueCurve:
     @property
     def year(self) -> npt.NDArray[np.float64]:
         """Elapsed simulated time at the end of each sampled day, years."""
-        return (self.day + 1.0) * SECONDS_PER_DAY / SECONDS_PER_YEAR
+        return _end_of_day_years(self.day)
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,44 @@
+"""Argument parsing shared by several subcommands (not a subcommand: the name does not end in `_cmd`)."""
+
+from __future__ import annotations
+
+import tomllib
+from collections.abc import Iterable
+from typing import Any
+
+from evfleet.errors import ConfigError
+
+
+def parse_value(text: str) -> Any:
+    """A --set value as TOML (numbers, booleans, quoted strings, arrays); bare words are strings.
+
+    >>> parse_value("300"), parse_value("true"), parse_value("[1, 2]"), parse_value("nyc")
+    (300, True, [1, 2], 'nyc')
+    """
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text
+
+
+def parse_sets(items: Iterable[str], key: str = "PATH", example: str = "") -> dict[str, Any]:
+    """The `--set KEY=VALUE` options as {key: value}, in order (a later one wins).
+
+    Args:
+        items: the option values as given.
+        key: what the key is called in the error message ("PATH" for dotted scenario paths).
+        example: an example appended to the error message, e.g. "grid.limit_kw=300".
+
+    Raises:
+        ConfigError: an item has no `=` or an empty key.
+
+    >>> parse_sets(["grid.limit_kw=300", "policy.name = eighty-twenty"])
+    {'grid.limit_kw': 300, 'policy.name': 'eighty-twenty'}
+    """
+    out: dict[str, Any] = {}
+    for item in items:
+        k, sep, v = item.partition("=")
+        if not sep or not k.strip():
+            raise ConfigError(f"--set {item!r}: expected {key}=VALUE" + (f", e.g. {example}" if example else ""))
+        out[k.strip()] = parse_value(v.strip())
+    return out
