@@ -120,6 +120,8 @@ def test_a_run_into_a_folder_locked_by_another_process_is_refused(
     finally:
         holder.kill()
         holder.wait()
+        if holder.stdout is not None:
+            holder.stdout.close()  # else a ResourceWarning (an error under filterwarnings = error)
 
 
 def test_leftover_temp_files_are_removed_on_resume(scenario_file: Path, tmp_path: Path) -> None:
@@ -364,6 +366,7 @@ def test_pool_workers_die_with_a_killed_sweep(tmp_path: Path) -> None:
     assert len(pids) == 2
     proc.send_signal(signal.SIGKILL)
     proc.wait()
+    proc.stdout.close()
     deadline = time.monotonic() + 30
     alive = pids
     while alive and time.monotonic() < deadline:
