@@ -311,6 +311,8 @@ def train(
         model.learn(total_timesteps=int(timesteps), callback=log, progress_bar=progress_bar)
     finally:
         venv.close()
+        if log_dir is not None:
+            model.logger.close()  # SB3 keeps progress.csv open otherwise (a ResourceWarning)
     wall = time.perf_counter() - t0
     sc = ctx.scenario
     meta = ModelMetadata(
