@@ -2,13 +2,17 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
 from evfleet.battery import (
     apply_segments,
     idle_all,
+    kernel,
     load_climate,
+    load_lfp_table,
     make_params,
     new_state,
     soh,
@@ -78,3 +82,56 @@ def test_climate_and_explicit_profile_conflict() -> None:
     """Setting a climate together with a cosine amplitude is refused, naming both fields."""
     with pytest.raises(ConfigError, match="temperature_daily_amplitude_c"):
         BatteryConfig(climate="chicago", temperature_daily_amplitude_c=5.0)
+
+
+def _mean_exp_ua_cellwise(lam: float, sa: float, sb: float) -> float:
+    """Plain-Python reference: each cell's closed form w exp(lam u0) expm1(z) / z, one cell at a time."""
+    ua, n = kernel.UA_TABLE, kernel.UA_CELLS
+    lo, hi = sorted((min(max(sa, 0.0), 1.0), min(max(sb, 0.0), 1.0)))
+    i = min(int(lo * n), n - 1)
+    x, total = lo, 0.0
+    u0 = ua[i] + (ua[i + 1] - ua[i]) * (x * n - i)
+    while x < hi and i < n:
+        x1 = min(hi, (i + 1) / n)
+        u1 = ua[i] + (ua[i + 1] - ua[i]) * (x1 * n - i)
+        z = lam * (u1 - u0)
+        total += (x1 - x) * math.exp(lam * u0) * (math.expm1(z) / z if z != 0.0 else 1.0)
+        x, u0, i = x1, u1, i + 1
+    return total / (hi - lo)
+
+
+def test_mean_exp_ua_matches_the_cellwise_closed_form() -> None:
+    """mean_exp_ua equals the per-cell expm1 closed form to rounding (1e-13 relative), at -30..60 C.
+
+    Ramps inside one cell, across the steep low-SoC cells and across the whole table.
+    """
+    rng = np.random.default_rng(3)
+    c = load_lfp_table().coef
+    worst = 0.0
+    for temp in (-30.0, 10.0, 25.0, 60.0):
+        lam = c[2] / (temp + 273.15)
+        ramps = [(0.0, 1.0), (1.0, 0.0), (0.0, 0.004), (0.3004, 0.3007), (0.2, 0.3)]
+        ramps += [tuple(rng.uniform(0.0, 1.0, 2)) for _ in range(200)]
+        ramps += [(a, a + rng.uniform(0.0, 0.02)) for a in rng.uniform(0.0, 0.15, 100)]
+        for sa, sb in ramps:
+            ours = kernel.mean_exp_ua(lam, sa, sb)
+            worst = max(worst, abs(ours / _mean_exp_ua_cellwise(lam, sa, sb) - 1.0))
+    assert worst < 1e-13
+
+
+def test_constant_temperature_shortcut_changes_nothing() -> None:
+    """The temperature terms make_params precomputes at temperature_c give bit-identical results."""
+    rng = np.random.default_rng(4)
+    m = 5000
+    idx = rng.integers(0, 5, m)
+    de = rng.normal(0.0, 5.0, m)
+    dur = rng.uniform(0.01, 1.0, m)
+    p = make_params(LFP, VehicleConfig())
+    plain = p._replace(lfp_temp_c=float("nan"))  # never equal: every segment computes its own terms
+    out = []
+    for q in (p, plain):
+        st = new_state(5, q, soc0=0.8)
+        loss = apply_segments(q, st, idx, de, dur, 25.0)
+        out.append((loss, st.q_cal.copy(), st.q_cyc.copy(), st.chunk.copy()))
+    for a, b in zip(*out, strict=True):
+        assert np.array_equal(a, b)

@@ -5,6 +5,8 @@ Each wrapper validates and broadcasts its inputs, then runs one compiled loop ov
 
 from __future__ import annotations
 
+from typing import Any
+
 import numba as nb
 import numpy as np
 import numpy.typing as npt
@@ -27,11 +29,21 @@ from evfleet.errors import SimulationError
 FloatArray = npt.NDArray[np.float64]
 
 
-@nb.njit(cache=True)
+#: kernel.apply_segment inlined into the loop below: a compiled call passes BatteryParams and BatteryState
+#: (~170 words) on every segment, ~80 ns, as much as the segment's own work (benchmarks/bench_battery.py).
+#: Same function and options (the loop is compiled without NRT too), so the same results; numba inlines
+#: its IR, so this dispatcher is never compiled (or cached) on its own. (Options as dicts: numba's type
+#: stubs do not list _nrt, see kernel.py.)
+_INLINE_OPTIONS: dict[str, Any] = {**kernel._STATEFUL_OPTIONS, "cache": False, "inline": "always"}
+_LOOP_OPTIONS: dict[str, Any] = {"cache": True, "_nrt": False}
+_apply_segment_inline = nb.njit(**_INLINE_OPTIONS)(kernel.apply_segment.py_func)
+
+
+@nb.njit(**_LOOP_OPTIONS)
 def _apply_many(p: BatteryParams, st: BatteryState, idx: npt.NDArray[np.int64], de: FloatArray, dur: FloatArray,
                 temp: FloatArray, out: FloatArray) -> None:
     for i in range(idx.shape[0]):
-        out[i] = kernel.apply_segment(p, st, idx[i], de[i], dur[i], temp[i])
+        out[i] = _apply_segment_inline(p, st, idx[i], de[i], dur[i], temp[i])
 
 
 @nb.njit(cache=True)

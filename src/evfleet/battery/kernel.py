@@ -47,6 +47,7 @@ from evfleet.battery.state import (
     CH_SMIN,
     CH_TMAX,
     CH_TMIN,
+    KELVIN_OFFSET,
     RF_MAX,
     BatteryParams,
     BatteryState,
@@ -68,7 +69,6 @@ HOURS_PER_YEAR = float(units.HOURS_PER_YEAR)
 HOURS_PER_DAY = float(units.HOURS_PER_DAY)
 DAYS_PER_YEAR = float(units.DAYS_PER_YEAR)
 SECONDS_PER_DAY = float(units.SECONDS_PER_DAY)
-KELVIN_OFFSET = 273.15
 #: The reference code treats |I| <= 1e-5 kW as idle (no aging, no state change).
 REFERENCE_IDLE_KW = 1e-5
 DAYS_PER_MONTH = DAYS_PER_YEAR / 12.0
@@ -102,6 +102,8 @@ def anode_potential_v(soc: FloatArray) -> FloatArray:
 #: A module-level array: numba freezes it into the compiled code as a constant.
 UA_CELLS = 1000
 UA_TABLE = anode_potential_v(np.linspace(0.0, 1.0, UA_CELLS + 1))
+#: Ua's rise across each cell, UA_TABLE[i + 1] - UA_TABLE[i], V.
+UA_STEP = np.diff(UA_TABLE)
 
 #: Options of the state-mutating entry points. `_nrt=False` is numba's switch (leading underscore, but a
 #: long-standing CPU target option) to compile without its reference-counting runtime; see the notes above.
@@ -272,31 +274,77 @@ def _ua_at(i: int, x: float) -> float:
     return UA_TABLE[i] + (UA_TABLE[i + 1] - UA_TABLE[i]) * (x * UA_CELLS - i)
 
 
+#: Below SERIES_Z, expm1(z) / z is its Taylor series to z^5, below SERIES_Z_WIDE to z^11 (truncation
+#: error < z^6 / 5040 resp. z^12 / 13! < 2.2e-16 relative either way); expm1 beyond (the steepest cells,
+#: SoC < ~0.01 at 25 C).
+SERIES_Z = 1e-2
+SERIES_Z_WIDE = 0.25
+
+
+@nb.njit(cache=True, error_model="numpy", inline="always")
+def expm1_over_z(z: float) -> float:
+    """expm1(z) / z, 1 at z = 0, to full precision (the series near 0 avoids cancellation and the division)."""
+    a = abs(z)
+    if a < SERIES_Z:
+        return 1.0 + z * (1.0 / 2.0 + z * (1.0 / 6.0 + z * (1.0 / 24.0 + z * (1.0 / 120.0 + z * (1.0 / 720.0)))))
+    if a < SERIES_Z_WIDE:
+        t = 1.0 / 5040.0 + z * (1.0 / 40320.0 + z * (1.0 / 362880.0 + z * (
+            1.0 / 3628800.0 + z * (1.0 / 39916800.0 + z * (1.0 / 479001600.0)))))
+        return 1.0 + z * (1.0 / 2.0 + z * (1.0 / 6.0 + z * (1.0 / 24.0 + z * (1.0 / 120.0 + z * (
+            1.0 / 720.0 + z * t)))))
+    return math.expm1(z) / z
+
+
 @nb.njit(cache=True, error_model="numpy", inline="always")
 def mean_exp_ua(lam: float, sa: float, sb: float) -> float:
     """Mean of exp(lam Ua(s)) over s between sa and sb (a point value when they are equal).
 
-    Ua is piecewise linear on the UA_TABLE grid, so each cell integrates in closed form,
-    int exp(lam (u0 + g (s - s0))) ds = w exp(lam u0) expm1(z) / z with z = lam (u1 - u0).
+    Ua is piecewise linear on the UA_TABLE grid, so each cell integrates in closed form: over a piece of
+    width w where lam Ua rises by z from lam u0, int exp(lam Ua) ds = w exp(lam u0) g(z), g = expm1(z)/z,
+    and exp(lam Ua) at the piece's end is exp(lam u0) (1 + z g(z)). One exp at the low end, then one g per cell
+    (a short series in most cells, |z| < SERIES_Z): a ramp across many cells costs a few flops per cell.
+    Carrying exp(lam Ua) from node to node by that product adds about one rounding per cell
+    (relative < 1e-13 across the whole table).
     """
     lo = min(max(min(sa, sb), 0.0), 1.0)
     hi = min(max(max(sa, sb), 0.0), 1.0)
     i = min(int(lo * UA_CELLS), UA_CELLS - 1)
+    u_lo = _ua_at(i, lo)
+    e = math.exp(lam * u_lo)
     if hi - lo <= 1e-12:
-        return math.exp(lam * _ua_at(i, lo))
-    total = 0.0
-    x = lo
-    u0 = _ua_at(i, x)
-    while x < hi and i < UA_CELLS:
-        x1 = min(hi, (i + 1) / UA_CELLS)
-        u1 = _ua_at(i, x1)
-        z = lam * (u1 - u0)
-        f = 1.0 + 0.5 * z if abs(z) < 1e-8 else math.expm1(z) / z
-        total += (x1 - x) * math.exp(lam * u0) * f
-        x = x1
-        u0 = u1
-        i += 1
+        return e
+    last = min(int(hi * UA_CELLS), UA_CELLS - 1)
+    if last <= i:  # one cell
+        return e * expm1_over_z(lam * (_ua_at(i, hi) - u_lo))
+    # lo up to node i + 1
+    z = lam * (UA_TABLE[i + 1] - u_lo)
+    eg = e * expm1_over_z(z)
+    total = ((i + 1) / UA_CELLS - lo) * eg
+    e += eg * z
+    # whole cells i + 1 .. last - 1: integral e g / UA_CELLS, then exp(lam Ua) at the next node e + e g z
+    inner = 0.0
+    for j in range(i + 1, last):
+        z = lam * UA_STEP[j]
+        eg = e * expm1_over_z(z)
+        inner += eg
+        e += eg * z
+    total += inner / UA_CELLS
+    # node `last` up to hi
+    total += (hi - last / UA_CELLS) * e * expm1_over_z(lam * (_ua_at(last, hi) - UA_TABLE[last]))
     return total / (hi - lo)
+
+
+@nb.njit(cache=True, error_model="numpy", inline="always")
+def _lfp_temperature_terms(p: BatteryParams, temp_c: float) -> tuple[float, float, float]:
+    """(exp(p2/T), p3/T, exp(p7/T) + exp(-p8/T)) at temp_c; precomputed in p at its constant temperature.
+
+    make_params evaluates the same expressions (state.py), so taking the shortcut changes no result.
+    """
+    if temp_c == p.lfp_temp_c:
+        return p.lfp_exp_cal, p.lfp_lam, p.lfp_exp_cyc
+    c = p.lfp
+    t_k = temp_c + KELVIN_OFFSET
+    return math.exp(c[1] / t_k), c[2] / t_k, math.exp(c[7] / t_k) + math.exp(-c[8] / t_k)
 
 
 @nb.njit(cache=True, error_model="numpy", inline="always")
@@ -318,8 +366,7 @@ def _lfp_accumulate(p: BatteryParams, ch: FloatArray, v: int, sa: float, sb: flo
     """Add a linear SoC ramp sa -> sb over h hours at temp_c to vehicle v's open chunk."""
     if h <= 0.0:
         return
-    t_k = temp_c + KELVIN_OFFSET
-    c = p.lfp
+    exp_cal, lam, exp_cyc = _lfp_temperature_terms(p, temp_c)
     d = abs(sb - sa)
     ch[v, CH_H] += h
     ch[v, CH_EFC] += 0.5 * d
@@ -327,8 +374,8 @@ def _lfp_accumulate(p: BatteryParams, ch: FloatArray, v: int, sa: float, sb: flo
     ch[v, CH_SMAX] = max(ch[v, CH_SMAX], sb)
     if d >= p.lfp_rest_c_per_h * h:
         ch[v, CH_MOVED] += d
-    ch[v, CH_KCAL] += h * abs(c[0]) * math.exp(c[1] / t_k) * mean_exp_ua(c[2] / t_k, sa, sb)
-    ch[v, CH_KTEMP] += h * (math.exp(c[7] / t_k) + math.exp(-c[8] / t_k))
+    ch[v, CH_KCAL] += h * abs(p.lfp[0]) * exp_cal * mean_exp_ua(lam, sa, sb)
+    ch[v, CH_KTEMP] += h * exp_cyc
 
 
 @nb.njit(cache=True, error_model="numpy", inline="always")

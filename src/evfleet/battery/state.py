@@ -8,6 +8,7 @@ per-vehicle arrays, mutated in place by the kernel.
 
 from __future__ import annotations
 
+import math
 import warnings
 from enum import IntEnum
 from typing import NamedTuple
@@ -33,6 +34,9 @@ RF_SIZE = RF_MAX + 1
 CH_H, CH_EFC, CH_SMIN, CH_SMAX, CH_KCAL, CH_KTEMP, CH_MOVED, CH_DIR = range(8)
 CH_CHG_C, CH_DIS_C, CH_TMIN, CH_TMAX, CH_DODMIN, CH_DODMAX = range(8, 14)
 CH_SIZE = 14
+
+#: deg C to K.
+KELVIN_OFFSET = 273.15
 
 
 class ModelId(IntEnum):
@@ -105,6 +109,11 @@ class BatteryParams(NamedTuple):
         lfp_chunk_h: longest chunk of battery time between nrel_lfp_250ah state updates, h.
         lfp_chunk_efc: EFC after which a chunk closes at the next SoC reversal.
         lfp_rest_c_per_h: |dSoC/dt| below this is rest in the chunk's mean C-rate, 1/h.
+        lfp_temp_c: the temperature for which the next three are precomputed: temp_mean_c (the constant
+            temperature of a run without climate or cosines), deg C.
+        lfp_exp_cal: exp(p2/T) at lfp_temp_c (T in K), dimensionless.
+        lfp_lam: p3/T at lfp_temp_c, 1/V.
+        lfp_exp_cyc: exp(p7/T) + exp(-p8/T) at lfp_temp_c, dimensionless.
         capacity_nom_kwh: nameplate capacity Q_nom, kWh.
         consumption_kwh_per_km: battery-side driving consumption, kWh/km.
         max_charge_kw: vehicle (battery-side) charging limit below the taper knee, kW.
@@ -145,6 +154,10 @@ class BatteryParams(NamedTuple):
     lfp_chunk_h: float
     lfp_chunk_efc: float
     lfp_rest_c_per_h: float
+    lfp_temp_c: float
+    lfp_exp_cal: float
+    lfp_lam: float
+    lfp_exp_cyc: float
     capacity_nom_kwh: float
     consumption_kwh_per_km: float
     max_charge_kw: float
@@ -230,6 +243,9 @@ def make_params(battery: BatteryConfig, vehicle: VehicleConfig, start_day_of_yea
             "(spec section 2.2); use wan_rainflow (clamped) or keep temperatures above 0 C"
         )
     lfp = load_lfp_table()
+    # nrel_lfp_250ah's temperature terms at the constant temperature, as the kernel computes them (its
+    # _lfp_temperature_terms; same expressions, so the kernel's results do not depend on the shortcut)
+    t_k = battery.temperature_c + KELVIN_OFFSET
     v_lo, v_hi = table.validity_temperature_c
     # nrel_lfp_250ah checks its own validity range over the run (arrays.validity_warnings)
     if model_id != ModelId.NREL_LFP_250AH and battery.temp_mode != "off" and (t_lo < v_lo or t_hi > v_hi):
@@ -274,6 +290,10 @@ def make_params(battery: BatteryConfig, vehicle: VehicleConfig, start_day_of_yea
         lfp_chunk_h=lfp.chunk_max_h,
         lfp_chunk_efc=lfp.chunk_max_efc,
         lfp_rest_c_per_h=lfp.rest_c_rate_per_h,
+        lfp_temp_c=battery.temperature_c,
+        lfp_exp_cal=math.exp(lfp.coef[1] / t_k),
+        lfp_lam=lfp.coef[2] / t_k,
+        lfp_exp_cyc=math.exp(lfp.coef[7] / t_k) + math.exp(-lfp.coef[8] / t_k),
         capacity_nom_kwh=vehicle.capacity_kwh,
         consumption_kwh_per_km=vehicle.consumption_kwh_per_km,
         max_charge_kw=vehicle.max_charge_kw,
