@@ -81,6 +81,8 @@ read in the recorder; a run constant, an `EP_*` slot set in `Simulator`.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numba as nb
 import numpy as np
 import numpy.typing as npt
@@ -380,10 +382,12 @@ EV_REPOSITION, EV_REPOSITIONED = int(_EK.REPOSITION), int(_EK.REPOSITIONED)
 #: in it, which the compiler cannot prune across calls; measured as ~25 % of a run's time in those updates
 #: (perf). Functions that allocate (`_dispatch_batch`, `_allocate`, `np.median` in `_record_timeseries_row`) and
 #: the entry points called from Python keep it. A function compiled this way must not create an array.
-_no_rc = nb.njit(cache=True, _nrt=False)
+_NO_RC_OPTIONS: dict[str, Any] = {"cache": True, "_nrt": False}
+_no_rc = nb.njit(**_NO_RC_OPTIONS)
 #: An explicit `_nrt=True` for the functions that allocate: a callee that does not set the option inherits
 #: its caller's, so without it a function called from a `_no_rc` one would lose the runtime it needs.
-_rc = nb.njit(cache=True, _nrt=True)
+_RC_OPTIONS: dict[str, Any] = {"cache": True, "_nrt": True}
+_rc = nb.njit(**_RC_OPTIONS)
 
 #: SoC within this of a target counts as reached (avoids endless sub-second top-ups from rounding).
 SOC_EPS = 1e-9
