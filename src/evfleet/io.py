@@ -345,6 +345,8 @@ SUMMARY_FILE = "summary.json"
 TIMESERIES_FILE = "timeseries.parquet"
 VEHICLES_DAILY_FILE = "vehicles_daily.parquet"
 JOBS_FILE = "jobs.parquet"
+JOBS_ZONE_HOUR_FILE = "jobs_zone_hour.parquet"
+PICKUP_WAIT_FILE = "pickup_wait.parquet"
 SESSIONS_FILE = "sessions.parquet"
 STRANDINGS_FILE = "strandings.parquet"
 POWER_HIST_FILE = "power_hist.parquet"
@@ -364,7 +366,9 @@ RUN_FILES: tuple[RunFile, ...] = (
     RunFile(SUMMARY_FILE, "the headline indicators; written last"),
     RunFile(TIMESERIES_FILE, "fleet time series"),
     RunFile(VEHICLES_DAILY_FILE, "per-vehicle end-of-day state"),
-    RunFile(JOBS_FILE, "one row per released job"),
+    RunFile(JOBS_FILE, "one row per released job (output.job_outcomes)"),
+    RunFile(JOBS_ZONE_HOUR_FILE, "request outcomes and passenger seconds per pickup zone and hour"),
+    RunFile(PICKUP_WAIT_FILE, "histogram of the wait from request to pickup"),
     RunFile(SESSIONS_FILE, "one row per charging session"),
     RunFile(STRANDINGS_FILE, "one row per stranding"),
     RunFile(POWER_HIST_FILE, "distribution of fleet grid power"),

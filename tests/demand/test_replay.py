@@ -80,6 +80,22 @@ def test_slices_partition_the_stream() -> None:
     assert np.all(np.diff(whole.release_s) >= 0)
 
 
+def test_a_window_is_drawn_alone_and_only_two_cycles_are_kept() -> None:
+    """A late window drawn alone equals it after the whole replay; at most two cycles' draws are kept."""
+    trips, _ = make_demo_trips(SyntheticCityConfig(days=7, trips_per_day=300), seed=3)
+    cfg = DemandConfig(share=0.8, scale=1.7, jitter_s=120)
+    walked = TripReplay(trips, cfg, seed=2)
+    for d in range(40):
+        walked.jobs(d * SECONDS_PER_DAY, (d + 1) * SECONDS_PER_DAY)
+        assert len(walked._cache) <= 2
+    t0 = 40 * SECONDS_PER_DAY + 3600
+    late = walked.jobs(t0, t0 + 7200)
+    fresh = TripReplay(trips, cfg, seed=2).jobs(t0, t0 + 7200)
+    assert late.size > 0
+    for a, b in zip(late, fresh, strict=True):
+        np.testing.assert_array_equal(a, b)
+
+
 def test_share_thins_reproducibly() -> None:
     """Share keeps about that fraction; the same seed keeps the same trips, another seed others."""
     trips, _ = make_demo_trips(SyntheticCityConfig(days=7, trips_per_day=1000), seed=1)

@@ -39,9 +39,10 @@ def scenario_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 @pytest.fixture(scope="module")
 def finished_run(scenario_file: Path) -> Path:
-    """One finished run folder with the event log (shared; tests copy it before damaging it)."""
+    """One finished run folder with the event log and job rows (shared; tests copy it before damaging it)."""
     out = scenario_file.parent / "done"
-    assert main(["run", str(scenario_file), "--out", str(out), "--event-log", "--no-progress"]) == 0
+    assert main(["run", str(scenario_file), "--out", str(out), "--event-log", "--set", "output.job_outcomes=true",
+                 "--no-progress"]) == 0
     return out
 
 

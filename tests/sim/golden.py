@@ -114,7 +114,9 @@ def run_case(case: GoldenCase, out_dir: Path, *, data_dir: Path | None, cache_di
     from evfleet.config import load_builtin
     from evfleet.experiments.runner import prepare, run_scenario
 
-    over = {"clock.horizon_days": case.days, "traffic.cache_dir": str(cache_dir), **case.overrides}
+    # job rows on: the stored fingerprints include jobs.parquet (written by default before issue 18)
+    over = {"clock.horizon_days": case.days, "traffic.cache_dir": str(cache_dir), "output.job_outcomes": True,
+            **case.overrides}
     sc = load_builtin(case.builtin).with_overrides(over)
     contexts = {} if contexts is None else contexts
     if case.builtin not in contexts:

@@ -38,8 +38,7 @@ scenarios = st.fixed_dictionaries({
 def check_tick(sim: Simulator, soh_prev: np.ndarray[Any, Any]) -> None:
     """Assert every invariant of the engine state at a tick boundary."""
     F, S = sim.F, sim.S
-    n_rel = int(sim.ctr[K.C_RELEASED])
-    states = sim.ji[K.JI_STATE, :n_rel]
+    states = sim.recorder.jobs()["state"]  # every released job, also those that left the job arrays
     tot = sim.totals()
     pending = int(np.isin(states, [JobState.ARRIVED, JobState.ASSIGNED, JobState.IN_PROGRESS]).sum())
     assert tot["jobs_released"] == tot["jobs_completed"] + tot["jobs_rejected"] + tot["jobs_failed"] + pending
@@ -71,7 +70,7 @@ def check_tick(sim: Simulator, soh_prev: np.ndarray[Any, Any]) -> None:
     busy = F.job[F.job >= 0]
     assert busy.size == np.unique(busy).size
     for v in np.flatnonzero(F.job >= 0):
-        assert sim.ji[K.JI_VEHICLE, F.job[v]] == v
+        assert sim.ji[K.JI_VEHICLE, F.job[v] - sim.job_base] == v
         assert F.status[v] in (VS.TO_PICKUP, VS.WITH_PASSENGER)
 
 

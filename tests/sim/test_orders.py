@@ -69,7 +69,8 @@ def test_serve_rules(make_sim: Callable[..., Simulator]) -> None:
     o.job[0] = 10**9
     with pytest.raises(SimulationError, match="vehicle 0: serve job 1000000000: no such released job"):
         sim.apply_orders(o)
-    assigned = int(sim.ji[K.JI_STATE, : sim.jobs_loaded].tolist().index(3))  # a COMPLETE job
+    live = sim.recorder.live_jobs()  # released jobs still in the job arrays
+    assigned = int(live["job"][live["state"].tolist().index(3)])  # a COMPLETE job
     o.job[0] = assigned
     with pytest.raises(SimulationError, match=f"vehicle 0: serve job {assigned}: the job is COMPLETE"):
         sim.apply_orders(o)

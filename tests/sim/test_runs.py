@@ -114,7 +114,8 @@ class _Interrupt(EightyTwentyPolicy):
 def test_checkpoint_resume_identical(tiny_ctx: tuple[Any, RunContext], tmp_path: Path) -> None:
     """A run interrupted (Ctrl-C) and resumed from its checkpoint writes the same results as an uninterrupted one."""
     sc, ctx = tiny_ctx
-    sc = sc.with_overrides({"output.checkpoint_every_days": 0.25, "clock.horizon_days": 1.5})
+    sc = sc.with_overrides({"output.checkpoint_every_days": 0.25, "clock.horizon_days": 1.5,
+                            "output.job_outcomes": True})
     full, cut = tmp_path / "full", tmp_path / "cut"
     a = run_scenario(sc, full, context=ctx)
     with pytest.raises(KeyboardInterrupt):
@@ -122,7 +123,8 @@ def test_checkpoint_resume_identical(tiny_ctx: tuple[Any, RunContext], tmp_path:
     assert not (cut / "summary.json").exists() and (cut / "checkpoint" / "state.npz").exists()
     b = resume_run(cut, context=ctx, policy=_Interrupt(None))
     assert _strip(a) == _strip(b)
-    for name in ("timeseries", "vehicles_daily", "jobs", "sessions", "strandings", "power_hist", "events"):
+    for name in ("timeseries", "vehicles_daily", "jobs", "jobs_zone_hour", "sessions", "strandings", "power_hist",
+                 "events"):
         ta, tb = pq.read_table(full / f"{name}.parquet"), pq.read_table(cut / f"{name}.parquet")
         assert ta.equals(tb), name
     assert json.loads((cut / "manifest.json").read_text())["resumed"] is True
@@ -137,8 +139,9 @@ def test_demo_end_to_end(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys
     text = capsys.readouterr().out
     assert "revenue" in text and "SoH at end" in text
     for name in ("scenario.toml", "manifest.json", "summary.json", "timeseries.parquet", "vehicles_daily.parquet",
-                 "jobs.parquet", "sessions.parquet", "strandings.parquet", "power_hist.parquet"):
+                 "jobs_zone_hour.parquet", "sessions.parquet", "strandings.parquet", "power_hist.parquet"):
         assert (out / name).is_file(), name
+    assert not (out / "jobs.parquet").exists()  # one row per request only when output.job_outcomes asks
     summary = json.loads((out / "summary.json").read_text())
     assert SUMMARY_KEYS <= set(summary)
     assert summary["jobs_completed"] > 1000 and summary["energy_charged_grid_kwh"] > 0

@@ -181,14 +181,15 @@ class OutputConfig:
     Attributes:
         timeseries_interval_s: aggregation interval of the fleet time series, s (multiple of tick_s).
         vehicle_daily: write the per-vehicle daily state table.
-        job_outcomes: write the per-job outcome table.
+        job_outcomes: write the per-job outcome table (jobs.parquet, streamed); off, a run keeps only the
+            counts per pickup zone and hour (jobs_zone_hour.parquet) and the summary's totals.
         event_log: keep an event log (and its hash in the summary).
         checkpoint_every_days: write a resumable checkpoint this often, days; None = never.
     """
 
     timeseries_interval_s: int = 3600
     vehicle_daily: bool = True
-    job_outcomes: bool = True
+    job_outcomes: bool = False
     event_log: bool = False
     checkpoint_every_days: float | None = None
 

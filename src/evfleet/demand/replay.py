@@ -11,7 +11,8 @@ Time mapping (documented contract):
   time t maps to data time `period_start + (t mod period_s)`; cycle c = t // period_s.
 - Each cycle is thinned (`share`) and replicated (`scale`, with jitter of the copies' release times)
   afresh from a generator seeded by (seed, cycle), so any cycle can be produced on its own, in any
-  order, and always identically.
+  order, and always identically. A cycle is drawn when the clock first reaches it and kept only as
+  (row, release time) pairs; `jobs(t0, t1)` materialises the job columns of its window alone.
 """
 
 from __future__ import annotations
@@ -133,15 +134,15 @@ class TripReplay:
         fare = np.asarray(fare, dtype=np.float64)[rows]
         self.fares_missing = int(np.isnan(fare).sum())
         self._fare = np.nan_to_num(fare, nan=0.0)
-        self._cache: dict[int, JobTable] = {}
+        self._cache: dict[int, tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]]] = {}
 
     @property
     def trips_per_period(self) -> int:
         """Recorded trips inside one cycled period (before thinning/scaling)."""
         return int(self._offset_s.shape[0])
 
-    def cycle(self, c: int) -> JobTable:
-        """All jobs of cycle `c` (sim times [c * period_s, (c + 1) * period_s)), sorted by release."""
+    def _cycle_order(self, c: int) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]]:
+        """Cycle `c`'s jobs as (row of the cycled period, release time), sorted by release (cached, last 2)."""
         if c in self._cache:
             return self._cache[c]
         cfg = self.cfg
@@ -165,31 +166,36 @@ class TripReplay:
                 idx = np.concatenate([base, extra])
                 release = np.concatenate([release, extra_release])
         order = np.argsort(release, kind="stable")
-        idx = idx[order]
-        jobs = JobTable(
-            release_s=release[order].astype(np.int64) + np.int64(c) * self.period_s,
-            pickup_zone=self._pu[idx],
-            dropoff_zone=self._do[idx],
-            distance_km=self._dist[idx],
-            duration_s=self._dur[idx],
-            fare=self._fare[idx],
-            trip_row=self._rows[idx],
-        )
-        if len(self._cache) >= 4:
+        out = (idx[order].astype(np.int64), release[order].astype(np.int64) + np.int64(c) * self.period_s)
+        if len(self._cache) >= 2:
             self._cache.pop(next(iter(self._cache)))
-        self._cache[c] = jobs
-        return jobs
+        self._cache[c] = out
+        return out
+
+    def _gather(self, idx: npt.NDArray[np.int64], release_s: npt.NDArray[np.int64]) -> JobTable:
+        return JobTable(
+            release_s=release_s, pickup_zone=self._pu[idx], dropoff_zone=self._do[idx], distance_km=self._dist[idx],
+            duration_s=self._dur[idx], fare=self._fare[idx], trip_row=self._rows[idx],
+        )
+
+    def cycle(self, c: int) -> JobTable:
+        """All jobs of cycle `c` (sim times [c * period_s, (c + 1) * period_s)), sorted by release."""
+        return self._gather(*self._cycle_order(c))
 
     def jobs(self, t0_s: int, t1_s: int) -> JobTable:
-        """Jobs released in [t0_s, t1_s), sorted by release time (array slices, no row loop)."""
+        """Jobs released in [t0_s, t1_s), sorted by release time.
+
+        Only the window's rows are materialised: a cycle is kept as (row, release time) pairs drawn from its
+        seeded stream when the clock first reaches it, and the job columns are gathered for the window.
+        """
         if t1_s <= t0_s:
             return _empty_jobs()
         parts = []
         for c in range(int(t0_s // self.period_s), int((t1_s - 1) // self.period_s) + 1):
-            jc = self.cycle(c)
-            lo, hi = np.searchsorted(jc.release_s, [t0_s, t1_s], side="left")
+            idx, rel = self._cycle_order(c)
+            lo, hi = np.searchsorted(rel, [t0_s, t1_s], side="left")
             if hi > lo:
-                parts.append(jc.take(slice(lo, hi)))
+                parts.append(self._gather(idx[lo:hi], rel[lo:hi]))
         return JobTable.concat(parts)
 
     def data_time_s(self, t_s: npt.ArrayLike) -> npt.NDArray[np.int64]:

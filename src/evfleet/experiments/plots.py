@@ -604,22 +604,33 @@ class ZoneOutcomes:
 
 
 def zone_outcomes(run: RunDir) -> ZoneOutcomes:
-    """Count a run's served and lost requests per pickup zone and its strandings per zone (jobs.parquet).
+    """Count a run's served and lost requests per pickup zone and its strandings per zone.
+
+    From jobs.parquet, or, when the run kept no job rows (output.job_outcomes = false), from the same
+    counts in jobs_zone_hour.parquet.
 
     Raises:
-        DataError: the run has no jobs.parquet (output.job_outcomes = false).
+        DataError: the run has neither file.
     """
     jobs = run.table("jobs.parquet")
-    if jobs is None:
-        raise DataError(f"{run.path}: the map needs jobs.parquet (output.job_outcomes = true)")
     st = run.table("strandings.parquet") or {"zone": np.zeros(0, np.int64)}
-    pz = jobs["pickup_zone"].astype(np.int64)
-    state = jobs["state"].astype(np.int64)
     sz = st["zone"].astype(np.int64)
-    zones = np.unique(np.concatenate([pz, sz]))
-    served = np.bincount(np.searchsorted(zones, pz[state == JobState.COMPLETE]), minlength=zones.size)
-    lost_pz = pz[np.isin(state, (JobState.REJECTED, JobState.FAILED))]
-    lost = np.bincount(np.searchsorted(zones, lost_pz), minlength=zones.size)
+    if jobs is not None:
+        pz = jobs["pickup_zone"].astype(np.int64)
+        state = jobs["state"].astype(np.int64)
+        zones = np.unique(np.concatenate([pz, sz]))
+        served = np.bincount(np.searchsorted(zones, pz[state == JobState.COMPLETE]), minlength=zones.size)
+        lost_pz = pz[np.isin(state, (JobState.REJECTED, JobState.FAILED))]
+        lost = np.bincount(np.searchsorted(zones, lost_pz), minlength=zones.size)
+    else:
+        zh = run.table("jobs_zone_hour.parquet")
+        if zh is None:
+            raise DataError(f"{run.path}: the map needs jobs.parquet or jobs_zone_hour.parquet")
+        zz = zh["zone"].astype(np.int64)
+        zones = np.unique(np.concatenate([zz, sz]))
+        i = np.searchsorted(zones, zz)
+        served = np.bincount(i, weights=zh["completed"], minlength=zones.size)
+        lost = np.bincount(i, weights=zh["rejected"] + zh["failed"], minlength=zones.size)
     strand = np.bincount(np.searchsorted(zones, sz), minlength=zones.size)
     return ZoneOutcomes(zones, served.astype(np.int64), lost.astype(np.int64), strand.astype(np.int64))
 
@@ -773,7 +784,7 @@ def applicable_figures(runs: Sequence[RunDir]) -> list[str]:
     names = ["soh", "revenue", "week_power"]
     if all(r.has("power_hist.parquet") for r in runs):
         names.append("power_dist")
-    if all(r.has("jobs.parquet") and r.city != "synthetic" for r in runs):
+    if all((r.has("jobs.parquet") or r.has("jobs_zone_hour.parquet")) and r.city != "synthetic" for r in runs):
         names.append("map")
     return names
 

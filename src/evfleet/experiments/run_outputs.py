@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import functools
 import json
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -14,13 +16,16 @@ from evfleet.config import Scenario
 from evfleet.demand import DemandData
 from evfleet.economics import Costs, RunSeries, bill_table, run_costs, station_tariff_tables
 from evfleet.errors import DataError
+from evfleet.experiments.table_stream import ParquetStream
 from evfleet.io import (
     BILL_FILE,
     CHECKPOINT_DIR,
     DATA_QUALITY_FILE,
     EVENTS_FILE,
     JOBS_FILE,
+    JOBS_ZONE_HOUR_FILE,
     MANIFEST_FILE,
+    PICKUP_WAIT_FILE,
     POWER_HIST_FILE,
     SCENARIO_FILE,
     SESSIONS_FILE,
@@ -38,6 +43,98 @@ from evfleet.sim.engine import Simulator
 
 _STATE_FILE = "state.npz"
 _META_FILE = "meta.json"
+_PARTS_DIR = "parts"  # under CHECKPOINT_DIR: the streamed rows sealed at the last checkpoint
+
+#: Streamed tables of a run: recorder table name -> file. The fleet time series is not streamed: it has one
+#: row per `output.timeseries_interval_s` whatever the fleet and demand, and the economics reads it whole.
+STREAM_FILES = {
+    "vehicles_daily": VEHICLES_DAILY_FILE, "jobs": JOBS_FILE, "sessions": SESSIONS_FILE,
+    "strandings": STRANDINGS_FILE, "events": EVENTS_FILE,
+}
+
+
+class RunStreams:
+    """The run's per-event and per-vehicle-day tables, streamed to Parquet as the simulation drains them.
+
+    Memory holds at most one row group per table, however long the run and however many requests. Tables
+    the scenario does not ask for (`output.vehicle_daily`, `output.job_outcomes`, `output.event_log`) get a
+    sink that drops the rows, so they are not kept either. With `out_dir` None every table is dropped.
+
+    Args:
+        scenario: the run's scenario (which tables, station names).
+        out_dir: the run directory, or None.
+        parts: {table: part files} sealed at the checkpoint a resumed run continues from.
+    """
+
+    def __init__(self, scenario: Scenario, out_dir: Path | None, parts: dict[str, list[str]] | None = None) -> None:
+        o = scenario.output
+        self.out_dir = out_dir
+        self.wanted = {"sessions", "strandings"} if out_dir is not None else set()
+        if out_dir is not None:
+            self.wanted |= {n for n, on in (("vehicles_daily", o.vehicle_daily), ("jobs", o.job_outcomes),
+                                            ("events", o.event_log)) if on}
+        self._parts = {k: [self._parts_dir() / p for p in v] for k, v in (parts or {}).items()}
+        self.streams: dict[str, ParquetStream] = {}
+
+    def _parts_dir(self) -> Path:
+        assert self.out_dir is not None
+        return self.out_dir / CHECKPOINT_DIR / _PARTS_DIR
+
+    def sinks(self) -> dict[str, Callable[[dict[str, npt.NDArray[Any]]], None]]:
+        """{table: sink} for `Simulator(sinks=...)`; the event sink exists only when the log is asked for."""
+        out: dict[str, Callable[[dict[str, npt.NDArray[Any]]], None]] = {}
+        for name in STREAM_FILES:
+            if name in self.wanted:
+                out[name] = functools.partial(self._write, name)
+            elif name != "events":
+                out[name] = _drop
+        return out
+
+    def _stream(self, name: str, empty: dict[str, npt.NDArray[Any]]) -> ParquetStream:
+        if name not in self.streams:
+            assert self.out_dir is not None
+            self.streams[name] = ParquetStream(
+                self.out_dir / STREAM_FILES[name], empty={k: v[:0] for k, v in empty.items()},
+                parts_dir=self._parts_dir(), parts=self._parts.get(name, []),
+            )
+        return self.streams[name]
+
+    def _write(self, name: str, columns: dict[str, npt.NDArray[Any]]) -> None:
+        self._stream(name, columns).write(columns)
+
+    def sealed_event_blocks(self) -> Iterator[dict[str, npt.NDArray[Any]]]:
+        """Event columns sealed before the checkpoint, row group by row group (to restore the event hash)."""
+        import pyarrow.parquet as pq
+
+        for p in self._parts.get("events", []):
+            f = pq.ParquetFile(p)
+            for g in range(f.num_row_groups):
+                t = f.read_row_group(g)
+                yield {k: t.column(k).to_numpy() for k in t.column_names}
+
+    def seal(self, sim: Simulator) -> dict[str, list[str]]:
+        """Seal every stream's rows so far as part files (a checkpoint); {table: part file names}."""
+        sim.recorder.drain()
+        for name in self.wanted:
+            self._stream(name, sim.recorder.empty_columns(name))
+        return {name: [p.name for p in s.seal()] for name, s in self.streams.items()}
+
+    def close(self, sim: Simulator) -> None:
+        """Publish every asked-for table (an empty one if it got no rows)."""
+        sim.recorder.drain()
+        if "jobs" in self.wanted:  # the jobs still in the engine's arrays follow the finished ones
+            self._write("jobs", sim.recorder.live_jobs())
+        for name in sorted(self.wanted):
+            self._stream(name, sim.recorder.empty_columns(name)).close()
+
+    def abort(self) -> None:
+        """Remove the unpublished rows of every stream (a run that failed)."""
+        for s in self.streams.values():
+            s.abort()
+
+
+def _drop(columns: dict[str, npt.NDArray[Any]]) -> None:
+    """A sink for rows nobody asked for."""
 
 
 def write_table(path: Path, columns: dict[str, npt.NDArray[Any]], metadata: dict[str, str] | None = None) -> None:
@@ -118,17 +215,11 @@ def summarize(scenario: Scenario, sim: Simulator, wall_time_s: float) -> dict[st
     """The summary.json dict of a finished (or stopped) simulation."""
     tot = sim.totals()
     med, q25, q75 = _quantiles(sim.F.soh.copy())
-    daily = sim.recorder.daily()
     yearly = []
     n = sim.n_vehicles
-    if daily["day"].size:
-        days = daily["day"].reshape(-1, n)[:, 0]
-        soh = daily["soh"].reshape(-1, n)
-        for y in range(1, int(days.max() + 1) // 365 + 1):
-            rows = np.flatnonzero(days == 365 * y - 1)
-            if rows.size:
-                m, a, b = _quantiles(soh[rows[0]])
-                yearly.append({"year": y, "median": m, "q25": a, "q75": b})
+    for y, soh in enumerate(sim.recorder.soh_year_ends(), start=1):
+        m, a, b = _quantiles(soh)
+        yearly.append({"year": y, "median": m, "q25": a, "q75": b})
     limit = scenario.grid.limit_kw
     costs = run_economics(scenario, sim)
     econ = ({} if costs is None else costs.summary) | grid_event_summary(scenario, sim)
@@ -179,42 +270,44 @@ def write_outputs(
     demand: DemandData,
     summary: dict[str, Any],
     manifest: dict[str, Any],
+    streams: RunStreams,
 ) -> None:
-    """Write every file of the run directory; `manifest.json` then `summary.json` last."""
+    """Publish the streamed tables, write the other files; `manifest.json` then `summary.json` last."""
     out_dir.mkdir(parents=True, exist_ok=True)
     rec = sim.recorder
     write_text(out_dir / SCENARIO_FILE, scenario.to_toml())
+    streams.close(sim)
     write_table(out_dir / TIMESERIES_FILE, rec.timeseries(), {"station_names": json.dumps(scenario.station_names)})
-    if scenario.output.vehicle_daily:
-        write_table(out_dir / VEHICLES_DAILY_FILE, rec.daily())
-    if scenario.output.job_outcomes:
-        write_table(out_dir / JOBS_FILE, rec.jobs())
-    write_table(out_dir / SESSIONS_FILE, rec.sessions())
-    write_table(out_dir / STRANDINGS_FILE, rec.strandings())
     write_table(out_dir / POWER_HIST_FILE, rec.power_hist())
+    write_table(out_dir / JOBS_ZONE_HOUR_FILE, rec.zone_hour())
+    write_table(out_dir / PICKUP_WAIT_FILE, rec.pickup_waits())
     costs = run_economics(scenario, sim)
     if costs is not None:
         write_table(out_dir / BILL_FILE, bill_table(costs.bills, scenario.station_names))
-    if rec.keep_events:
-        write_table(out_dir / EVENTS_FILE, rec.events())
     if demand.quality is not None:
         write_json(out_dir / DATA_QUALITY_FILE, demand.quality)
     write_json(out_dir / MANIFEST_FILE, manifest)
     write_json(out_dir / SUMMARY_FILE, summary)
 
 
-def write_checkpoint(out_dir: Path, sim: Simulator, meta: dict[str, Any]) -> None:
-    """Write a resumable checkpoint (state + recorded rows) atomically under out_dir/checkpoint/."""
+def write_checkpoint(out_dir: Path, sim: Simulator, meta: dict[str, Any], streams: RunStreams) -> None:
+    """Write a resumable checkpoint (state, aggregates, sealed stream parts) under out_dir/checkpoint/.
+
+    The streams' parts are sealed first and listed in meta.json (written last): a resume uses exactly the
+    parts listed, so a crash between the two steps leaves the previous checkpoint valid.
+    """
     import time
 
     d = out_dir / CHECKPOINT_DIR
     d.mkdir(parents=True, exist_ok=True)
+    parts = streams.seal(sim)
     arrays = {f"sim.{k}": v for k, v in sim.state_arrays().items()}
     arrays.update(sim.recorder.state_arrays())
     with atomic_path(d / _STATE_FILE) as tmp, open(tmp, "wb") as fh:
         np.savez(fh, **arrays)  # type: ignore[arg-type]
     m = {k: v for k, v in meta.items() if k not in ("t_wall0",)}
     m["t_s"] = sim.t_s
+    m["stream_parts"] = parts
     m["scenario_hash"] = sim.scenario.hash()
     m["wall_before_s"] = float(meta["wall_before_s"]) + time.perf_counter() - float(meta["t_wall0"])
     write_json(d / _META_FILE, m)

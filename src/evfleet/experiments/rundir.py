@@ -25,7 +25,9 @@ from evfleet.io import (
     DATA_QUALITY_FILE,
     EVENTS_FILE,
     JOBS_FILE,
+    JOBS_ZONE_HOUR_FILE,
     MANIFEST_FILE,
+    PICKUP_WAIT_FILE,
     POWER_HIST_FILE,
     SCENARIO_FILE,
     SESSIONS_FILE,
@@ -290,7 +292,7 @@ def table_problems(run: RunDir) -> list[str]:
     expected = [
         (TIMESERIES_FILE, True), (VEHICLES_DAILY_FILE, run.scenario.output.vehicle_daily), (JOBS_FILE, False),
         (SESSIONS_FILE, False), (STRANDINGS_FILE, False), (POWER_HIST_FILE, False), (EVENTS_FILE, False),
-        (BILL_FILE, False),
+        (BILL_FILE, False), (JOBS_ZONE_HOUR_FILE, False), (PICKUP_WAIT_FILE, False),
     ]
     problems = []
     for name, wanted in expected:

@@ -31,6 +31,7 @@ from evfleet.demand import DemandData, TripReplay, load_demand
 from evfleet.economics import station_tariff_tables
 from evfleet.errors import ConfigError
 from evfleet.experiments.run_outputs import (
+    RunStreams,
     load_checkpoint,
     summarize,
     write_checkpoint,
@@ -167,6 +168,7 @@ def _simulate(
     progress: bool,
     meta: dict[str, Any],
     start_date: dt.date,
+    streams: RunStreams,
 ) -> None:
     """Drive the decision loop to the horizon, updating progress daily and checkpointing when asked."""
     every = scenario.output.checkpoint_every_days
@@ -190,7 +192,7 @@ def _simulate(
                 next_day = (sim.t_s // SECONDS_PER_DAY + 1) * SECONDS_PER_DAY
             if next_ck is not None and sim.t_s >= next_ck and not sim.done:
                 assert out_dir is not None
-                write_checkpoint(out_dir, sim, meta)
+                write_checkpoint(out_dir, sim, meta, streams)
                 next_ck = ((sim.t_s - sim.start_s) // ck_s + 1) * ck_s + sim.start_s
     finally:
         bar.close()
@@ -272,7 +274,8 @@ def _run_scenario(
     scenario = resolve_stations(scenario, ctx)
     replay = ctx.replay(scenario)
     pol = _resolve_policy(scenario, policy)
-    sim = Simulator(scenario, replay, ctx.travel, keep_events=scenario.output.event_log)
+    streams = RunStreams(scenario, out_dir)
+    sim = Simulator(scenario, replay, ctx.travel, keep_jobs=False, sinks=streams.sinks())
     meta = {
         "started_at": utc_now_iso(),
         "policy": getattr(pol, "name", scenario.policy.name),
@@ -284,12 +287,23 @@ def _run_scenario(
     if out_dir is not None:
         write_text(out_dir / SCENARIO_FILE, scenario.to_toml())
     pol.reset(sim.view, scenario.seed)
-    _simulate(scenario, sim, pol, out_dir, progress, meta, _start_date(replay))
-    return _finish(scenario, sim, ctx, out_dir, meta, t_wall)
+    return _run(scenario, sim, pol, ctx, out_dir, progress, meta, _start_date(replay), streams, t_wall)
+
+
+def _run(scenario: Scenario, sim: Simulator, pol: Policy, ctx: RunContext, out_dir: Path | None, progress: bool,
+         meta: dict[str, Any], start_date: dt.date, streams: RunStreams, t_wall: float) -> dict[str, Any]:
+    """Simulate to the horizon and finish; a failure removes the unpublished streamed rows."""
+    try:
+        _simulate(scenario, sim, pol, out_dir, progress, meta, start_date, streams)
+        return _finish(scenario, sim, ctx, out_dir, meta, t_wall, streams)
+    except BaseException:
+        streams.abort()
+        raise
 
 
 def _finish(
-    scenario: Scenario, sim: Simulator, ctx: RunContext, out_dir: Path | None, meta: dict[str, Any], t_wall: float
+    scenario: Scenario, sim: Simulator, ctx: RunContext, out_dir: Path | None, meta: dict[str, Any], t_wall: float,
+    streams: RunStreams,
 ) -> dict[str, Any]:
     wall = float(meta["wall_before_s"]) + time.perf_counter() - t_wall
     summary = summarize(scenario, sim, wall)
@@ -310,7 +324,7 @@ def _finish(
             "resumed": bool(meta.get("resumed", False)),
             "data_dir": meta.get("data_dir"),
         }
-        write_outputs(out_dir, scenario, sim, ctx.demand, summary, manifest)
+        write_outputs(out_dir, scenario, sim, ctx.demand, summary, manifest, streams)
         shutil.rmtree(out_dir / CHECKPOINT_DIR, ignore_errors=True)  # finished: nothing left to resume
     return summary
 
@@ -350,14 +364,16 @@ def _resume_run(run_dir: Path, data_dir: str | os.PathLike[str] | None, progress
     ctx = context if context is not None else prepare(scenario, dd)
     replay = ctx.replay(scenario)
     pol = _resolve_policy(scenario, policy)
-    sim = Simulator(scenario, replay, ctx.travel, keep_events=scenario.output.event_log)
+    streams = RunStreams(scenario, run_dir, parts=meta.get("stream_parts", {}))
+    sim = Simulator(scenario, replay, ctx.travel, keep_jobs=False, sinks=streams.sinks())
     sim.load_state_arrays({k[4:]: v for k, v in arrays.items() if k.startswith("sim.")})
     sim.recorder.load_state_arrays({k: v for k, v in arrays.items() if k.startswith("rec.")})
+    if sim.record_events:
+        sim.recorder.rehash_events(streams.sealed_event_blocks())
     meta["resumed"] = True
     meta["t_wall0"] = t_wall
     pol.reset(sim.view, scenario.seed)
-    _simulate(scenario, sim, pol, run_dir, progress, meta, _start_date(replay))
-    return _finish(scenario, sim, ctx, run_dir, meta, t_wall)
+    return _run(scenario, sim, pol, ctx, run_dir, progress, meta, _start_date(replay), streams, t_wall)
 
 
 def format_summary(summary: dict[str, Any]) -> str:

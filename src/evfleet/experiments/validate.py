@@ -1,10 +1,11 @@
 """A run's operating figures held against reference ranges of real taxi fleets (`evfleet validate`).
 
-The figures are computed from a finished run directory's files only (summary, jobs, sessions,
-timeseries), so any run can be validated after the fact. Per vehicle-day figures divide by the fleet's
-vehicle-days, `n_vehicles x horizon_days` (retired and stranded vehicles included, as a fleet operator
-counts cars). The reference ranges come from the shipped, cited file `references/real_fleet_kpis.toml`
-(sources gathered in `shared/specs/real-fleet-kpis.md`); a figure outside its range is flagged.
+The figures are computed from a finished run directory's files only (summary, sessions, timeseries, and
+jobs, or when the run kept no job rows, jobs_zone_hour and pickup_wait), so any run can be validated after
+the fact. Per vehicle-day figures divide by the fleet's vehicle-days, `n_vehicles x horizon_days` (retired
+and stranded vehicles included, as a fleet operator counts cars). The reference ranges come from the
+shipped, cited file `references/real_fleet_kpis.toml` (sources gathered in
+`shared/specs/real-fleet-kpis.md`); a figure outside its range is flagged.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
 from evfleet.errors import DataError
 from evfleet.experiments.rundir import RunDir
@@ -149,13 +151,18 @@ def operating_figures(run: RunDir, references: dict[str, Reference] | None = Non
             "" if v is not None else f"the run's summary has no {k} (written since evfleet issue 11)")
     add("trips_per_vehicle_day", "trips per vehicle-day", "trips", s.jobs_completed * per_day)
     jobs = run.table("jobs.parquet")
+    zone_hour = run.table("jobs_zone_hour.parquet")
+    waits = run.table("pickup_wait.parquet")
     if jobs is not None:
         done = (jobs["pickup_s"] >= 0) & (jobs["dropoff_s"] >= 0)
         h = float((jobs["dropoff_s"][done] - jobs["pickup_s"][done]).sum()) / 3600.0
         add("passenger_hours_per_vehicle_day", "hours with a passenger per vehicle-day", "h", h * per_day)
+    elif zone_hour is not None and "passenger_s" in zone_hour:  # the same sum, kept per zone and hour
+        h = float(zone_hour["passenger_s"].sum()) / 3600.0
+        add("passenger_hours_per_vehicle_day", "hours with a passenger per vehicle-day", "h", h * per_day)
     else:
         add("passenger_hours_per_vehicle_day", "hours with a passenger per vehicle-day", "h", math.nan,
-            "needs jobs.parquet (output.job_outcomes)")
+            "needs jobs.parquet (output.job_outcomes) or jobs_zone_hour.parquet")
     add("on_duty_hours_per_vehicle_day", "hours on duty per vehicle-day", "h", _on_duty_hours(run) * per_day,
         "vehicles neither stranded nor retired, from the time series (no shifts: 24 h)")
     ses = run.table("sessions.parquet")
@@ -173,9 +180,26 @@ def operating_figures(run: RunDir, references: dict[str, Reference] | None = Non
         got = jobs["pickup_s"] >= 0
         if got.any():
             wait = float(np.median(jobs["pickup_s"][got] - jobs["release_s"][got])) / 60.0
+    elif waits is not None:
+        wait = histogram_median(waits["wait_s"], waits["jobs"]) / 60.0
     add("median_pickup_wait_min", "median wait from request to pickup", "min", wait,
-        "" if jobs is not None else "needs jobs.parquet (output.job_outcomes)")
+        "" if jobs is not None or waits is not None
+        else "needs jobs.parquet (output.job_outcomes) or pickup_wait.parquet")
     return figs
+
+
+def histogram_median(values: npt.NDArray[Any], counts: npt.NDArray[Any]) -> float:
+    """The median of the sample with `counts[i]` copies of `values[i]` (values ascending), as np.median gives.
+
+    NaN for an empty sample.
+    """
+    n = int(np.sum(counts))
+    if n == 0:
+        return math.nan
+    cum = np.cumsum(counts)
+    lo = float(values[int(np.searchsorted(cum, (n - 1) // 2, side="right"))])
+    hi = float(values[int(np.searchsorted(cum, n // 2, side="right"))])
+    return (lo + hi) / 2.0
 
 
 def _on_duty_hours(run: RunDir) -> float:

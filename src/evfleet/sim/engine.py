@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import datetime as dt
 import hashlib
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -39,8 +40,8 @@ from evfleet.sim.api import (
 )
 from evfleet.sim.dispatch import new_zone_index, visit_order
 from evfleet.sim.grid_events import resolve_grid_events
-from evfleet.sim.operations import REPOSITION_NAMES
-from evfleet.sim.recorder import Recorder
+from evfleet.sim.operations import REPOSITION_DEMAND, REPOSITION_NAMES
+from evfleet.sim.recorder import Recorder, Sink
 from evfleet.traffic.kernel import TravelKernel, time_bucket
 from evfleet.traffic.protocol import TravelModel
 from evfleet.traffic.quantile import distance_quantile_km
@@ -93,6 +94,9 @@ class Simulator:
         record: collect time series, daily rows, sessions and strandings (off for fast RL rollouts).
         record_events: keep the event log and its hash (default: output.event_log).
         keep_events: keep event rows in memory (tests; implies record_events).
+        keep_jobs: keep the rows of finished jobs for `recorder.jobs()` (off: only per zone-hour counts).
+        sinks: {table: callable} streaming recorded tables instead of keeping them (see `Recorder`);
+            an "events" sink implies record_events.
     """
 
     def __init__(
@@ -109,6 +113,8 @@ class Simulator:
         record: bool = True,
         record_events: bool | None = None,
         keep_events: bool = False,
+        keep_jobs: bool = True,
+        sinks: Mapping[str, Sink] | None = None,
     ) -> None:
         if not scenario.stations:
             raise ConfigError(
@@ -151,12 +157,12 @@ class Simulator:
         self._tariffs = station_tariff_tables(scenario)
         rec_events = scenario.output.event_log if record_events is None else bool(record_events)
         self.record = bool(record)
-        self.record_events = rec_events or keep_events
+        self.record_events = rec_events or keep_events or "events" in (sinks or {})
         self.state: KS.KernelState = self._new_state()
         K.index_idle(self.state)
         self._pol_off = np.zeros(KS.N_POL)
         self._native_orders = KS.new_order_arrays(n)
-        self.recorder = Recorder(self, keep_events=keep_events)
+        self.recorder = Recorder(self, keep_events=keep_events, keep_jobs=keep_jobs, sinks=sinks)
         self._load_jobs_until(self.start_s + self.tick_s)
         K.prepare(self.state)
         self.view = SimView(self)
@@ -344,15 +350,44 @@ class Simulator:
         """Jobs loaded so far (ids 0..jobs_loaded-1)."""
         return int(self.ctr[KS.C_LOADED])
 
+    @property
+    def job_base(self) -> int:
+        """Id of the first job still held in the job arrays (column 0); earlier jobs are finished and dropped."""
+        return int(self.ctr[KS.C_JOB_BASE])
+
+    def _drop_finished_jobs(self) -> None:
+        """Hand the finished jobs below every live one (waiting, or on a vehicle) to the recorder and drop them.
+
+        Done once they are at least half of the held jobs, so each job is moved O(1) times and the arrays
+        hold about the jobs of the patience window and the trips in progress, however long the run.
+        """
+        c = self.ctr
+        jb, loaded = int(c[KS.C_JOB_BASE]), int(c[KS.C_LOADED])
+        live = int(c[KS.C_HEAD])
+        on = self.F.job[self.F.job >= 0]
+        if on.size:
+            live = min(live, int(on.min()))
+        if self.ep[KS.EP_REPOS] == REPOSITION_DEMAND:  # the demand forecast has yet to count jobs from C_FC_NEXT on
+            live = min(live, int(c[KS.C_FC_NEXT]))
+        k = live - jb
+        if k <= 0 or 2 * k < loaded - jb:
+            return
+        self.recorder.retire_jobs(self.ji[:, :k], self.jf[:, :k])
+        m = loaded - live
+        self.ji[:, :m] = self.ji[:, k : k + m]
+        self.jf[:, :m] = self.jf[:, k : k + m]
+        c[KS.C_JOB_BASE] = live
+
     def _load_jobs_until(self, t_s: int) -> None:
         """Load jobs so that every job released before t_s (and one boundary further) is present."""
         until = int(self.ctr[KS.C_LOADED_UNTIL])
         if until > t_s:
             return
+        self._drop_finished_jobs()
         new_until = (t_s // SECONDS_PER_DAY + 1) * SECONDS_PER_DAY
         jt: JobTable = self.replay.jobs(until, new_until)
         k = jt.size
-        n0 = self.jobs_loaded
+        n0 = self.jobs_loaded - self.job_base
         if n0 + k > self.ji.shape[1]:
             cap = max(2 * self.ji.shape[1], n0 + k + 1024)
             self.state = self.state._replace(jobs=KS.grow_jobs(self.state.jobs, n0, cap))
@@ -374,7 +409,7 @@ class Simulator:
                 jf[KS.JF_NEED_KWH, sl] = -np.inf
             jf[KS.JF_PICKUP, sl] = -1.0
             jf[KS.JF_DROPOFF, sl] = -1.0
-        self.ctr[KS.C_LOADED] = n0 + k
+        self.ctr[KS.C_LOADED] += k
         self.ctr[KS.C_LOADED_UNTIL] = new_until
 
     # ------------------------------------------------------------------ orders and time
@@ -411,7 +446,10 @@ class Simulator:
                     continue
                 if j >= fr:
                     raise SimulationError(f"vehicle {v}: serve job {j}: no such released job (released: 0..{fr - 1})")
-                js = JobState(int(self.ji[KS.JI_STATE, j]))
+                if j < self.job_base:
+                    raise SimulationError(f"vehicle {v}: serve job {j}: the job has finished (it left the waiting "
+                                          "jobs long ago); only waiting (ARRIVED) jobs can be served")
+                js = JobState(int(self.ji[KS.JI_STATE, j - self.job_base]))
                 if js != JobState.ARRIVED:
                     raise SimulationError(
                         f"vehicle {v}: serve job {j}: the job is {js.name}; only waiting (ARRIVED) jobs can be served"
@@ -524,7 +562,7 @@ class Simulator:
         }
 
     def _state_items(self) -> list[tuple[str, npt.NDArray[Any]]]:
-        n = self.jobs_loaded
+        n = self.jobs_loaded - self.job_base
         items: list[tuple[str, npt.NDArray[Any]]] = [
             ("vi", self.fleet_blocks.vi), ("vb", self.fleet_blocks.vb), ("vf", self.fleet_blocks.vf),
             ("si", self.station_blocks.si), ("sf", self.station_blocks.sf), ("port", self.station_blocks.port),
@@ -556,7 +594,7 @@ class Simulator:
     def load_state_arrays(self, arrays: dict[str, npt.NDArray[Any]]) -> None:
         """Restore the state written by `state_arrays` (in place, so views stay valid)."""
         self.recorder.drain()
-        n = int(arrays["ctr"][KS.C_LOADED])
+        n = int(arrays["ctr"][KS.C_LOADED] - arrays["ctr"][KS.C_JOB_BASE])
         self.state = self.state._replace(jobs=KS.empty_jobs(max(KS.JOB_ROWS_MIN, n + KS.JOB_ROWS_MIN)))
         np.copyto(self.ctr, arrays["ctr"])  # first: the job slices below use its job count
         for name, arr in self._state_items():
@@ -610,7 +648,7 @@ class Simulator:
         if name == "grid_power_kw":
             return float(self.S.power_kw.sum())
         if name == "n_waiting":
-            h, fr = int(c[KS.C_HEAD]), int(c[KS.C_RELEASED])
+            h, fr = int(c[KS.C_HEAD]) - self.job_base, int(c[KS.C_RELEASED]) - self.job_base
             return int(np.count_nonzero(self.ji[KS.JI_STATE, h:fr] == JobState.ARRIVED))
         if name == "jobs_completed":
             return int(c[KS.C_COMPLETED])
@@ -650,11 +688,12 @@ class Simulator:
 
     def view_waiting_jobs(self) -> WaitingJobs:
         """Waiting (ARRIVED) jobs, in release order."""
-        h, fr = int(self.ctr[KS.C_HEAD]), int(self.ctr[KS.C_RELEASED])
+        jb = self.job_base
+        h, fr = int(self.ctr[KS.C_HEAD]) - jb, int(self.ctr[KS.C_RELEASED]) - jb
         idx = h + np.flatnonzero(self.ji[KS.JI_STATE, h:fr] == JobState.ARRIVED)
         rel = self.ji[KS.JI_RELEASE, idx]
         return WaitingJobs(
-            job=idx.astype(np.int64), release_s=rel.copy(), pickup_zone=self.ji[KS.JI_PU, idx].astype(np.int32),
+            job=(idx + jb).astype(np.int64), release_s=rel.copy(), pickup_zone=self.ji[KS.JI_PU, idx].astype(np.int32),
             dropoff_zone=self.ji[KS.JI_DO, idx].astype(np.int32), distance_km=self.jf[KS.JF_DIST, idx],
             fare=self.jf[KS.JF_FARE, idx], expires_s=rel + self.scenario.demand.patience_s,
         )

@@ -196,6 +196,7 @@ from evfleet.sim.state import (
     C_FC_NEXT,
     C_HEAD,
     C_HEAP,
+    C_JOB_BASE,
     C_LAST_DECISION,
     C_LOADED,
     C_LOADED_UNTIL,
@@ -647,13 +648,14 @@ def _start_leg(ks: KernelState, v: int, t: float, dest: int, status: int, dur_s:
 def _depart_pickup(ks: KernelState, v: int, j: int, t: float) -> None:
     vi, vb, vf = ks.fleet
     ji = ks.jobs.ji
-    ji[JI_STATE, j] = J_ASSIGNED
-    ji[JI_VEHICLE, j] = v
+    c = j - ks.counters.ctr[C_JOB_BASE]
+    ji[JI_STATE, c] = J_ASSIGNED
+    ji[JI_VEHICLE, c] = v
     vi[VI_JOB, v] = j
     vb[VB_HELD, v] = False
     b = time_bucket(ks.tk, t, int(ks.params.ep[EP_WEEKDAY]))
-    dur, dist = sample_travel(ks.tk, vi[VI_ZONE, v], ji[JI_PU, j], b, ks.rng)
-    _start_leg(ks, v, t, ji[JI_PU, j], TO_PICKUP, dur, dist)
+    dur, dist = sample_travel(ks.tk, vi[VI_ZONE, v], ji[JI_PU, c], b, ks.rng)
+    _start_leg(ks, v, t, ji[JI_PU, c], TO_PICKUP, dur, dist)
     _log(ks, t, v, EV_DISPATCH, j, vf[VF_SOC, v])
 
 
@@ -927,7 +929,7 @@ def _strand(ks: KernelState, v: int, t: float) -> None:
         ctr[C_NSTRAND] = i + 1
     _log(ks, t, v, EV_STRAND, j, vf[VF_SOC, v])
     if j >= 0:
-        ji[JI_STATE, j] = J_FAILED
+        ji[JI_STATE, j - ctr[C_JOB_BASE]] = J_FAILED
         ctr[C_FAILED] += 1
     ctr[C_STRANDINGS] += 1
     vi[VI_JOB, v] = -1
@@ -990,24 +992,26 @@ def _on_event(ks: KernelState, v: int, t: float, t_end: float) -> None:
     if st == TO_PICKUP:
         vi[VI_ZONE, v] = vi[VI_DEST, v]
         j = vi[VI_JOB, v]
-        ji[JI_STATE, j] = J_IN_PROGRESS
-        jf[JF_PICKUP, j] = t
+        c = j - ctr[C_JOB_BASE]
+        ji[JI_STATE, c] = J_IN_PROGRESS
+        jf[JF_PICKUP, c] = t
         _log(ks, t, v, EV_PICKUP, j, vf[VF_SOC, v])
-        dur = jf[JF_DUR, j]
-        dist = jf[JF_DIST, j]
+        dur = jf[JF_DUR, c]
+        dist = jf[JF_DIST, c]
         if not (dur > 0.0 and dist > 0.0 and np.isfinite(dur) and np.isfinite(dist)):
             b = time_bucket(ks.tk, t, int(ks.params.ep[EP_WEEKDAY]))
-            dur, dist = sample_travel(ks.tk, vi[VI_ZONE, v], ji[JI_DO, j], b, ks.rng)
-        _start_leg(ks, v, t, ji[JI_DO, j], WITH_PASSENGER, dur, dist)
+            dur, dist = sample_travel(ks.tk, vi[VI_ZONE, v], ji[JI_DO, c], b, ks.rng)
+        _start_leg(ks, v, t, ji[JI_DO, c], WITH_PASSENGER, dur, dist)
     elif st == WITH_PASSENGER:
         vi[VI_ZONE, v] = vi[VI_DEST, v]
         j = vi[VI_JOB, v]
-        ji[JI_STATE, j] = J_COMPLETE
-        jf[JF_DROPOFF, j] = t
+        c = j - ctr[C_JOB_BASE]
+        ji[JI_STATE, c] = J_COMPLETE
+        jf[JF_DROPOFF, c] = t
         ctr[C_COMPLETED] += 1
-        acc[A_REVENUE] += jf[JF_FARE, j]
+        acc[A_REVENUE] += jf[JF_FARE, c]
         vi[VI_TRIPS, v] += 1
-        vf[VF_REVENUE, v] += jf[JF_FARE, j]
+        vf[VF_REVENUE, v] += jf[JF_FARE, c]
         _log(ks, t, v, EV_DROPOFF, j, vf[VF_SOC, v])
         vi[VI_JOB, v] = -1
         _leg_done(ks, v, t)
@@ -1071,32 +1075,33 @@ def _prepare_boundary(ks: KernelState, t: int) -> None:
     ji = ks.jobs.ji
     ep, hh, hf = ks.params.ep, ks.params.headroom_hours, ks.params.headroom_factors
     ctr = ks.counters.ctr
+    jb = ctr[C_JOB_BASE]
     fr = ctr[C_RELEASED]
     loaded = ctr[C_LOADED]
-    while fr < loaded and ji[JI_RELEASE, fr] <= t:
+    while fr < loaded and ji[JI_RELEASE, fr - jb] <= t:
         fr += 1
     if fr == loaded and ctr[C_LOADED_UNTIL] <= t:
         raise RuntimeError("engine: jobs are not loaded up to the current time")
     ctr[C_RELEASED] = fr
     if ep[EP_REPOS] == REPOSITION_DEMAND and t % SECONDS_PER_DAY == 0 and t > ep[EP_START]:
         # midnight: the day that ended joins the demand forecast (operations module docstring)
-        j0 = ctr[C_FC_NEXT]
+        j0 = ctr[C_FC_NEXT]  # the engine keeps jobs from C_FC_NEXT on in the job arrays (not dropped)
         j1 = j0
-        while j1 < loaded and ji[JI_RELEASE, j1] < t:
+        while j1 < loaded and ji[JI_RELEASE, j1 - jb] < t:
             j1 += 1
-        count_requests(ks.ops.forecast, ji[JI_RELEASE], ji[JI_PU], j0, j1)
+        count_requests(ks.ops.forecast, ji[JI_RELEASE], ji[JI_PU], j0 - jb, j1 - jb)
         ctr[C_FC_NEXT] = j1
         ctr[C_FC_DAYS] += 1
     patience = ep[EP_PATIENCE]
     j = ctr[C_HEAD]
-    while j < fr and t - ji[JI_RELEASE, j] > patience:
-        if ji[JI_STATE, j] == J_ARRIVED:
-            ji[JI_STATE, j] = J_REJECTED
+    while j < fr and t - ji[JI_RELEASE, j - jb] > patience:
+        if ji[JI_STATE, j - jb] == J_ARRIVED:
+            ji[JI_STATE, j - jb] = J_REJECTED
             ctr[C_REJECTED] += 1
             _log(ks, float(t), -1, EV_REJECT, j, 0.0)
         j += 1
     h = ctr[C_HEAD]
-    while h < fr and ji[JI_STATE, h] != J_ARRIVED:
+    while h < fr and ji[JI_STATE, h - jb] != J_ARRIVED:
         h += 1
     ctr[C_HEAD] = h
     f = headroom_factor(hh, hf, float(t))
@@ -1187,8 +1192,9 @@ def _dispatch(ks: KernelState, t: int) -> None:
         ctr = ks.counters.ctr
         ft = float(t)
         b = time_bucket(ks.tk, ft, int(ks.params.ep[EP_WEEKDAY]))
+        jb = ctr[C_JOB_BASE]
         for j in range(ctr[C_HEAD], ctr[C_RELEASED]):
-            if ji[JI_STATE, j] != J_ARRIVED:
+            if ji[JI_STATE, j - jb] != J_ARRIVED:
                 continue
             v = _nearest_idle(ks, j, b)
             if v >= 0:
@@ -1209,9 +1215,10 @@ def _nearest_idle(ks: KernelState, j: int, b: int) -> int:
     """
     ji, jf = ks.jobs
     tk = ks.tk
-    pz = ji[JI_PU, j]
+    c = j - ks.counters.ctr[C_JOB_BASE]
+    pz = ji[JI_PU, c]
     return nearest_in_zones(ks.idle_zones, ks.params.visit[b, pz], tk.expected_duration_s[b, :, pz],
-                            ks.ops.range_km[b, :, pz], jf[JF_NEED_KWH, j], ks.bp.consumption_kwh_per_km,
+                            ks.ops.range_km[b, :, pz], jf[JF_NEED_KWH, c], ks.bp.consumption_kwh_per_km,
                             ks.bs.energy_kwh, ks.fleet.vb[VB_HELD], ks.params.ep[EP_MAXPICKUP])
 
 
@@ -1230,11 +1237,12 @@ def _dispatch_batch(ks: KernelState, t: int) -> None:
             na += 1
     if na == 0:
         return
+    jb = ctr[C_JOB_BASE]
     h = ctr[C_HEAD]
     fr = ctr[C_RELEASED]
     nj = 0
     for j in range(h, fr):
-        if ji[JI_STATE, j] == J_ARRIVED:
+        if ji[JI_STATE, j - jb] == J_ARRIVED:
             nj += 1
     if nj == 0:
         return
@@ -1247,7 +1255,7 @@ def _dispatch_batch(ks: KernelState, t: int) -> None:
     jobs = np.empty(nj, np.int64)
     k = 0
     for j in range(h, fr):
-        if ji[JI_STATE, j] == J_ARRIVED:
+        if ji[JI_STATE, j - jb] == J_ARRIVED:
             jobs[k] = j
             k += 1
     ft = float(t)
@@ -1256,11 +1264,11 @@ def _dispatch_batch(ks: KernelState, t: int) -> None:
     max_pickup = ep[EP_MAXPICKUP]
     cost = np.empty((nj, na))
     for jj in range(nj):
-        pz = ji[JI_PU, jobs[jj]]
+        pz = ji[JI_PU, jobs[jj] - jb]
         for i in range(na):
             z = vi[VI_ZONE, avail[i]]
             c = exp[b, z, pz]
-            ok = c <= max_pickup and _has_range(bs, bp, ks.ops.range_km, jf, b, z, pz, avail[i], jobs[jj])
+            ok = c <= max_pickup and _has_range(bs, bp, ks.ops.range_km, jf, b, z, pz, avail[i], jobs[jj] - jb)
             cost[jj, i] = c if ok else FORBIDDEN_COST
     col = linear_sum_assignment(cost)
     for jj in range(nj):
@@ -1273,9 +1281,9 @@ def _dispatch_batch(ks: KernelState, t: int) -> None:
 
 @nb.njit(cache=True, inline="always")
 def _has_range(bs: BatteryState, bp: BatteryParams, rk: F64, jf: F64, b: int, z: int, pz: int,
-               v: int, j: int) -> bool:
-    """Range check of dispatch: v's energy covers the pickup drive (`ops.range_km`) plus what job j needs."""
-    need = jf[JF_NEED_KWH, j] + rk[b, z, pz] * bp.consumption_kwh_per_km
+               v: int, c: int) -> bool:
+    """Range check of dispatch: v's energy covers the pickup drive (`ops.range_km`) plus job column c's need."""
+    need = jf[JF_NEED_KWH, c] + rk[b, z, pz] * bp.consumption_kwh_per_km
     return bs.energy_kwh[v] >= need
 
 
@@ -1309,10 +1317,12 @@ def _take_waiting(ks: KernelState, v: int, t: float) -> None:
     z = vi[VI_ZONE, v]
     max_pickup = ep[EP_MAXPICKUP]
     patience = ep[EP_PATIENCE]
+    jb = ctr[C_JOB_BASE]
     for j in range(ctr[C_HEAD], ctr[C_RELEASED]):
-        if ji[JI_STATE, j] != J_ARRIVED or t - ji[JI_RELEASE, j] > patience:
+        c = j - jb
+        if ji[JI_STATE, c] != J_ARRIVED or t - ji[JI_RELEASE, c] > patience:
             continue
-        if exp[b, z, ji[JI_PU, j]] <= max_pickup and _has_range(bs, bp, ks.ops.range_km, jf, b, z, ji[JI_PU, j], v, j):
+        if exp[b, z, ji[JI_PU, c]] <= max_pickup and _has_range(bs, bp, ks.ops.range_km, jf, b, z, ji[JI_PU, c], v, c):
             _depart_pickup(ks, v, j, t)
             return
 
@@ -1493,7 +1503,7 @@ def _record_timeseries_row(ks: KernelState, t1: int) -> None:
         ts[r, TS_STATUS + vi[VI_STATUS, v]] += 1.0
     waiting = 0
     for j in range(ctr[C_HEAD], ctr[C_RELEASED]):
-        if ji[JI_STATE, j] == J_ARRIVED:
+        if ji[JI_STATE, j - ctr[C_JOB_BASE]] == J_ARRIVED:
             waiting += 1
     ts[r, TS_WAITING] = waiting
     ts[r, TS_COMPLETED] = ctr[C_COMPLETED]
@@ -1584,16 +1594,22 @@ def tick(ks: KernelState) -> None:
     cont = ep[EP_DISPATCH] == 0.0  # nearest-vehicle dispatch also acts at true times inside the tick
     nxt = ctr[C_RELEASED]
     loaded = ctr[C_LOADED]
+    jb = ctr[C_JOB_BASE]  # jobs leave the arrays only between `advance` calls
     while True:
         th = ht[0] if ctr[C_HEAP] > 0 else np.inf
         tr = np.inf
-        if cont and nxt < loaded and ji[JI_RELEASE, nxt] < t1:
-            tr = float(ji[JI_RELEASE, nxt])
+        if cont and nxt < loaded and ji[JI_RELEASE, nxt - jb] < t1:
+            tr = float(ji[JI_RELEASE, nxt - jb])
         if th == np.inf and tr == np.inf:
             break
         if tr < th:  # at equal times vehicle events come first
+            if ctr[C_NIDLE] == 0:  # nobody can take a job: releasing the jobs before the next event is counting
+                while nxt < loaded and ji[JI_RELEASE, nxt - jb] < t1 and float(ji[JI_RELEASE, nxt - jb]) < th:
+                    nxt += 1
+                ctr[C_RELEASED] = nxt
+                continue
             _release_job(ks, nxt, tr)
-            v = ji[JI_VEHICLE, nxt]
+            v = ji[JI_VEHICLE, nxt - jb]
             nxt += 1
             if v >= 0 and vf[VF_EVENT, v] < ft1:
                 _heap_push(ht, hv, ctr, vf[VF_EVENT, v], v)
@@ -1631,7 +1647,8 @@ def _buffers_code(ks: KernelState) -> int:
     if ep[EP_REC_EVENTS] != 0.0:
         # room for the tick's vehicle events and for rejecting every job visible at its end
         t1 = ctr[C_T] + int(ep[EP_TICK])
-        visible = np.searchsorted(ks.jobs.ji[JI_RELEASE, : ctr[C_LOADED]], t1, side="right")
+        jb = ctr[C_JOB_BASE]
+        visible = jb + np.searchsorted(ks.jobs.ji[JI_RELEASE, : ctr[C_LOADED] - jb], t1, side="right")
         need = EV_ROOM_PER_VEHICLE * n + EV_ROOM_SLACK + (visible - ctr[C_HEAD])
         if rec.ev.shape[0] - ctr[C_NEV] < need:
             return NEED_GROW if ctr[C_NEV] == 0 else NEED_FLUSH

@@ -5,7 +5,8 @@ group when one of its arrays is reallocated (jobs grow, the event buffer grows).
 
 - `fleet` (`FleetBlocks`, rows `VI_*`/`VB_*`/`VF_*` of `evfleet.fleet.state`): per-vehicle state;
 - `stations` (`StationBlocks`, rows `SI_*`/`SF_*` of `evfleet.charging.stations`): ports, queues, power;
-- `jobs` (`Jobs`, rows `JI_*`/`JF_*`): every loaded job, index = job id (release order);
+- `jobs` (`Jobs`, rows `JI_*`/`JF_*`): the loaded jobs from job id ctr[C_JOB_BASE] on (release order;
+  finished jobs below every live one are dropped between `advance` calls);
 - `params` (`Params`): constants of the run (engine parameters `EP_*`, grid headroom profile, nearest
   station of each zone per time bucket, dispatch's zone visiting order);
 - `counters` (`Counters`): integer counters `C_*`, float accumulators `A_*`, the power histogram;
@@ -39,7 +40,8 @@ I64 = npt.NDArray[np.int64]
 F64 = npt.NDArray[np.float64]
 
 # ---------------------------------------------------------------------------------------------- jobs
-# Job blocks: ji int64 rows, jf float64 rows (index = global job id of the run, release order).
+# Job blocks: ji int64 rows, jf float64 rows, a window of the run's jobs in release order: column c holds job
+# id ctr[C_JOB_BASE] + c (ids are global; the Simulator drops finished jobs below the live ones).
 JI_RELEASE, JI_PU, JI_DO, JI_STATE, JI_VEHICLE = range(5)
 N_JI = 5
 JF_DIST, JF_DUR, JF_FARE, JF_PICKUP, JF_DROPOFF, JF_NEED_KWH = range(6)
@@ -68,7 +70,8 @@ C_LOADED_UNTIL, C_TICKS, C_TS_TICKS, C_HEAP, C_LAST_DECISION, C_NIDLE = range(16
 C_REROUTES = 22  # vehicles sent on from a station that was down
 # demand forecast: next job to count, whole days counted (evfleet.sim.operations)
 C_FC_NEXT, C_FC_DAYS = 23, 24
-N_CTR = 25
+C_JOB_BASE = 25  # id of the job in column 0 of the job arrays (finished jobs below it were dropped)
+N_CTR = 26
 # Float accumulators (acc).
 A_REVENUE, A_GRID_KWH, A_BATT_KWH, A_DIST_KM, A_DEADHEAD_KM, A_PEAK_KW, A_STEP_PEAK_KW = range(7)
 A_EXCESS_KWH, A_RECOVERY_KWH, A_CAP_LOSS_KWH, A_TS_GRID_KWH, A_TS_PEAK_KW, A_GRID_USED_KW = range(7, 13)
@@ -116,7 +119,7 @@ JOB_ROWS_MIN = 1024
 
 
 class Jobs(NamedTuple):
-    """ji int64 (N_JI, capacity), jf float64 (N_JF, capacity); the first ctr[C_LOADED] columns are loaded."""
+    """ji int64 (N_JI, capacity), jf float64 (N_JF, capacity): column c holds job ctr[C_JOB_BASE] + c."""
 
     ji: I64
     jf: F64
