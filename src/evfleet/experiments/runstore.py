@@ -6,7 +6,7 @@ text. Each worker keeps the loaded demand and travel model (`RunContext`) of its
 they depend on (`context_key`), so runs that differ only in fleet, stations, grid, policy or battery
 settings skip the loading. `RunStore` is the runs/ and records/ folders of a sweep or search folder, and
 `claim_folder` gives such a folder one owner and one definition (a `--resume` with another definition is
-refused, saying what differs).
+refused, saying what differs); `claimed_folder` opens a sweep or search folder that way.
 """
 
 from __future__ import annotations
@@ -20,6 +20,7 @@ import time
 import traceback
 from collections import OrderedDict
 from collections.abc import Callable, Iterator, Mapping, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
@@ -27,7 +28,17 @@ from typing import Any, Literal
 from evfleet.config import Scenario, stable_hash, to_dict
 from evfleet.errors import ConfigError, DataError
 from evfleet.experiments.executor import Executor
-from evfleet.io import LOCK_FILE, MANIFEST_FILE, SUMMARY_FILE, jsonable, remove_temp_files, utc_now_iso, write_json
+from evfleet.io import (
+    LOCK_FILE,
+    MANIFEST_FILE,
+    SUMMARY_FILE,
+    folder_lock,
+    jsonable,
+    remove_temp_files,
+    utc_now_iso,
+    write_bytes,
+    write_json,
+)
 
 RUNS_DIR = "runs"
 RECORDS_DIR = "records"
@@ -281,6 +292,37 @@ class RunStore:
         if d.exists() and not (d / SUMMARY_FILE).is_file():
             shutil.rmtree(d)
 
+    def task(self, index: int, run_id: str, scenario: Scenario, scenario_hash: str, data_dir: str | None,
+             simulate: SimulateFn | None) -> RunTask:
+        """The task that runs `scenario` into runs/<run_id>/ (an unfinished folder left there is removed first)."""
+        self.clear_incomplete(run_id)
+        return RunTask(index, run_id, scenario, scenario_hash, str(self.run_dir(run_id)), data_dir, simulate)
+
+
+@contextmanager
+def claimed_folder(
+    out_dir: str | os.PathLike[str], marker: str, what: str, resume: bool, definition: Mapping[str, Any],
+    files: Mapping[str, str | None],
+) -> Iterator[tuple[Path, RunStore]]:
+    """The sweep or search folder `out_dir`, locked while the block runs, claimed for `definition`.
+
+    Its run store is made and `files` (name -> text; None = not written) are written into it.
+
+    Raises:
+        ConfigError: `out_dir` is a file, is in use, or holds something else (see `claim_folder`).
+    """
+    out = Path(out_dir).resolve()
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"--out {out}: exists and is a file, not a folder")
+    with folder_lock(out, what):
+        claim_folder(out, marker, resume, what, definition)
+        store = RunStore(out)
+        store.make()
+        for name, text in files.items():
+            if text is not None:
+                write_bytes(out / name, text.encode())
+        yield out, store
+
 
 def claim_folder(out: Path, marker: str, resume: bool, what: str, definition: Mapping[str, Any]) -> None:
     """Check that `out` (whose lock the caller holds) may take this sweep or search; tidy it for a resume.
@@ -402,6 +444,6 @@ def run_tasks(tasks: Sequence[RunTask], executor: Executor) -> Iterator[RunOutco
 
 __all__ = [
     "CONTEXT_CACHE_SIZE", "RECORDS_DIR", "RUNS_DIR", "Progress", "RunOutcome", "RunStatus", "RunStore", "RunTask",
-    "SimulateFn", "claim_folder", "clear_context_cache", "context_key", "describe_differences", "execute_run",
-    "run_tasks",
+    "SimulateFn", "claim_folder", "claimed_folder", "clear_context_cache", "context_key", "describe_differences",
+    "execute_run", "run_tasks",
 ]

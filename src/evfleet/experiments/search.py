@@ -47,10 +47,10 @@ from evfleet.experiments.runstore import (
     RunStore,
     RunTask,
     SimulateFn,
-    claim_folder,
+    claimed_folder,
     run_tasks,
 )
-from evfleet.io import folder_lock, utc_now_iso, write_bytes, write_json, write_rows
+from evfleet.io import utc_now_iso, write_bytes, write_json, write_rows
 
 SEARCH_FILE = "search.json"
 JOURNAL_FILE = "study.journal"
@@ -196,34 +196,15 @@ def run_search(
     t_start = time.perf_counter()
     optuna = import_optuna()
     base = config.validate()
-    out = Path(out_dir).resolve()
-    if out.exists() and not out.is_dir():
-        raise ConfigError(f"--out {out}: exists and is a file, not a folder")
-    with folder_lock(out, "search"):
-        claim_folder(out, SEARCH_FILE, resume, "search", search_definition(config, base))
-        store = RunStore(out)
-        store.make()
-        if source_text is not None:
-            write_bytes(out / "search.toml", source_text.encode())
-        write_bytes(out / "base.toml", base.to_toml().encode())
+    files = {"search.toml": source_text, "base.toml": base.to_toml()}
+    with claimed_folder(out_dir, SEARCH_FILE, "search", resume, search_definition(config, base), files) as (out, store):
         study = _open_study(optuna, config, out)
         ex = executor if executor is not None else LocalPoolExecutor()
         known: dict[str, tuple[RunOutcome, Path]] = {}  # scenario hash -> outcome and run dir
         for h, d in store.complete_runs().items():
             known[h] = (store.reuse(d, -1, d.name, h), d)
-        refs = reference_policies(config)
-        ref_runs: list[tuple[str, Variants]] = []
-        for name in refs:
-            sc = apply_overrides(base, {"policy.name": name}, f"{config.source}: reference {name!r}")
-            ref_runs.append((name, seeded(sc, config.seeds)))
-        meta: dict[str, Any] = {
-            "kind": "search", "name": config.name, "description": config.description,
-            "definition": search_definition(config, base), "evfleet_version": __version__,
-            "objectives": [{"key": o.key, "direction": o.direction} for o in config.objectives],
-            "param_paths": _param_paths(config), "sampler": config.sampler, "sampler_seed": config.sampler_seed,
-            "trials": config.trials, "references": refs, "seeds": list(config.seeds), "executor": ex.describe(),
-            "started_at": utc_now_iso(), "finished_at": None,
-        }
+        ref_runs = _reference_runs(config, base)
+        meta = _search_meta(config, base, [name for name, _ in ref_runs], ex)
         write_json(out / SEARCH_FILE, meta, sort_keys=False)
         interrupted = True
         try:
@@ -235,6 +216,27 @@ def run_search(
             if executor is None:
                 ex.close(cancel=interrupted)
         return _finish(study, config, known, ref_runs, out, meta, time.perf_counter() - t_start)
+
+
+def _reference_runs(config: SearchConfig, base: Scenario) -> list[tuple[str, Variants]]:
+    """Each reference policy on the search's base scenario, once per seed."""
+    ref_runs: list[tuple[str, Variants]] = []
+    for name in reference_policies(config):
+        sc = apply_overrides(base, {"policy.name": name}, f"{config.source}: reference {name!r}")
+        ref_runs.append((name, seeded(sc, config.seeds)))
+    return ref_runs
+
+
+def _search_meta(config: SearchConfig, base: Scenario, refs: list[str], ex: Executor) -> dict[str, Any]:
+    """The search.json content at the start of a search (`_finish` adds the counts)."""
+    return {
+        "kind": "search", "name": config.name, "description": config.description,
+        "definition": search_definition(config, base), "evfleet_version": __version__,
+        "objectives": [{"key": o.key, "direction": o.direction} for o in config.objectives],
+        "param_paths": _param_paths(config), "sampler": config.sampler, "sampler_seed": config.sampler_seed,
+        "trials": config.trials, "references": refs, "seeds": list(config.seeds), "executor": ex.describe(),
+        "started_at": utc_now_iso(), "finished_at": None,
+    }
 
 
 def search_definition(config: SearchConfig, base: Scenario) -> dict[str, Any]:
@@ -347,8 +349,7 @@ class _SearchLoop:
         planned: set[str] = set()
         for name, sc, h in pending_refs:
             rid = f"ref-{_slug(policy_label(name))}{_seed_tag(sc, config)}-{h[:8]}"
-            store.clear_incomplete(rid)
-            tasks.append(RunTask(-1, rid, sc, h, str(store.run_dir(rid)), self.data_dir, self.simulate))
+            tasks.append(store.task(-1, rid, sc, h, self.data_dir, self.simulate))
             planned.add(h)
         overrides: dict[str, dict[str, Any]] = {}
         for t, p, variants in asked:
@@ -357,8 +358,7 @@ class _SearchLoop:
                 if h in self.known or h in planned:
                     continue
                 rid = f"trial-{t.number:04d}{_seed_tag(sc, config)}-{h[:8]}"
-                store.clear_incomplete(rid)
-                tasks.append(RunTask(t.number, rid, sc, h, str(store.run_dir(rid)), self.data_dir, self.simulate))
+                tasks.append(store.task(t.number, rid, sc, h, self.data_dir, self.simulate))
                 planned.add(h)
         by_hash = {task.scenario_hash: task for task in tasks}
         for outcome in run_tasks(tasks, self.executor):

@@ -28,7 +28,6 @@ from typing import Any
 
 from evfleet import __version__
 from evfleet.config.sweep import SweepConfig, SweepRun
-from evfleet.errors import ConfigError
 from evfleet.experiments.executor import Executor, LocalPoolExecutor
 from evfleet.experiments.runstore import (
     RUNS_DIR,
@@ -37,10 +36,10 @@ from evfleet.experiments.runstore import (
     RunStore,
     RunTask,
     SimulateFn,
-    claim_folder,
+    claimed_folder,
     run_tasks,
 )
-from evfleet.io import folder_lock, utc_now_iso, write_bytes, write_json, write_rows
+from evfleet.io import utc_now_iso, write_json, write_rows
 
 SWEEP_FILE = "sweep.json"
 TABLE_STEM = "sweep"
@@ -149,28 +148,12 @@ def run_sweep(
     """
     t_start = time.perf_counter()
     runs = config.expand()
-    out = Path(out_dir).resolve()
-    if out.exists() and not out.is_dir():
-        raise ConfigError(f"--out {out}: exists and is a file, not a folder")
-    definition = sweep_definition(config, runs)
-    with folder_lock(out, "sweep"):
-        claim_folder(out, SWEEP_FILE, resume, "sweep", definition)
-        store = RunStore(out)
-        store.make()
-        if source_text is not None:
-            write_bytes(out / "sweep.toml", source_text.encode())
-        write_bytes(out / "base.toml", config.load_base().to_toml().encode())
+    files = {"sweep.toml": source_text, "base.toml": config.load_base().to_toml()}
+    with claimed_folder(out_dir, SWEEP_FILE, "sweep", resume, sweep_definition(config, runs), files) as (out, store):
         ddir = str(data_dir) if data_dir is not None else config.data_dir
         outcomes, run_dirs, todo = _plan(runs, store, resume, ddir, simulate)
-        own_executor = executor is None
         ex = executor if executor is not None else LocalPoolExecutor()
-        meta: dict[str, Any] = {
-            "kind": "sweep", "name": config.name, "description": config.description, "definition": definition,
-            "evfleet_version": __version__, "n_runs": len(runs), "executor": ex.describe(),
-            "started_at": utc_now_iso(), "finished_at": None, "resumed": resume, "reused": len(outcomes),
-            "complete": None, "failed": None,
-            "override_paths": list(dict.fromkeys(k for r in runs for k in r.overrides)),
-        }
+        meta = _sweep_meta(config, runs, ex, resume, len(outcomes))
         write_json(out / SWEEP_FILE, meta, sort_keys=False)
         table, csv = out / f"{TABLE_STEM}.parquet", out / f"{TABLE_STEM}.csv"
 
@@ -183,14 +166,31 @@ def run_sweep(
                    table_every_s)
             interrupted = False
         finally:
-            if own_executor:
+            if executor is None:
                 ex.close(cancel=interrupted)
             flush()
-            meta.update(finished_at=None if interrupted else utc_now_iso(), interrupted=interrupted,
-                        complete=sum(o.status == "complete" for o in outcomes.values()),
-                        failed=sum(o.status == "failed" for o in outcomes.values()))
-            write_json(out / SWEEP_FILE, meta, sort_keys=False)
+            _finish_meta(out, meta, outcomes, interrupted)
     return SweepResult(out, runs, outcomes, table, csv, time.perf_counter() - t_start, len(todo))
+
+
+def _sweep_meta(config: SweepConfig, runs: Sequence[SweepRun], ex: Executor, resume: bool,
+                reused: int) -> dict[str, Any]:
+    """The sweep.json content at the start of a sweep (`_finish_meta` completes it)."""
+    return {
+        "kind": "sweep", "name": config.name, "description": config.description,
+        "definition": sweep_definition(config, runs), "evfleet_version": __version__, "n_runs": len(runs),
+        "executor": ex.describe(), "started_at": utc_now_iso(), "finished_at": None, "resumed": resume,
+        "reused": reused, "complete": None, "failed": None,
+        "override_paths": list(dict.fromkeys(k for r in runs for k in r.overrides)),
+    }
+
+
+def _finish_meta(out: Path, meta: dict[str, Any], outcomes: Mapping[int, RunOutcome], interrupted: bool) -> None:
+    """Rewrite sweep.json with the end time (None when interrupted) and the counts."""
+    meta.update(finished_at=None if interrupted else utc_now_iso(), interrupted=interrupted,
+                complete=sum(o.status == "complete" for o in outcomes.values()),
+                failed=sum(o.status == "failed" for o in outcomes.values()))
+    write_json(out / SWEEP_FILE, meta, sort_keys=False)
 
 
 def sweep_definition(config: SweepConfig, runs: Sequence[SweepRun]) -> dict[str, Any]:
@@ -218,10 +218,8 @@ def _plan(
             run_dirs[r.index] = complete[r.scenario_hash]
             outcomes[r.index] = store.reuse(complete[r.scenario_hash], r.index, r.run_id, r.scenario_hash)
             continue
-        store.clear_incomplete(r.run_id)
         run_dirs[r.index] = store.run_dir(r.run_id)
-        todo.append(RunTask(r.index, r.run_id, r.scenario, r.scenario_hash, str(store.run_dir(r.run_id)),
-                            data_dir, simulate))
+        todo.append(store.task(r.index, r.run_id, r.scenario, r.scenario_hash, data_dir, simulate))
     return outcomes, run_dirs, todo
 
 
