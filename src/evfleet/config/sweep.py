@@ -37,7 +37,7 @@ import math
 import os
 import tomllib
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any, Literal
 
@@ -460,7 +460,20 @@ DEFAULT_OBJECTIVES = (
 
 
 @dataclass(frozen=True, kw_only=True)
-class SearchConfig:
+class SearchSettings:
+    """The scalar settings of a SEARCH.toml (read by `from_dict`; see `SearchConfig` for each one)."""
+
+    trials: int = 32
+    sampler: Literal["nsga2", "tpe"] = "nsga2"
+    sampler_seed: int = 0
+    population_size: int | None = None
+    batch_size: int | None = None
+    references: tuple[str, ...] | None = None
+    seeds: tuple[int, ...] = ()
+
+
+@dataclass(frozen=True, kw_only=True)
+class SearchConfig(SearchSettings):
     """A SEARCH.toml: tune scenario (policy) fields on the indicators with a multi-objective sampler.
 
     Layout::
@@ -514,13 +527,6 @@ class SearchConfig:
     params: tuple[ParamSpec, ...] = ()
     window: WindowSpec | None = None
     objectives: tuple[ObjectiveSpec, ...] = DEFAULT_OBJECTIVES
-    trials: int = 32
-    sampler: Literal["nsga2", "tpe"] = "nsga2"
-    sampler_seed: int = 0
-    population_size: int | None = None
-    batch_size: int | None = None
-    references: tuple[str, ...] | None = None
-    seeds: tuple[int, ...] = ()
     initial: tuple[tuple[tuple[str, Any], ...], ...] = ()
     source: str = "<search>"
 
@@ -582,9 +588,9 @@ class SearchConfig:
 
 def search_from_dict(data: Mapping[str, Any], source: str = "<search>", base_dir: str | None = None) -> SearchConfig:
     """Build a SearchConfig from a parsed SEARCH.toml mapping (see `SearchConfig` for the layout)."""
+    settings = [f.name for f in fields(SearchSettings)]
     _check_keys(data, ("name", "description", "base", "data_dir", "overrides", "param", "window", "objective",
-                       "trials", "sampler", "sampler_seed", "population_size", "batch_size", "references", "seeds",
-                       "initial"), source)
+                       *settings, "initial"), source)
     common = _common_fields(data, source, base_dir, "search")
     raw_params = data.get("param", [])
     if not isinstance(raw_params, list):
@@ -606,35 +612,11 @@ def search_from_dict(data: Mapping[str, Any], source: str = "<search>", base_dir
             raise ConfigError(f"{source}: objective must be an array of tables ([[objective]])")
         objectives = tuple(from_dict(ObjectiveSpec, o, f"objective[{i}]") if isinstance(o, dict)
                            else _not_table(source, f"objective[{i}]") for i, o in enumerate(raw_obj))
-    scalars = {k: data[k] for k in ("trials", "sampler", "sampler_seed", "population_size", "batch_size",
-                                    "references", "seeds") if k in data}
-    typed = from_dict(_SearchScalars, scalars)
+    typed = from_dict(SearchSettings, {k: data[k] for k in settings if k in data})
     return SearchConfig(
-        **common,
-        params=params,
-        window=window,
-        objectives=objectives,
-        trials=typed.trials,
-        sampler=typed.sampler,
-        sampler_seed=typed.sampler_seed,
-        population_size=typed.population_size,
-        batch_size=typed.batch_size,
-        references=typed.references,
-        seeds=typed.seeds,
-        initial=initial,
-        source=source,
+        **common, params=params, window=window, objectives=objectives, initial=initial, source=source,
+        **{k: getattr(typed, k) for k in settings},
     )
-
-
-@dataclass(frozen=True, kw_only=True)
-class _SearchScalars:
-    trials: int = 32
-    sampler: Literal["nsga2", "tpe"] = "nsga2"
-    sampler_seed: int = 0
-    population_size: int | None = None
-    batch_size: int | None = None
-    references: tuple[str, ...] | None = None
-    seeds: tuple[int, ...] = ()
 
 
 def _not_table(source: str, what: str) -> Any:
@@ -649,6 +631,6 @@ def load_search(path: str | os.PathLike[str]) -> SearchConfig:
 
 __all__ = [
     "DEFAULT_OBJECTIVES", "MAX_RUNS", "SUMMARY_NUMERIC_KEYS", "ObjectiveSpec", "ParamSpec", "SearchConfig",
-    "SweepConfig", "SweepRun", "WindowSpec", "apply_overrides", "flatten_table", "load_search", "load_sweep",
-    "run_id_for", "search_from_dict", "sweep_from_dict",
+    "SearchSettings", "SweepConfig", "SweepRun", "WindowSpec", "apply_overrides", "flatten_table", "load_search",
+    "load_sweep", "run_id_for", "search_from_dict", "sweep_from_dict",
 ]
