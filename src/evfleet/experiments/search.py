@@ -511,7 +511,7 @@ def _trial_rows(
 
 def _write_plot(rows: Sequence[Mapping[str, Any]], config: SearchConfig, path: Path) -> None:
     try:
-        from evfleet.experiments.sweep_plots import pareto_png
+        from evfleet.experiments.sweep_plots import plot_pareto, png_bytes
     except ImportError:  # pragma: no cover - matplotlib is an optional extra
         return
     names = [o.key for o in config.objectives]
@@ -523,8 +523,8 @@ def _write_plot(rows: Sequence[Mapping[str, Any]], config: SearchConfig, path: P
     rv = np.array([[float(r[n]) for n in names] for r in refs]).reshape(-1, len(names))
     front = np.array([bool(r["pareto"]) for r in trials], dtype=bool)
     try:
-        png = pareto_png(v, names, maxi, front, rv, [str(r["label"]) for r in refs],
-                         title=f"{config.name}: {len(trials)} trials, {int(front.sum())} on the Pareto front")
+        title = f"{config.name}: {len(trials)} trials, {int(front.sum())} on the Pareto front"
+        png = png_bytes(plot_pareto(v, names, maxi, front, rv, [str(r["label"]) for r in refs], title=title))
     except DependencyNotInstalled:
         return
     write_bytes(path, png)

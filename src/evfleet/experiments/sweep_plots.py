@@ -122,24 +122,14 @@ def _panel(
     ax.legend(loc="best", fontsize=8)
 
 
-def pareto_png(
-    values: npt.ArrayLike,
-    names: Sequence[str],
-    maximize: Sequence[bool],
-    front: npt.ArrayLike,
-    ref_values: npt.ArrayLike | None = None,
-    ref_labels: Sequence[str] = (),
-    *,
-    title: str = "",
-) -> bytes:
-    """`plot_pareto` rendered to PNG bytes (Agg canvas, no display needed)."""
+def png_bytes(fig: Figure) -> bytes:
+    """A figure (e.g. `plot_pareto`'s) rendered to PNG bytes (Agg canvas, no display needed)."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
 
-    fig = plot_pareto(values, names, maximize, front, ref_values, ref_labels, title=title)
     FigureCanvasAgg(fig)
     buf = io.BytesIO()
     fig.savefig(buf, format="png")
     return buf.getvalue()
 
 
-__all__ = ["AXIS_LABELS", "pareto_png", "plot_pareto"]
+__all__ = ["AXIS_LABELS", "plot_pareto", "png_bytes"]

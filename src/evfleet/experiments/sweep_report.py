@@ -124,9 +124,9 @@ def sweep_report_section(sweep_dir: str | os.PathLike[str], *, max_rows: int = 5
     )
     if len(fr.values) or len(fr.ref_values):
         try:
-            from evfleet.experiments.sweep_plots import pareto_png
+            from evfleet.experiments.sweep_plots import plot_pareto, png_bytes
 
-            png = pareto_png(fr.values, fr.names, fr.maximize, fr.front, fr.ref_values, fr.ref_labels)
+            png = png_bytes(plot_pareto(fr.values, fr.names, fr.maximize, fr.front, fr.ref_values, fr.ref_labels))
         except ImportError as exc:
             parts.append(f'<p class="note">Pareto plot not drawn: {_e(exc)}</p>')
         else:
