@@ -194,16 +194,32 @@ def run_id_for(index: int, scenario_hash: str, n_runs: int) -> str:
 
 
 @dataclass(frozen=True, kw_only=True)
-class SweepConfig:
+class StudyFields:
+    """The fields a SWEEP.toml and a SEARCH.toml share (read by `_common_fields`).
+
+    Attributes:
+        name: sweep or search label used in outputs.
+        description: free text.
+        base: built-in scenario name or scenario file (relative to `base_dir` when found there).
+        base_dir: folder of the sweep or search file; None when built in code.
+        data_dir: data root passed to every run (overrides the scenario's); None = the usual lookup.
+        overrides: (path, value) applied to every run.
+    """
+
+    name: str
+    description: str = ""
+    base: str
+    base_dir: str | None = None
+    data_dir: str | None = None
+    overrides: tuple[tuple[str, Any], ...] = ()
+
+
+@dataclass(frozen=True, kw_only=True)
+class SweepConfig(StudyFields):
     """A SWEEP.toml: the base scenario and the override sets that make the runs (see the module doc).
 
     Attributes:
-        name: sweep label used in outputs.
-        description: free text.
-        base: built-in scenario name or scenario file (relative to `base_dir` when found there).
-        base_dir: folder of the sweep file; None when built in code.
-        data_dir: data root passed to every run (overrides the scenario's); None = the usual lookup.
-        overrides: (path, value) applied to every run.
+        name, description, base, base_dir, data_dir, overrides: see `StudyFields`.
         grid: (path, values) crossed as a cartesian product.
         zip: (path, values) of equal length, taken position by position.
         runs: explicit override sets, each a tuple of (path, value).
@@ -211,11 +227,6 @@ class SweepConfig:
     """
 
     name: str = "sweep"
-    description: str = ""
-    base: str
-    base_dir: str | None = None
-    data_dir: str | None = None
-    overrides: tuple[tuple[str, Any], ...] = ()
     grid: tuple[tuple[str, tuple[Any, ...]], ...] = ()
     zip: tuple[tuple[str, tuple[Any, ...]], ...] = ()
     runs: tuple[tuple[tuple[str, Any], ...], ...] = ()
@@ -473,7 +484,7 @@ class SearchSettings:
 
 
 @dataclass(frozen=True, kw_only=True)
-class SearchConfig(SearchSettings):
+class SearchConfig(StudyFields, SearchSettings):
     """A SEARCH.toml: tune scenario (policy) fields on the indicators with a multi-objective sampler.
 
     Layout::
@@ -501,7 +512,8 @@ class SearchConfig(SearchSettings):
         direction = "maximize"
 
     Attributes:
-        name, description, base, base_dir, data_dir, overrides, source: as in SweepConfig.
+        name, description, base, base_dir, data_dir, overrides: see `StudyFields`.
+        source: where the config came from, for error messages.
         params: the tuned fields.
         window: optional charging window to tune.
         objectives: what to optimise (1 to 3 indicators).
@@ -519,11 +531,6 @@ class SearchConfig(SearchSettings):
     """
 
     name: str = "search"
-    description: str = ""
-    base: str
-    base_dir: str | None = None
-    data_dir: str | None = None
-    overrides: tuple[tuple[str, Any], ...] = ()
     params: tuple[ParamSpec, ...] = ()
     window: WindowSpec | None = None
     objectives: tuple[ObjectiveSpec, ...] = DEFAULT_OBJECTIVES
@@ -631,6 +638,6 @@ def load_search(path: str | os.PathLike[str]) -> SearchConfig:
 
 __all__ = [
     "DEFAULT_OBJECTIVES", "MAX_RUNS", "SUMMARY_NUMERIC_KEYS", "ObjectiveSpec", "ParamSpec", "SearchConfig",
-    "SearchSettings", "SweepConfig", "SweepRun", "WindowSpec", "apply_overrides", "flatten_table", "load_search",
-    "load_sweep", "run_id_for", "search_from_dict", "sweep_from_dict",
+    "SearchSettings", "StudyFields", "SweepConfig", "SweepRun", "WindowSpec", "apply_overrides", "flatten_table",
+    "load_search", "load_sweep", "run_id_for", "search_from_dict", "sweep_from_dict",
 ]
