@@ -80,13 +80,20 @@ class FigureFiles:
     caption: str
 
 
-def _end_of_day_years(day: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
-    """Elapsed simulated time at the end of 0-based day `day`, years of 365 days."""
-    return (day + 1.0) * SECONDS_PER_DAY / SECONDS_PER_YEAR
+@dataclass(frozen=True)
+class _DailySeries:
+    """A series sampled at the end of each simulated day; `day` is the 0-based day, shape (n,)."""
+
+    day: npt.NDArray[np.float64]
+
+    @property
+    def year(self) -> npt.NDArray[np.float64]:
+        """Elapsed simulated time at the end of each sampled day, years of 365 days."""
+        return (self.day + 1.0) * SECONDS_PER_DAY / SECONDS_PER_YEAR
 
 
 @dataclass(frozen=True)
-class SohBand:
+class SohBand(_DailySeries):
     """SoH quantiles across vehicles per sampled day (fractions of nameplate).
 
     Attributes:
@@ -95,20 +102,14 @@ class SohBand:
         n_vehicles: vehicles in the quantiles that day, shape (n,).
     """
 
-    day: npt.NDArray[np.float64]
     q25: npt.NDArray[np.float64]
     median: npt.NDArray[np.float64]
     q75: npt.NDArray[np.float64]
     n_vehicles: npt.NDArray[np.int64]
 
-    @property
-    def year(self) -> npt.NDArray[np.float64]:
-        """Elapsed simulated time at the end of each sampled day, years."""
-        return _end_of_day_years(self.day)
-
 
 @dataclass(frozen=True)
-class RevenueCurve:
+class RevenueCurve(_DailySeries):
     """Cumulative revenue sampled at the end of each simulated day.
 
     Attributes:
@@ -117,14 +118,8 @@ class RevenueCurve:
         n_retired: retired vehicles at the end of that day, shape (n,).
     """
 
-    day: npt.NDArray[np.float64]
     revenue_cum: npt.NDArray[np.float64]
     n_retired: npt.NDArray[np.int64]
-
-    @property
-    def year(self) -> npt.NDArray[np.float64]:
-        """Elapsed simulated time at the end of each sampled day, years."""
-        return _end_of_day_years(self.day)
 
 
 @dataclass(frozen=True)
