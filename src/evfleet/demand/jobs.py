@@ -4,10 +4,9 @@ from __future__ import annotations
 
 from enum import IntEnum
 
-import numpy as np
 import numpy.typing as npt
 
-from evfleet.errors import SimulationError
+from evfleet.transitions import check_transitions, legal_matrix
 
 
 class JobState(IntEnum):
@@ -36,11 +35,8 @@ LEGAL_JOB_TRANSITIONS: frozenset[tuple[JobState, JobState]] = frozenset(
     }
 )
 
-_LEGAL = np.zeros((len(JobState), len(JobState)), dtype=np.bool_)
-for _a, _b in LEGAL_JOB_TRANSITIONS:
-    _LEGAL[_a, _b] = True
 #: Boolean matrix LEGAL_JOB_MATRIX[old, new], for vectorised or compiled checks.
-LEGAL_JOB_MATRIX = _LEGAL
+LEGAL_JOB_MATRIX = legal_matrix(LEGAL_JOB_TRANSITIONS, len(JobState))
 
 
 def check_job_transition(old: npt.ArrayLike, new: npt.ArrayLike, jobs: npt.ArrayLike | None = None) -> None:
@@ -57,12 +53,4 @@ def check_job_transition(old: npt.ArrayLike, new: npt.ArrayLike, jobs: npt.Array
     ...
     evfleet.errors.SimulationError: illegal job transition COMPLETE -> ARRIVED for job 0
     """
-    o = np.atleast_1d(np.asarray(old, dtype=np.int64))
-    n = np.atleast_1d(np.asarray(new, dtype=np.int64))
-    ok = _LEGAL[o, n]
-    if not ok.all():
-        i = int(np.flatnonzero(~ok)[0])
-        ids = np.arange(o.size) if jobs is None else np.atleast_1d(np.asarray(jobs))
-        raise SimulationError(
-            f"illegal job transition {JobState(o[i]).name} -> {JobState(n[i]).name} for job {ids[i]}"
-        )
+    check_transitions(LEGAL_JOB_MATRIX, JobState, "job", old, new, jobs)

@@ -7,7 +7,7 @@ from enum import IntEnum
 import numpy as np
 import numpy.typing as npt
 
-from evfleet.errors import SimulationError
+from evfleet.transitions import check_transitions, legal_matrix
 
 
 class VehicleStatus(IntEnum):
@@ -70,11 +70,8 @@ LEGAL_VEHICLE_TRANSITIONS: frozenset[tuple[VehicleStatus, VehicleStatus]] = froz
     }
 )
 
-_LEGAL = np.zeros((len(VehicleStatus), len(VehicleStatus)), dtype=np.bool_)
-for _a, _b in LEGAL_VEHICLE_TRANSITIONS:
-    _LEGAL[_a, _b] = True
 #: Boolean matrix LEGAL_VEHICLE_MATRIX[old, new] for vectorised or compiled checks.
-LEGAL_VEHICLE_MATRIX: npt.NDArray[np.bool_] = _LEGAL
+LEGAL_VEHICLE_MATRIX: npt.NDArray[np.bool_] = legal_matrix(LEGAL_VEHICLE_TRANSITIONS, len(VehicleStatus))
 
 #: Statuses of vehicles that are in service (not stranded, not retired).
 IN_SERVICE = (S.IDLE, S.TO_PICKUP, S.WITH_PASSENGER, S.TO_CHARGER, S.WAITING, S.CHARGING, S.REPOSITIONING)
@@ -98,13 +95,4 @@ def check_vehicle_transition(old: npt.ArrayLike, new: npt.ArrayLike, vehicles: n
     ...
     evfleet.errors.SimulationError: illegal vehicle transition WITH_PASSENGER -> CHARGING for vehicle 7
     """
-    o = np.atleast_1d(np.asarray(old, dtype=np.int64))
-    n = np.atleast_1d(np.asarray(new, dtype=np.int64))
-    ok = _LEGAL[o, n]
-    if not ok.all():
-        i = int(np.flatnonzero(~ok)[0])
-        ids = np.arange(o.size) if vehicles is None else np.atleast_1d(np.asarray(vehicles))
-        raise SimulationError(
-            f"illegal vehicle transition {VehicleStatus(o[i]).name} -> {VehicleStatus(n[i]).name} "
-            f"for vehicle {ids[i]}"
-        )
+    check_transitions(LEGAL_VEHICLE_MATRIX, VehicleStatus, "vehicle", old, new, vehicles)

@@ -1,0 +1,55 @@
+"""Legal state transitions: the boolean table of allowed (old, new) pairs and its vectorised check.
+
+Shared by the vehicle statuses (`evfleet.fleet.status`) and the job states (`evfleet.demand.jobs`), which
+each define their enum and their set of allowed pairs.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from enum import IntEnum
+
+import numpy as np
+import numpy.typing as npt
+
+from evfleet.errors import SimulationError
+
+
+def legal_matrix(pairs: Iterable[tuple[int, int]], n_states: int) -> npt.NDArray[np.bool_]:
+    """Boolean matrix m[old, new], True for the allowed pairs.
+
+    >>> legal_matrix({(0, 1)}, 2).tolist()
+    [[False, True], [False, False]]
+    """
+    m = np.zeros((n_states, n_states), dtype=np.bool_)
+    for a, b in pairs:
+        m[a, b] = True
+    return m
+
+
+def check_transitions(
+    legal: npt.NDArray[np.bool_], states: type[IntEnum], what: str, old: npt.ArrayLike, new: npt.ArrayLike,
+    ids: npt.ArrayLike | None,
+) -> None:
+    """Raise SimulationError naming the first illegal old -> new transition (of a `what`, e.g. "job").
+
+    Args:
+        legal: `legal_matrix` of the states.
+        states: the state enum, for the names in the message.
+        what: the kind of thing that changes state, for the message.
+        old: current states, shape (n,) or scalar.
+        new: requested states, same shape.
+        ids: ids for the message (None = positions).
+    """
+    o = np.atleast_1d(np.asarray(old, dtype=np.int64))
+    n = np.atleast_1d(np.asarray(new, dtype=np.int64))
+    ok = legal[o, n]
+    if not ok.all():
+        i = int(np.flatnonzero(~ok)[0])
+        idx = np.arange(o.size) if ids is None else np.atleast_1d(np.asarray(ids))
+        raise SimulationError(
+            f"illegal {what} transition {states(o[i]).name} -> {states(n[i]).name} for {what} {idx[i]}"
+        )
+
+
+__all__ = ["check_transitions", "legal_matrix"]
