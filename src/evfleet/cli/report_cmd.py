@@ -10,28 +10,27 @@ from typing import Any
 from evfleet.experiments.figures import FIGURE_NAMES
 
 
+def _runs_parser(sub: Any, name: str, help_text: str, description: str) -> argparse.ArgumentParser:
+    """A subcommand that reads finished run directories (or one reproduce folder): `report` and `plot`."""
+    p: argparse.ArgumentParser = sub.add_parser(name, help=help_text, description=description)
+    p.add_argument("run_dirs", nargs="+", metavar="RUN_DIR", help="run directories (or one reproduce folder)")
+    return p
+
+
 def register(sub: Any) -> None:
     """Add the `report`, `plot` and `reproduce` subcommands."""
-    rep = sub.add_parser(
-        "report",
-        help="write one self-contained HTML report comparing run directories",
-        description="Compare any set of finished runs (or re-render a `reproduce paper` folder) in one HTML "
-                    "file with the figures embedded; it opens offline.",
-    )
-    rep.add_argument("run_dirs", nargs="+", metavar="RUN_DIR", help="run directories (or one reproduce folder)")
+    rep = _runs_parser(sub, "report", "write one self-contained HTML report comparing run directories",
+                       "Compare any set of finished runs (or re-render a `reproduce paper` folder) in one HTML "
+                       "file with the figures embedded; it opens offline.")
     rep.add_argument("--out", required=True, metavar="HTML", help="report file to write")
     rep.add_argument("--title", default="evfleet report", help="page title")
     rep.add_argument("--allow-incomplete", action="store_true",
                      help="write the report even when a run's table is missing or unreadable (noted in the page)")
     rep.set_defaults(func=_report)
 
-    plot = sub.add_parser(
-        "plot",
-        help="regenerate one figure from saved results (no rerun)",
-        description="Draw one figure as PNG plus the CSV of its data from finished runs. Given a "
-                    "`reproduce paper` folder, draws the paper's version of the figure from its runs.",
-    )
-    plot.add_argument("run_dirs", nargs="+", metavar="RUN_DIR", help="run directories (or one reproduce folder)")
+    plot = _runs_parser(sub, "plot", "regenerate one figure from saved results (no rerun)",
+                        "Draw one figure as PNG plus the CSV of its data from finished runs. Given a "
+                        "`reproduce paper` folder, draws the paper's version of the figure from its runs.")
     plot.add_argument("--figure", required=True, choices=FIGURE_NAMES, help="which figure")
     plot.add_argument("--out", metavar="PNG", help="image path (default: RUN_DIR/figures/NAME.png); the CSV of "
                                                    "the data goes beside it")

@@ -8,7 +8,10 @@ from pathlib import Path
 from typing import Any
 
 
-def _common(p: argparse.ArgumentParser, what: str) -> None:
+def _parser(sub: Any, what: str, file_metavar: str, help_text: str, description: str) -> argparse.ArgumentParser:
+    """The `sweep` or `search` subcommand: its file, then the options the two share."""
+    p: argparse.ArgumentParser = sub.add_parser(what, help=help_text, description=description)
+    p.add_argument("config", metavar=file_metavar)
     p.add_argument("--out", required=True, metavar="DIR", help=f"the {what} directory (new or empty)")
     p.add_argument("--resume", action="store_true",
                    help=f"continue the {what} in --out: keep runs complete on disk, rerun missing or failed ones")
@@ -18,26 +21,20 @@ def _common(p: argparse.ArgumentParser, what: str) -> None:
                    help="run on the Ray cluster at ADDR ('auto' = the local cluster); needs evfleet[distributed]")
     p.add_argument("--data-dir", default=None, metavar="DIR", help="data root for every run")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    return p
 
 
 def register(sub: Any) -> None:
     """Add the `sweep` and `search` subcommands."""
-    p = sub.add_parser(
-        "sweep", help="run a what-if sweep: a base scenario with a grid or list of overrides",
-        description="Expand SWEEP.toml into runs (grid = cartesian product, zip = element-wise, runs = explicit), "
-                    "validate them all, run them, and collect the sweep table (sweep.parquet, sweep.csv).",
-    )
-    p.add_argument("config", metavar="SWEEP.toml")
-    _common(p, "sweep")
+    p = _parser(sub, "sweep", "SWEEP.toml", "run a what-if sweep: a base scenario with a grid or list of overrides",
+                "Expand SWEEP.toml into runs (grid = cartesian product, zip = element-wise, runs = explicit), "
+                "validate them all, run them, and collect the sweep table (sweep.parquet, sweep.csv).")
     p.add_argument("--dry-run", action="store_true", help="print the expanded runs and exit")
     p.set_defaults(func=_sweep)
-    q = sub.add_parser(
-        "search", help="tune policy parameters on revenue, median SoH and peak grid power (Optuna)",
-        description="Multi-objective policy search (NSGA-II or TPE) executed like a sweep; writes the trials "
-                    "table, the Pareto front (table and plot) with the reference policies marked.",
-    )
-    q.add_argument("config", metavar="SEARCH.toml")
-    _common(q, "search")
+    q = _parser(sub, "search", "SEARCH.toml",
+                "tune policy parameters on revenue, median SoH and peak grid power (Optuna)",
+                "Multi-objective policy search (NSGA-II or TPE) executed like a sweep; writes the trials "
+                "table, the Pareto front (table and plot) with the reference policies marked.")
     q.set_defaults(func=_search)
 
 
