@@ -129,22 +129,8 @@ class Simulator:
         n = scenario.fleet.size
         self.n_vehicles = n
         self.n_stations = len(scenario.stations)
-        self.bp = make_params(scenario.battery, scenario.fleet.vehicle, _start_day_of_year(replay))
-        soc_init = scenario.fleet.initial_soc if soc0 is None else soc0
-        soh_init = scenario.fleet.initial_soh if soh0 is None else soh0
-        self.bs: BatteryState = new_state(n, self.bp, soc_init, soh_init)
-        depots = draw_depots(scenario, replay, travel)
-        self.fleet_blocks: FleetBlocks = new_fleet(
-            depots, self.bs.energy_kwh / self.bs.capacity_kwh, self.bs.capacity_kwh / self.bp.capacity_nom_kwh,
-            float(self.start_s),
-        )
-        self.F: FleetArrays = fleet_views(self.fleet_blocks)
-        self.station_blocks: StationBlocks = make_stations(
-            scenario.stations, travel.zone_index, n, scenario.station_names
-        )
-        self.S: StationArrays = station_views(self.station_blocks)
-        self.tk: TravelKernel = travel.kernel(_start_day_of_year(replay))
-        self.zone_ids = np.asarray(travel.zone_ids, dtype=np.int32)
+        self._build_fleet(soc0, soh0)
+        self._build_stations()
         self._set_range_check()
         grid = scenario.grid
         self.grid_limit_kw = np.inf if grid.limit_kw is None else float(grid.limit_kw)
@@ -166,6 +152,30 @@ class Simulator:
         self._load_jobs_until(self.start_s + self.tick_s)
         K.prepare(self.state)
         self.view = SimView(self)
+
+    def _build_fleet(self, soc0: float | npt.ArrayLike | None, soh0: float | npt.ArrayLike | None) -> None:
+        """The batteries (params and state at soc0 / soh0, default the fleet's) and the fleet at its depots."""
+        sc = self.scenario
+        self.bp = make_params(sc.battery, sc.fleet.vehicle, _start_day_of_year(self.replay))
+        soc_init = sc.fleet.initial_soc if soc0 is None else soc0
+        soh_init = sc.fleet.initial_soh if soh0 is None else soh0
+        self.bs: BatteryState = new_state(self.n_vehicles, self.bp, soc_init, soh_init)
+        depots = draw_depots(sc, self.replay, self.travel)
+        self.fleet_blocks: FleetBlocks = new_fleet(
+            depots, self.bs.energy_kwh / self.bs.capacity_kwh, self.bs.capacity_kwh / self.bp.capacity_nom_kwh,
+            float(self.start_s),
+        )
+        self.F: FleetArrays = fleet_views(self.fleet_blocks)
+
+    def _build_stations(self) -> None:
+        """The stations in zone indices, and the travel kernel of the run's start day."""
+        sc, travel = self.scenario, self.travel
+        self.station_blocks: StationBlocks = make_stations(
+            sc.stations, travel.zone_index, self.n_vehicles, sc.station_names
+        )
+        self.S: StationArrays = station_views(self.station_blocks)
+        self.tk: TravelKernel = travel.kernel(_start_day_of_year(self.replay))
+        self.zone_ids = np.asarray(travel.zone_ids, dtype=np.int32)
 
     def _set_clock(self, start_s: int, horizon_s: int | None) -> None:
         clk = self.scenario.clock
