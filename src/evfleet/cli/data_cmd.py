@@ -8,6 +8,8 @@ import json
 import sys
 from typing import Any
 
+from evfleet.config.cities import CITY_NAMES
+
 
 def register(sub: Any) -> None:
     """Add the `data` subcommand group."""
@@ -21,7 +23,7 @@ def register(sub: Any) -> None:
         "re-sorted.",
     )
     imp.add_argument("files", nargs="+", metavar="FILE")
-    imp.add_argument("--city", required=True, choices=["nyc", "chicago"], help="city the files must be of")
+    imp.add_argument("--city", required=True, choices=CITY_NAMES, help="city the files must be of")
     imp.add_argument("--out", required=True, metavar="PARQUET", help="canonical trip table to write")
     imp.add_argument("--json", action="store_true", help="print the quality report as JSON instead of text")
     imp.add_argument("--missing-fare", choices=["keep", "drop"], help="keep trips without a fare (null) or drop")
@@ -48,7 +50,7 @@ def register(sub: Any) -> None:
     chi.set_defaults(func=_download_chicago)
 
     zones = dsub.add_parser("zones", help="show or export the zone table of a city")
-    zones.add_argument("city", choices=["nyc", "chicago"])
+    zones.add_argument("city", choices=CITY_NAMES)
     zones.add_argument("--data-dir", help="data root (default $EVFLEET_DATA, then the download cache)")
     zones.add_argument("--out", metavar="FILE", help="write the table (.parquet or .csv)")
     zones.add_argument("--json", action="store_true", help="print every zone as JSON")

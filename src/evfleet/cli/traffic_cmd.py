@@ -9,7 +9,7 @@ import tomllib
 from pathlib import Path
 from typing import Any
 
-CITIES = ("nyc", "chicago")
+from evfleet.config.cities import CITY_NAMES
 
 
 def register(sub: Any) -> None:
@@ -19,7 +19,7 @@ def register(sub: Any) -> None:
 
     fit = tsub.add_parser("fit", help="fit a travel model from trip files (raw or canonical)")
     fit.add_argument("trips", nargs="+", help="trip file(s), read with evfleet.data.load_trips")
-    fit.add_argument("--city", choices=CITIES, required=True, help="city of the trips (sets the zone set)")
+    fit.add_argument("--city", choices=CITY_NAMES, required=True, help="city of the trips (sets the zone set)")
     fit.add_argument("--out", required=True, help="model file to write (.npz)")
     fit.add_argument("--config", help="TOML file with TrafficConfig keys (top level or under [traffic])")
     fit.add_argument("--data-dir", help="data root holding the zone files (centroids for disconnected zones)")

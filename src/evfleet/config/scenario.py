@@ -12,6 +12,7 @@ from typing import Any
 from evfleet.config.base import check_range, dump_toml, from_dict, replace_paths, stable_hash, to_dict
 from evfleet.config.battery import BatteryConfig
 from evfleet.config.charging import GridConfig, StationConfig, StationNetworkConfig
+from evfleet.config.cities import download_hint
 from evfleet.config.demand import DemandConfig
 from evfleet.config.economics import EconomicsConfig
 from evfleet.config.fleet import FleetConfig
@@ -177,7 +178,7 @@ def resolve_data_path(scenario: Scenario, data_dir: str | os.PathLike[str] | Non
         for cand in looked:
             if cand.is_file():
                 return cand
-    hint = _download_hint(rel, scenario.demand.city)
+    hint = download_hint(rel, scenario.demand.city)
     raise DataError(
         f"demand file {rel!r} not found; looked in: {', '.join(str(x) for x in looked)}. "
         f"Point --data-dir or ${DATA_ENV_VAR} at a folder with the shared data layout, or {hint}"
@@ -196,17 +197,3 @@ def find_data_file(rel: str, scenario: Scenario, data_dir: str | os.PathLike[str
         if cand.is_file():
             return cand
     raise DataError(f"{what} = {rel!r} not found; looked in: {', '.join(str(x) for x in looked)}")
-
-
-def _download_hint(rel: str, city: str) -> str:
-    name = Path(rel).name
-    if city == "nyc":
-        import re
-
-        m = re.search(r"(yellow|green)_tripdata_(\d{4}-\d{2})", name)
-        if m:
-            return f"download it with: evfleet data download nyc --service {m.group(1)} --month {m.group(2)}"
-        return "download a TLC month with: evfleet data download nyc --service green --month YYYY-MM"
-    if city == "chicago":
-        return "download Chicago trips with: evfleet data download chicago --start YYYY-MM-DD --end YYYY-MM-DD"
-    return "check the path"

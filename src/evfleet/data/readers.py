@@ -18,6 +18,7 @@ import numpy.typing as npt
 import pyarrow as pa
 import pyarrow.compute as pc
 
+from evfleet.config.cities import CITIES
 from evfleet.data.cleaning import MISSING_TIME
 from evfleet.data.files import sniff_format
 from evfleet.errors import DataError
@@ -27,7 +28,7 @@ from evfleet.units import KM_PER_MILE
 SOURCES: tuple[str, ...] = ("nyc_yellow", "nyc_green", "nyc_fhvhv", "chicago", "synthetic")
 
 #: Naive timestamps are local wall-clock time of the city; tz-aware input is converted to it.
-CITY_TIME_ZONE = {"nyc": "America/New_York", "chicago": "America/Chicago"}
+CITY_TIME_ZONE: dict[str, str] = {c.name: c.time_zone for c in CITIES.values()}
 
 #: Time formats tried, in order, on text timestamps (ISO 8601 first; then the Chicago portal's).
 TEXT_TIME_FORMATS: tuple[str, ...] = ("%m/%d/%Y %I:%M:%S %p", "%m/%d/%Y %H:%M:%S", "%m/%d/%Y %H:%M")

@@ -29,6 +29,8 @@ from typing import Any
 
 import pyarrow as pa
 
+from evfleet.config.cities import CITIES
+
 TRIP_SCHEMA = pa.schema(
     [
         pa.field("pickup_time", pa.timestamp("s"), nullable=False),
@@ -54,13 +56,11 @@ ZONE_SCHEMA = pa.schema(
     ]
 )
 
-#: Zone-set names and the ids they contain.
-ZONE_SETS: dict[str, tuple[int, int]] = {
-    "nyc_taxi_zones": (1, 265),  # 264/265 are "Unknown" placeholders, dropped from trips
-    "chicago_community_areas": (1, 77),
-}
+#: Zone-set names and the ids they contain (`evfleet.config.cities`).
+ZONE_SETS: dict[str, tuple[int, int]] = {c.zone_set: c.zone_set_ids for c in CITIES.values()}
 
-CITY_ZONE_SET = {"nyc": "nyc_taxi_zones", "chicago": "chicago_community_areas"}
+#: City name -> its zone set.
+CITY_ZONE_SET: dict[str, str] = {c.name: c.zone_set for c in CITIES.values()}
 
 
 def with_metadata(table: pa.Table, **meta: Any) -> pa.Table:

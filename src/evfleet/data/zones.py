@@ -10,22 +10,20 @@ import numpy as np
 import numpy.typing as npt
 import pyarrow as pa
 
+from evfleet.config.cities import CITIES
 from evfleet.data.files import StrPath, data_roots, find_in_roots
 from evfleet.data.schema import ZONE_SCHEMA
 from evfleet.errors import DataError
 
-#: Zone ids a trip may carry, inclusive. NYC 264/265 are the TLC's "Unknown" placeholders (no place),
-#: so they are not valid trip zones; Chicago has 77 community areas.
-ZONE_ID_RANGE: dict[str, tuple[int, int]] = {"nyc": (1, 263), "chicago": (1, 77)}
+#: Zone ids a trip may carry, inclusive (`evfleet.config.cities`). NYC 264/265 are the TLC's "Unknown"
+#: placeholders (no place), so they are not valid trip zones; Chicago has 77 community areas.
+ZONE_ID_RANGE: dict[str, tuple[int, int]] = {c.name: c.trip_zone_ids for c in CITIES.values()}
 
 #: Zone lookup and geometry files, relative to a data root (the shared-data / download-cache layout).
-ZONE_FILES: dict[str, tuple[str, str]] = {
-    "nyc": ("nyc/zones/taxi_zone_lookup.csv", "nyc/zones/taxi_zones.geojson"),
-    "chicago": ("chicago/community_areas/community_areas.csv", "chicago/community_areas/community_areas.geojson"),
-}
+ZONE_FILES: dict[str, tuple[str, str]] = {c.name: c.zone_files for c in CITIES.values()}
 
 #: Zone-id property of each city's GeoJSON features.
-GEO_ID_FIELD: dict[str, str] = {"nyc": "LocationID", "chicago": "area_numbe"}
+GEO_ID_FIELD: dict[str, str] = {c.name: c.geo_id_field for c in CITIES.values()}
 
 #: The 77 official Chicago community area names by number (City of Chicago), used when no file is present.
 CHICAGO_COMMUNITY_AREAS: tuple[str, ...] = (

@@ -30,6 +30,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import numpy.typing as npt
 
+from evfleet.config.cities import city_label
 from evfleet.demand.jobs import JobState
 from evfleet.errors import DataError, DependencyNotInstalled
 from evfleet.experiments.figures import FIGURE_NAMES
@@ -771,7 +772,7 @@ def default_series(runs: Sequence[RunDir]) -> list[Series]:
     labels = [r.label for r in runs]
     labels = [lab if labels.count(lab) == 1 else f"{lab} [{r.path.name}]" for lab, r in zip(labels, runs, strict=True)]
     labels = [lab if labels.count(lab) == 1 else f"{lab} #{i + 1}" for i, lab in enumerate(labels)]
-    return [Series(lab, r, _city_name(r.city)) for lab, r in zip(labels, runs, strict=True)]
+    return [Series(lab, r, city_label(r.city)) for lab, r in zip(labels, runs, strict=True)]
 
 
 def applicable_figures(runs: Sequence[RunDir]) -> list[str]:
@@ -782,10 +783,6 @@ def applicable_figures(runs: Sequence[RunDir]) -> list[str]:
     if all((r.has("jobs.parquet") or r.has("jobs_zone_hour.parquet")) and r.city != "synthetic" for r in runs):
         names.append("map")
     return names
-
-
-def _city_name(city: str) -> str:
-    return {"nyc": "New York City", "chicago": "Chicago", "synthetic": "Synthetic city"}.get(city, city)
 
 
 def _retire_text(run: RunDir) -> str:
