@@ -7,6 +7,7 @@ from typing import Literal
 
 from evfleet.config.base import check_range
 from evfleet.errors import ConfigError
+from evfleet.units import HOURS_PER_DAY, SECONDS_PER_DAY, SECONDS_PER_HOUR, SECONDS_PER_WEEK
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -24,8 +25,8 @@ class ClockConfig:
     horizon_days: float = 7.0
 
     def __post_init__(self) -> None:
-        check_range("tick_s", self.tick_s, 1, 86_400)
-        check_range("decision_interval_s", self.decision_interval_s, 1, 7 * 86_400)
+        check_range("tick_s", self.tick_s, 1, SECONDS_PER_DAY)
+        check_range("decision_interval_s", self.decision_interval_s, 1, SECONDS_PER_WEEK)
         check_range("horizon_days", self.horizon_days, 0.0, 36_600.0, lo_open=True)
         if self.decision_interval_s % self.tick_s:
             raise ConfigError(
@@ -35,7 +36,7 @@ class ClockConfig:
     @property
     def horizon_s(self) -> int:
         """Horizon in whole seconds."""
-        return int(round(self.horizon_days * 86_400))
+        return int(round(self.horizon_days * SECONDS_PER_DAY))
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -82,7 +83,7 @@ class LPConfig:
     forecast_weight: float = 0.5
 
     def __post_init__(self) -> None:
-        check_range("horizon_h", self.horizon_h, 1, 168)
+        check_range("horizon_h", self.horizon_h, 1, SECONDS_PER_WEEK // SECONDS_PER_HOUR)  # at most a week
         check_range("step_h", self.step_h, 1, self.horizon_h)
         check_range("replan_every_h", self.replan_every_h, 1, self.horizon_h)
         check_range("soc_reserve", self.soc_reserve, 0.0, 1.0)
@@ -161,8 +162,8 @@ class PolicyConfig:
         check_range("low_soc", self.low_soc, 0.0, 1.0)
         check_range("high_soc", self.high_soc, self.low_soc, 1.0)
         check_range("rate_kw", self.rate_kw, 0.0, None, lo_open=True)
-        check_range("window_start_h", self.window_start_h, 0.0, 24.0)
-        check_range("window_end_h", self.window_end_h, 0.0, 24.0)
+        check_range("window_start_h", self.window_start_h, 0.0, float(HOURS_PER_DAY))
+        check_range("window_end_h", self.window_end_h, 0.0, float(HOURS_PER_DAY))
         if (self.window_start_h is None) != (self.window_end_h is None):
             raise ConfigError("window_start_h and window_end_h must be given together")
         check_range("max_pickup_s", self.max_pickup_s, 0.0, None, lo_open=True)
@@ -194,5 +195,5 @@ class OutputConfig:
     checkpoint_every_days: float | None = None
 
     def __post_init__(self) -> None:
-        check_range("timeseries_interval_s", self.timeseries_interval_s, 1, 86_400)
+        check_range("timeseries_interval_s", self.timeseries_interval_s, 1, SECONDS_PER_DAY)
         check_range("checkpoint_every_days", self.checkpoint_every_days, 0.0, None, lo_open=True)

@@ -40,6 +40,7 @@ from evfleet.io import (
     write_text,
 )
 from evfleet.sim.engine import Simulator
+from evfleet.units import HOURS_PER_DAY, SECONDS_PER_DAY, SECONDS_PER_HOUR, SECONDS_PER_WEEK
 
 _STATE_FILE = "state.npz"
 _META_FILE = "meta.json"
@@ -185,7 +186,7 @@ def grid_event_summary(scenario: Scenario, sim: Simulator) -> dict[str, Any]:
     out: dict[str, Any] = {}
     ts = sim.recorder.timeseries()
     t = ts["time_s"]
-    dt_h = scenario.output.timeseries_interval_s / 3600.0
+    dt_h = scenario.output.timeseries_interval_s / SECONDS_PER_HOUR
     if scenario.demand_response is not None:
         above = 0.0
         in_event = np.zeros(t.shape[0], dtype=np.bool_)
@@ -195,10 +196,11 @@ def grid_event_summary(scenario: Scenario, sim: Simulator) -> dict[str, Any]:
             p = ts["grid_kw"] if iv.station < 0 else ts[f"station_{iv.station}_kw"]
             above += float(np.maximum(p[rows] - iv.cap_kw, 0.0).sum() * dt_h)
         rev = np.diff(ts["revenue_cum"], prepend=0.0)
-        how = (t // 3600 + 24 * int(sim.replay.start_weekday)) % 168
-        base = np.bincount(how[~in_event], rev[~in_event], 168) / np.maximum(np.bincount(how[~in_event],
-                                                                                          minlength=168), 1)
-        known = np.bincount(how[~in_event], minlength=168) > 0
+        hours_per_week = SECONDS_PER_WEEK // SECONDS_PER_HOUR
+        how = (t // SECONDS_PER_HOUR + HOURS_PER_DAY * int(sim.replay.start_weekday)) % hours_per_week
+        base = np.bincount(how[~in_event], rev[~in_event], hours_per_week) / np.maximum(
+            np.bincount(how[~in_event], minlength=hours_per_week), 1)
+        known = np.bincount(how[~in_event], minlength=hours_per_week) > 0
         lost = None
         if in_event.any() and known[how[in_event]].all():
             lost = float(base[how[in_event]].sum() - rev[in_event].sum())
@@ -206,7 +208,7 @@ def grid_event_summary(scenario: Scenario, sim: Simulator) -> dict[str, Any]:
     if scenario.downtime is not None:
         end = sim.t_s
         down_s = sum(max(0, min(iv.end_s, end) - max(iv.start_s, sim.start_s)) for iv in sim.outages)
-        out |= {"station_outages": len(sim.outages), "station_downtime_h": down_s / 3600.0,
+        out |= {"station_outages": len(sim.outages), "station_downtime_h": down_s / SECONDS_PER_HOUR,
                 "station_reroutes": int(sim.totals()["station_reroutes"])}
     return out
 
@@ -236,7 +238,7 @@ def summarize(scenario: Scenario, sim: Simulator, wall_time_s: float) -> dict[st
         "strandings": tot["strandings"],
         "n_vehicles": n,
         "vehicles_retired": tot["vehicles_retired"],
-        "horizon_days": (sim.t_s - sim.start_s) / 86_400,
+        "horizon_days": (sim.t_s - sim.start_s) / SECONDS_PER_DAY,
         "soh_median_end": med,
         "soh_q25_end": q25,
         "soh_q75_end": q75,
@@ -246,7 +248,7 @@ def summarize(scenario: Scenario, sim: Simulator, wall_time_s: float) -> dict[st
         "grid_p95_kw": sim.recorder.grid_quantile_kw(0.95),
         "grid_limit_kw": None if limit is None else float(limit),
         "delta_kw": float(sim.delta_kw),
-        "hours_above_limit": tot["seconds_above_delta"] / 3600.0,
+        "hours_above_limit": tot["seconds_above_delta"] / SECONDS_PER_HOUR,
         "energy_above_limit_kwh": tot["grid_excess_kwh"],
         "energy_charged_grid_kwh": tot["energy_charged_grid_kwh"],
         "energy_charged_battery_kwh": tot["energy_charged_battery_kwh"],

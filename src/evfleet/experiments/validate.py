@@ -22,6 +22,7 @@ import numpy.typing as npt
 
 from evfleet.errors import DataError
 from evfleet.experiments.rundir import RunDir
+from evfleet.units import SECONDS_PER_DAY, SECONDS_PER_HOUR, SECONDS_PER_MINUTE
 
 #: Km categories of driving without a passenger: summary key -> label (written by `evfleet run`).
 EMPTY_KM_KEYS = {"pickup_km": "pickup", "reposition_km": "repositioning", "to_charger_km": "to charger"}
@@ -155,10 +156,10 @@ def operating_figures(run: RunDir, references: dict[str, Reference] | None = Non
     waits = run.table("pickup_wait.parquet")
     if jobs is not None:
         done = (jobs["pickup_s"] >= 0) & (jobs["dropoff_s"] >= 0)
-        h = float((jobs["dropoff_s"][done] - jobs["pickup_s"][done]).sum()) / 3600.0
+        h = float((jobs["dropoff_s"][done] - jobs["pickup_s"][done]).sum()) / SECONDS_PER_HOUR
         add("passenger_hours_per_vehicle_day", "hours with a passenger per vehicle-day", "h", h * per_day)
     elif zone_hour is not None and "passenger_s" in zone_hour:  # the same sum, kept per zone and hour
-        h = float(zone_hour["passenger_s"].sum()) / 3600.0
+        h = float(zone_hour["passenger_s"].sum()) / SECONDS_PER_HOUR
         add("passenger_hours_per_vehicle_day", "hours with a passenger per vehicle-day", "h", h * per_day)
     else:
         add("passenger_hours_per_vehicle_day", "hours with a passenger per vehicle-day", "h", math.nan,
@@ -167,7 +168,7 @@ def operating_figures(run: RunDir, references: dict[str, Reference] | None = Non
         "vehicles neither stranded nor retired, from the time series (no shifts: 24 h)")
     ses = run.table("sessions.parquet")
     n_ses = 0 if ses is None else int(ses["vehicle"].size)
-    ch_h = 0.0 if ses is None else float((ses["end_s"] - ses["arrive_s"]).sum()) / 3600.0
+    ch_h = 0.0 if ses is None else float((ses["end_s"] - ses["arrive_s"]).sum()) / SECONDS_PER_HOUR
     add("charging_stops_per_vehicle_day", "charging stops per vehicle-day", "stops", n_ses * per_day)
     add("charging_hours_per_vehicle_day", "hours charging per vehicle-day (queueing included)", "h", ch_h * per_day)
     add("grid_kwh_per_100km", "grid energy per 100 km", "kWh",
@@ -179,9 +180,9 @@ def operating_figures(run: RunDir, references: dict[str, Reference] | None = Non
     if jobs is not None:
         got = jobs["pickup_s"] >= 0
         if got.any():
-            wait = float(np.median(jobs["pickup_s"][got] - jobs["release_s"][got])) / 60.0
+            wait = float(np.median(jobs["pickup_s"][got] - jobs["release_s"][got])) / SECONDS_PER_MINUTE
     elif waits is not None:
-        wait = histogram_median(waits["wait_s"], waits["jobs"]) / 60.0
+        wait = histogram_median(waits["wait_s"], waits["jobs"]) / SECONDS_PER_MINUTE
     add("median_pickup_wait_min", "median wait from request to pickup", "min", wait,
         "" if jobs is not None or waits is not None
         else "needs jobs.parquet (output.job_outcomes) or pickup_wait.parquet")
@@ -208,11 +209,11 @@ def _on_duty_hours(run: RunDir) -> float:
     if cols is None or cols["time_s"].size == 0:
         return math.nan
     t = cols["time_s"].astype(np.float64)
-    end = run.summary.horizon_days * 86_400.0
+    end = run.summary.horizon_days * SECONDS_PER_DAY
     dt = np.diff(np.append(t, max(end, float(t[-1]))))
     n = run.summary.n_vehicles
     off = sum((cols[c].astype(np.float64) for c in _OFF_DUTY if c in cols), np.zeros(t.size))
-    return float(((n - off) * dt).sum()) / 3600.0
+    return float(((n - off) * dt).sum()) / SECONDS_PER_HOUR
 
 
 def out_of_range(figs: list[OperatingFigure]) -> list[OperatingFigure]:

@@ -13,6 +13,7 @@ import numpy.typing as npt
 from evfleet.config.sim import PolicyConfig
 from evfleet.fleet.status import VehicleStatus
 from evfleet.sim.api import NativePolicySpec, OrderKind, Orders, SimView
+from evfleet.units import SECONDS_PER_DAY, SECONDS_PER_HOUR
 
 _OUT = (VehicleStatus.RECOVERY, VehicleStatus.RETIRED)
 
@@ -21,7 +22,7 @@ def _in_window(t_s: int, start_h: float | None, end_h: float | None) -> bool:
     """Whether time of day t_s lies in the daily window [start_h, end_h) (wrapping past midnight)."""
     if start_h is None or end_h is None:
         return True
-    h = (t_s % 86_400) / 3600.0
+    h = (t_s % SECONDS_PER_DAY) / SECONDS_PER_HOUR
     if start_h <= end_h:
         return start_h <= h < end_h
     return h >= start_h or h < end_h
