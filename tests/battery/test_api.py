@@ -240,3 +240,14 @@ def test_celsius_clamp_must_stay_above_zero() -> None:
     """A celsius-mode clamp reaching 0 C is a config error naming the field."""
     with pytest.raises(ConfigError, match="t_clamp_lo_c = 0.0"):
         BatteryConfig(t_clamp_lo_c=0.0)
+
+
+def test_model_names_and_kernel_ids_are_in_step() -> None:
+    """Every battery.model name but the refused paper_printed maps to one kernel model id, and every id has a name."""
+    import typing
+
+    from evfleet.battery.state import MODEL_IDS, ModelId
+    from evfleet.config.battery import DegradationName
+
+    assert set(typing.get_args(DegradationName)) - {"paper_printed"} == set(MODEL_IDS)
+    assert sorted(MODEL_IDS.values()) == sorted(ModelId)
