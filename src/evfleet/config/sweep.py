@@ -484,7 +484,7 @@ class SearchSettings:
 
 
 @dataclass(frozen=True, kw_only=True)
-class SearchConfig(StudyFields, SearchSettings):
+class SearchConfig(SearchSettings, StudyFields):
     """A SEARCH.toml: tune scenario (policy) fields on the indicators with a multi-objective sampler.
 
     Layout::
