@@ -8,7 +8,7 @@ from evfleet.config.cities import CITIES, CITY_NAMES, SYNTHETIC, city_label, dow
 from evfleet.config.demand import DemandConfig
 from evfleet.data.readers import CITY_TIME_ZONE, FORMATS
 from evfleet.data.schema import CITY_ZONE_SET, ZONE_SETS
-from evfleet.data.zones import GEO_ID_FIELD, ZONE_FILES, ZONE_ID_RANGE, valid_zone_ids
+from evfleet.data.zones import GEO_ID_FIELD, ZONE_FILES, ZONE_ID_RANGE, ZONE_NAME_READERS, valid_zone_ids
 
 
 def test_demand_city_literal_lists_every_registered_city() -> None:
@@ -28,7 +28,7 @@ def test_data_tables_come_from_the_registry() -> None:
         lo, hi = c.trip_zone_ids
         assert valid_zone_ids(c.name).tolist() == list(range(lo, hi + 1))
         assert c.zone_set_ids[0] <= lo <= hi <= c.zone_set_ids[1]
-    assert set(ZONE_ID_RANGE) == set(CITY_NAMES)
+    assert set(ZONE_ID_RANGE) == set(ZONE_NAME_READERS) == set(CITY_NAMES)
 
 
 def test_every_city_has_a_trip_format() -> None:

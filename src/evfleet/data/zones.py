@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -73,19 +74,9 @@ def load_zones(city: str, data_dir: StrPath | None = None) -> pa.Table:
     lookup_rel, geo_rel = ZONE_FILES[city]
     lookup = find_in_roots(lookup_rel, data_dir)
     ids = valid_zone_ids(city)
-    if city == "nyc":
-        if lookup is None:
-            looked = ", ".join(str(r / lookup_rel) for r in data_roots(data_dir))
-            raise DataError(
-                f"NYC taxi zone lookup not found; looked in: {looked}. Download it with "
-                f"`evfleet data download nyc --service green --month 2024-01` (fetches the zone lookup too) "
-                f"or point --data-dir / $EVFLEET_DATA at the shared data folder"
-            )
-        names, boroughs, service = _read_nyc_lookup(lookup, ids)
-    else:
-        names = _read_chicago_names(lookup, ids) if lookup is not None else list(CHICAGO_COMMUNITY_AREAS)
-        boroughs = ["Chicago"] * len(ids)
-        service = [None] * len(ids)
+    names, boroughs, service = ZONE_NAME_READERS[city](
+        lookup, ids, ", ".join(str(r / lookup_rel) for r in data_roots(data_dir))
+    )
     lon = np.full(len(ids), np.nan)
     lat = np.full(len(ids), np.nan)
     geo = find_in_roots(geo_rel, data_dir)
@@ -100,7 +91,30 @@ def load_zones(city: str, data_dir: StrPath | None = None) -> pa.Table:
     )
 
 
-def _read_nyc_lookup(path: Path, ids: npt.NDArray[np.int32]) -> tuple[list[str | None], ...]:
+#: Names, boroughs and service zones of a city's valid zone ids.
+ZoneNames = tuple[list[str | None], list[str | None], list[str | None]]
+
+
+def _nyc_zone_names(lookup: Path | None, ids: npt.NDArray[np.int32], looked: str) -> ZoneNames:
+    """From the TLC taxi zone lookup, which NYC needs (`looked`: where it was looked for)."""
+    if lookup is None:
+        raise DataError(
+            f"NYC taxi zone lookup not found; looked in: {looked}. Download it with "
+            f"`evfleet data download nyc --service green --month 2024-01` (fetches the zone lookup too) "
+            f"or point --data-dir / $EVFLEET_DATA at the shared data folder"
+        )
+    return _read_nyc_lookup(lookup, ids)
+
+
+def _chicago_zone_names(lookup: Path | None, ids: npt.NDArray[np.int32], looked: str) -> ZoneNames:
+    """From the community area table, else the built-in names; the borough is "Chicago", no service zone."""
+    names: list[str | None] = (
+        _read_chicago_names(lookup, ids) if lookup is not None else list(CHICAGO_COMMUNITY_AREAS)
+    )
+    return names, ["Chicago"] * len(ids), [None] * len(ids)
+
+
+def _read_nyc_lookup(path: Path, ids: npt.NDArray[np.int32]) -> ZoneNames:
     import pyarrow.csv as pacsv
 
     try:
@@ -133,6 +147,14 @@ def _read_chicago_names(path: Path, ids: npt.NDArray[np.int32]) -> list[str | No
         raise DataError(f"{path}: community area table needs columns area_number and community")
     names = {int(r["area_number"]): r["community"] for r in t.select(["area_number", "community"]).to_pylist()}
     return [names.get(int(i)) for i in ids]
+
+
+#: How each city's zone lookup gives the zone names: (lookup file or None, valid ids, where it was looked
+#: for) -> names, boroughs, service zones (`load_zones`).
+ZONE_NAME_READERS: dict[str, Callable[[Path | None, npt.NDArray[np.int32], str], ZoneNames]] = {
+    "nyc": _nyc_zone_names,
+    "chicago": _chicago_zone_names,
+}
 
 
 def read_polygons(path: Path, id_field: str) -> dict[int, list[list[npt.NDArray[np.float64]]]]:
