@@ -77,6 +77,12 @@ class Vehicle:
     revenue: float = 0.0
     s_start: float = 0.0
     s_arrive: float = 0.0
+    maint_due: bool = False
+    maint_due_s: float = 0.0
+    maint_reason: int = 0
+    maint_next_km: float = INF
+    maint_start: float = 0.0
+    maint_s: float = 0.0
 
 
 @dataclass
@@ -95,6 +101,15 @@ class Station:
     dis_max_kw: float = 0.0
     dis_eff: float = 1.0
     xused_kw: float = 0.0
+    pdown: int = 0
+
+    def usable(self) -> int:
+        """Working ports (the first ones; port outages take the highest-numbered)."""
+        return len(self.ports) - self.pdown
+
+    def free_port(self) -> int:
+        """The lowest free working port, or -1."""
+        return next((i for i, x in enumerate(self.ports[: self.usable()]) if x < 0), -1)
 
 
 class ReferenceEngine:
@@ -124,7 +139,19 @@ class ReferenceEngine:
         # demand-response caps and outages (the engine's resolved intervals, random failures included)
         self.caps = list(sim.grid_caps)
         self.outages = list(sim.outages)
+        self.port_outages = list(sim.port_outages)
         self.reroutes = 0
+        # vehicle maintenance ([downtime] vehicle rules): the resolved requests, the odometer rule
+        dt = sc.downtime
+        self.vmaint = dt is not None and dt.vehicle_rules
+        vd = sim.vehicle_downtime
+        self.vd_rows = list(zip(vd.t_s.tolist(), vd.vehicle.tolist(), vd.dur_s.tolist(), vd.reason.tolist(),
+                                strict=True))
+        self.vd_next = 0
+        self.every_km = float(dt.vehicle_every_km) if dt is not None and dt.vehicle_every_km else 0.0
+        self.service_s = float(dt.vehicle_service_h) * 3600.0 if dt is not None else 0.0
+        self.maints = 0
+        self.port_moves = 0
         self.sharing = sc.grid.sharing
         self.dispatch = sc.policy.dispatch
         self.max_pickup = float(sc.policy.max_pickup_s)
@@ -154,6 +181,8 @@ class ReferenceEngine:
                     soc=float(F.soc[i]), soh=float(F.soh[i]), cursor=float(F.cursor_s[i]))
             for i in range(sim.n_vehicles)
         ]
+        for veh in self.v:
+            veh.maint_next_km = self.every_km if self.every_km > 0.0 else INF
         St = sim.S
         self.s = [
             Station(zone=int(St.zone[i]), ports=[-1] * int(St.n_ports[i]), port_max_kw=float(St.port_max_kw[i]),
@@ -354,6 +383,60 @@ class ReferenceEngine:
             veh.held = False
             self.retired += 1
             self.log(t, v, K.EV_RETIRE, -1, veh.soc)
+        elif self.maint_due(v):
+            self.enter_maintenance(v, t)
+
+    # ------------------------------------------------------------------ vehicle maintenance
+    def maint_request(self, v: int, dur_s: float, reason: int) -> None:
+        """V is due for a maintenance of dur_s (already due: the longer one, the first reason)."""
+        veh = self.v[v]
+        if veh.maint_due:
+            veh.maint_due_s = max(veh.maint_due_s, dur_s)
+        else:
+            veh.maint_due, veh.maint_due_s, veh.maint_reason = True, dur_s, reason
+
+    def maint_due(self, v: int) -> bool:
+        """Whether v is due (the odometer rule applied to its odometer now first)."""
+        veh = self.v[v]
+        if veh.odo >= veh.maint_next_km:
+            while veh.maint_next_km <= veh.odo:
+                veh.maint_next_km += self.every_km
+            self.maint_request(v, self.service_s, 1)
+        return veh.maint_due
+
+    def enter_maintenance(self, v: int, t: float) -> None:
+        """An IDLE, due vehicle goes out of service for its duration."""
+        veh = self.v[v]
+        self.set_status(v, S.MAINTENANCE)
+        veh.pstation = -1
+        veh.maint_due = veh.held = veh.pending = False
+        veh.maint_start = t
+        veh.event = t + veh.maint_due_s
+        self.maints += 1
+        self.log(t, v, K.EV_MAINTENANCE, veh.maint_reason, veh.soc)
+
+    def apply_vehicle_downtime(self, t: int) -> None:
+        """At a tick start: requests due by t, then due vehicles that are IDLE, queued or plugged in enter it."""
+        while self.vd_next < len(self.vd_rows) and self.vd_rows[self.vd_next][0] <= t:
+            _, v, d, r = self.vd_rows[self.vd_next]
+            if self.v[v].status != S.RETIRED:
+                self.maint_request(v, d, r)
+            self.vd_next += 1
+        ft = float(t)
+        for v, veh in enumerate(self.v):
+            if veh.status in (S.IDLE, S.WAITING, S.CHARGING):
+                if not self.maint_due(v):
+                    continue
+                self.advance_to(v, ft)
+                if veh.status == S.WAITING:
+                    q = self.s[veh.station].queue
+                    assert q is not None
+                    q.remove(v)
+                elif veh.status == S.CHARGING:
+                    self.unplug(v, ft, False, ft)
+                self.become_idle(v, ft)
+            elif veh.status == S.TO_CHARGER and veh.maint_due:
+                veh.active = False
 
     def charge_plan(self, v: int, t: float, t_end: float) -> None:
         """Plan v's charging over [t, t_end) at its allocated power."""
@@ -460,7 +543,7 @@ class ReferenceEngine:
         veh.power = 0.0
         veh.port = -1
         assert st.queue is not None
-        if st.queue:
+        if st.queue and p < st.usable():
             w = st.queue.pop(0)
             self.advance_to(w, t)
             self.plug(w, s, p, t, in_tick, t_end)
@@ -534,7 +617,9 @@ class ReferenceEngine:
             veh.revenue += self.j_fare[j]
             self.log(t, v, K.EV_DROPOFF, j, veh.soc)
             veh.job = -1
-            if veh.pending:
+            if self.maint_due(v):
+                self.become_idle(v, t)
+            elif veh.pending:
                 self.depart_charger(v, veh.pstation, t)
             elif self.event_wants_charge(v, t):
                 self.event_charge(v, t)
@@ -543,7 +628,9 @@ class ReferenceEngine:
         elif st == S.REPOSITIONING:
             veh.zone = veh.dest
             self.log(t, v, K.EV_REPOSITIONED, veh.zone, veh.soc)
-            if veh.pending:
+            if self.maint_due(v):
+                self.become_idle(v, t)
+            elif veh.pending:
                 self.depart_charger(v, veh.pstation, t)
             elif self.event_wants_charge(v, t):
                 self.event_charge(v, t)
@@ -565,8 +652,7 @@ class ReferenceEngine:
                 return
             veh.s_arrive = t
             veh.event = INF
-            ports = self.s[s].ports
-            p = next((i for i, x in enumerate(ports) if x < 0), -1)
+            p = self.s[s].free_port()
             if p >= 0 and not self.s[s].down:
                 self.plug(v, s, p, t, True, t_end)
             else:
@@ -588,6 +674,10 @@ class ReferenceEngine:
                 self.become_idle(v, t)
         elif st == S.RECOVERY:
             self.recover(v, t)
+        elif st == S.MAINTENANCE:
+            veh.maint_s += t - veh.maint_start
+            self.log(t, v, K.EV_MAINTENANCE_END, -1, veh.soc)
+            self.become_idle(v, t)
         else:
             raise AssertionError(f"event for vehicle {v} in status {st}")
 
@@ -618,7 +708,10 @@ class ReferenceEngine:
                 f = fi
         for s, st in enumerate(self.s):
             cap = min((iv.cap_kw for iv in self.caps if iv.station == s and iv.start_s <= t < iv.end_s), default=INF)
-            st.down = any(iv.station == s and iv.start_s <= t < iv.end_s for iv in self.outages)
+            pd = sum(po.ports for po in self.port_outages if po.station == s and po.start_s <= t < po.end_s)
+            st.pdown = min(pd, len(st.ports))
+            st.down = (any(iv.station == s and iv.start_s <= t < iv.end_s for iv in self.outages)
+                       or st.pdown >= len(st.ports))
             st.limit_kw = 0.0 if st.down else min(st.max_kw * f, cap)
         self.grid_limit = min([self.grid_nominal] + [iv.cap_kw for iv in self.caps
                                                      if iv.station < 0 and iv.start_s <= t < iv.end_s])
@@ -636,9 +729,10 @@ class ReferenceEngine:
     def _apply_downtime(self, t: int) -> None:
         """At a tick start, vehicles at a down station leave for the nearest one up; one back up fills its ports.
 
-        Queued vehicles go first, in queue order, then plugged ones in port order.
+        Queued vehicles go first, in queue order, then plugged ones in port order. At a station that is up,
+        vehicles on failed ports queue first (in port order), then the queue fills the free working ports.
         """
-        if not self.outages:
+        if not self.outages and not self.port_outages:
             return
         ft = float(t)
         any_up = not all(st.down for st in self.s)
@@ -659,10 +753,23 @@ class ReferenceEngine:
                         self.reroutes += 1
                         self.depart_charger(w, s, ft)
             else:
-                while st.queue and -1 in st.ports:
+                moved = 0
+                for p in range(st.usable(), len(st.ports)):
+                    w = st.ports[p]
+                    if w < 0:
+                        continue
+                    self.advance_to(w, ft)
+                    self.unplug(w, ft, False, ft)
+                    st.queue.insert(moved, w)
+                    moved += 1
+                    self.set_status(w, S.WAITING)
+                    self.v[w].event = INF
+                    self.port_moves += 1
+                    self.log(ft, w, K.EV_QUEUE, s, self.v[w].soc)
+                while st.queue and st.free_port() >= 0:
                     w = st.queue.pop(0)
                     self.advance_to(w, ft)
-                    self.plug(w, s, st.ports.index(-1), ft, False, ft)
+                    self.plug(w, s, st.free_port(), ft, False, ft)
 
     def has_range(self, v: int, j: int, b: int) -> bool:
         """Range check: v's energy covers the pickup drive plus the job's trip and drive to a station."""
@@ -875,6 +982,8 @@ class ReferenceEngine:
         self.heap = []
         g0 = self.grid_kwh - self.export_kwh
         self._apply_downtime(t0)
+        if self.vmaint:
+            self.apply_vehicle_downtime(t0)
         self._dispatch(t0)
         if self.reposition != "none" and t0 % 3600 == 0:
             for v, veh in enumerate(self.v):
@@ -925,7 +1034,7 @@ class ReferenceEngine:
             k = int(orders.kind[v])
             veh = self.v[v]
             st = veh.status
-            if k == OrderKind.KEEP or st in (S.RECOVERY, S.RETIRED):
+            if k == OrderKind.KEEP or st in (S.RECOVERY, S.RETIRED, S.MAINTENANCE):
                 continue
             self.advance_to(v, t)
             if k in (OrderKind.SERVE, OrderKind.HOLD):

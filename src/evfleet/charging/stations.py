@@ -1,7 +1,7 @@
 """Charging stations as arrays: ports, their occupants, FIFO queues and the power drawn now.
 
-Blocks for the compiled engine: `si` int64 rows (zone index, ports, busy ports, queue length), `sf`
-float64 rows (port max kW, nominal limit kW, efficiency, limit in force now kW, power allocated at this
+Blocks for the compiled engine: `si` int64 rows (zone index, ports, busy ports, queue length, down, ports
+down), `sf` float64 rows (port max kW, nominal limit kW, efficiency, limit in force now kW, power allocated at this
 instant kW, power allocated at the tick start kW, grid energy since the last time-series row kWh),
 `port` (n_stations, max_ports) vehicle in each port (-1 free), `queue` (n_stations, n_vehicles) FIFO of
 waiting vehicles (first `queue_len` entries valid). All powers are grid side.
@@ -19,7 +19,8 @@ from evfleet.config.charging import StationConfig
 from evfleet.errors import DataError
 
 SI_ZONE, SI_PORTS, SI_BUSY, SI_QLEN, SI_DOWN = 0, 1, 2, 3, 4
-N_SI = 5
+SI_PDOWN = 5  # ports down now (port outages: the highest-numbered ports)
+N_SI = 6
 SF_PORTMAX, SF_MAX, SF_EFF, SF_LIMIT, SF_USED, SF_POWER, SF_ENERGY = 0, 1, 2, 3, 4, 5, 6
 SF_DISMAX, SF_DEFF, SF_XUSED = 7, 8, 9  # vehicle-to-grid: port export max, efficiency, export now
 N_SF = 10
@@ -42,6 +43,7 @@ class StationArrays(NamedTuple):
     busy: npt.NDArray[np.int64]
     queue_len: npt.NDArray[np.int64]
     down: npt.NDArray[np.int64]
+    ports_down: npt.NDArray[np.int64]
     port_max_kw: npt.NDArray[np.float64]
     max_kw: npt.NDArray[np.float64]
     efficiency: npt.NDArray[np.float64]

@@ -9,10 +9,12 @@ Demand-response file (one event per row; times in sim seconds, multiples of `clo
 `station` is a station name or `fleet` (the fleet-wide grid connection); give exactly one of `cap_kw`
 (an absolute cap, kW) and `reduction` (a fraction of the nominal limit removed, 0-1).
 
-Station outage file (scheduled maintenance windows)::
+Station outage file (scheduled maintenance windows; `ports`, optional: that many of the station's ports
+are down, the others keep working; empty = the whole station)::
 
-    station,start_s,end_s
-    bronx_208,90000,97200
+    station,start_s,end_s,ports
+    bronx_208,90000,97200,
+    bronx_208,180000,183600,3
 """
 
 from __future__ import annotations
@@ -85,41 +87,72 @@ class DemandResponseConfig:
 
 @dataclass(frozen=True, kw_only=True)
 class OutageWindow:
-    """A scheduled station outage over [start_s, end_s), sim s."""
+    """A scheduled outage over [start_s, end_s), sim s: the whole station, or `ports` of its ports."""
 
     station: str
     start_s: int
     end_s: int
+    ports: int | None = None
 
     def __post_init__(self) -> None:
         check_range("start_s", self.start_s, 0, None)
         if self.end_s <= self.start_s:
             raise ConfigError(f"end_s = {self.end_s} must be after start_s = {self.start_s}")
+        check_range("ports", self.ports, 1, None)
 
 
 @dataclass(frozen=True, kw_only=True)
 class DowntimeConfig:
-    """Station downtime ([downtime]; absent = none): scheduled windows and seeded random failures.
+    """Station, port and vehicle downtime ([downtime]; absent = none): scheduled and seeded random outages.
 
     While a station is down it delivers no power and takes no vehicle: vehicles plugged in or queued
-    there and vehicles arriving are sent to the nearest station that is up.
+    there and vehicles arriving are sent to the nearest station that is up. A port outage takes that many
+    of a station's ports out (the highest-numbered ones); a vehicle plugged into a failed port is unplugged
+    and queues first at the same station (all its ports down: the station is down). A vehicle due for
+    maintenance finishes its leg and job, goes out of service (MAINTENANCE) for the duration where it
+    is, then is IDLE there again.
 
     Attributes:
         path: CSV file of scheduled outages (module docstring); None = only `outages`.
-        outages: scheduled outages given inline.
+        outages: scheduled outages given inline (`ports` set: a port outage).
         station_mtbf_days: mean time between random failures of each station, days (exponential,
             seeded stream "downtime"); None = no random failures.
         station_mttr_h: mean time to repair a failure, hours (exponential).
+        port_mtbf_days: mean time between random failures of each port, days (exponential, seeded
+            stream "port_downtime"); None = no random port failures.
+        port_mttr_h: mean time to repair a port, hours (exponential).
+        vehicle_every_days: periodic maintenance of each vehicle every this many days (vehicle v of n
+            first due at (v + 1) / n of the period, so the fleet is staggered); None = none.
+        vehicle_every_km: maintenance each time a vehicle's odometer passes another multiple of this
+            many km; None = none.
+        vehicle_service_h: duration of a periodic or odometer maintenance, hours.
+        vehicle_mtbf_days: mean time between random breakdowns of each vehicle, days (exponential,
+            seeded stream "vehicle_downtime"); None = no random breakdowns.
+        vehicle_mttr_h: mean time to repair a breakdown, hours (exponential).
     """
 
     path: str | None = None
     outages: tuple[OutageWindow, ...] = ()
     station_mtbf_days: float | None = None
     station_mttr_h: float = 24.0
+    port_mtbf_days: float | None = None
+    port_mttr_h: float = 24.0
+    vehicle_every_days: float | None = None
+    vehicle_every_km: float | None = None
+    vehicle_service_h: float = 8.0
+    vehicle_mtbf_days: float | None = None
+    vehicle_mttr_h: float = 24.0
 
     def __post_init__(self) -> None:
-        check_range("station_mtbf_days", self.station_mtbf_days, 0.0, None, lo_open=True)
-        check_range("station_mttr_h", self.station_mttr_h, 0.0, None, lo_open=True)
+        for name in ("station_mtbf_days", "station_mttr_h", "port_mtbf_days", "port_mttr_h", "vehicle_every_days",
+                     "vehicle_every_km", "vehicle_service_h", "vehicle_mtbf_days", "vehicle_mttr_h"):
+            check_range(f"downtime.{name}", getattr(self, name), 0.0, None, lo_open=True)
+
+    @property
+    def vehicle_rules(self) -> bool:
+        """Whether any vehicle maintenance rule is on."""
+        return (self.vehicle_every_days is not None or self.vehicle_every_km is not None
+                or self.vehicle_mtbf_days is not None)
 
     def resolved(self) -> tuple[OutageWindow, ...]:
         """The inline outages plus those of the file, in start order."""
@@ -188,10 +221,11 @@ def read_outages(path: str) -> list[OutageWindow]:
         ConfigError: unreadable file, missing column, or an invalid row.
     """
     out = []
-    for line, row in _rows(path, ("station", "start_s", "end_s")):
+    for line, row in _rows(path, ("station", "start_s", "end_s"), ("ports",)):
         try:
             out.append(OutageWindow(station=row["station"], start_s=_num(path, line, row, "start_s", int),  # type: ignore[arg-type]
-                                    end_s=_num(path, line, row, "end_s", int)))  # type: ignore[arg-type]
+                                    end_s=_num(path, line, row, "end_s", int),  # type: ignore[arg-type]
+                                    ports=_num(path, line, row, "ports", int)))  # type: ignore[arg-type]
         except (ConfigError, TypeError) as exc:
             if isinstance(exc, ConfigError) and str(exc).startswith(path):
                 raise
@@ -200,8 +234,10 @@ def read_outages(path: str) -> list[OutageWindow]:
 
 
 def check_grid_events(events: tuple[DemandResponseEvent, ...], outages: tuple[OutageWindow, ...],
-                      station_names: tuple[str, ...], tick_s: int) -> None:
-    """Events name existing stations (or "fleet") and start and end on tick boundaries.
+                      station_names: tuple[str, ...], tick_s: int, station_ports: tuple[int, ...] = ()) -> None:
+    """Events name existing stations (or "fleet") and start and end on tick boundaries; port outages fit.
+
+    `station_ports`: ports of each station (empty: not checked).
 
     Raises:
         ConfigError: naming the event or outage (by index) and the problem.
@@ -221,3 +257,7 @@ def check_grid_events(events: tuple[DemandResponseEvent, ...], outages: tuple[Ou
                     f"{what} {i}: start_s = {e.start_s} and end_s = {e.end_s} must be multiples of clock.tick_s "
                     f"= {tick_s} (limits change at tick boundaries)"
                 )
+            if isinstance(e, OutageWindow) and e.ports is not None and station_ports:
+                have = station_ports[station_names.index(e.station)]
+                if e.ports > have:
+                    raise ConfigError(f"{what} {i}: ports = {e.ports} is more than station {e.station!r} has ({have})")

@@ -74,7 +74,8 @@ class Scenario:
             raise ConfigError(f"stations: names must be unique, got {names}")
         if self.stations:  # a generated network's station names are known once it is resolved (the engine checks)
             check_grid_events(self.demand_response.events if self.demand_response else (),
-                              self.downtime.outages if self.downtime else (), tuple(names), self.clock.tick_s)
+                              self.downtime.outages if self.downtime else (), tuple(names), self.clock.tick_s,
+                              tuple(s.ports for s in self.stations))
         if self.output.timeseries_interval_s % self.clock.tick_s:
             raise ConfigError(
                 f"output.timeseries_interval_s = {self.output.timeseries_interval_s} must be a multiple "

@@ -179,7 +179,9 @@ def grid_event_summary(scenario: Scenario, sim: Simulator) -> dict[str, Any]:
     `dr_kwh_above_cap`: energy drawn above the caps while they were in force (from the time series, so at
     its resolution). `dr_revenue_lost`: revenue the event hours would have earned at the run's mean
     revenue of the same hour of the week outside events, minus what they earned (None when no such hour
-    exists outside events).
+    exists outside events). With [downtime]: `port_outages`, `port_downtime_h` (port-hours down),
+    `port_moves` (vehicles moved off a failed port), `vehicle_maintenances` and `vehicle_downtime_h` (hours
+    out of service in maintenance, summed over vehicles; per vehicle and day in vehicles_daily `downtime_h`).
     """
     if scenario.demand_response is None and scenario.downtime is None:
         return {}
@@ -210,6 +212,8 @@ def grid_event_summary(scenario: Scenario, sim: Simulator) -> dict[str, Any]:
         down_s = sum(max(0, min(iv.end_s, end) - max(iv.start_s, sim.start_s)) for iv in sim.outages)
         out |= {"station_outages": len(sim.outages), "station_downtime_h": down_s / SECONDS_PER_HOUR,
                 "station_reroutes": int(sim.totals()["station_reroutes"])}
+        port_s = sum(po.ports * max(0, min(po.end_s, end) - max(po.start_s, sim.start_s)) for po in sim.port_outages)
+        out |= {"port_outages": len(sim.port_outages), "port_downtime_h": port_s / 3600.0} | sim.downtime_totals()
     return out
 
 

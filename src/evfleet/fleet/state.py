@@ -13,7 +13,8 @@ idle_list, and each vehicle's position in it or -1; the count is kept by the eng
 
 bool rows (`VB_*`): strand (the current leg ends in a stranding), charge_active (executing a charge
 order), charge_pending (a charge order deferred until drop-off), held (held by a HOLD order), discharge
-(the charge order is a vehicle-to-grid DISCHARGE: power flows to the grid down to the target SoC).
+(the charge order is a vehicle-to-grid DISCHARGE: power flows to the grid down to the target SoC),
+maint_due (due for maintenance: it goes out of service when it next becomes free).
 
 float64 rows (`VF_*`): leg_t0_s, leg_t1_s, leg_kwh, leg_km (the current leg), event_s (next event),
 cursor_s (time up to which the battery has been advanced), busy_until_s, rate_kw (requested grid-side
@@ -21,7 +22,10 @@ power, inf = maximum), target_soc (NaN = until told), power_kw (grid-side power 
 and ch_h (charging energy/time still to apply this tick), soc, soh (mirrors of the battery state),
 odometer_km, deadhead_km, charged_kwh, charged_grid_kwh, revenue, and the open charging session:
 sess_arrive_s, sess_start_s, sess_kwh0, sess_grid0, sess_soc0 (session energies are net of discharge),
-discharged_kwh, discharged_grid_kwh (vehicle-to-grid: battery energy out, grid energy delivered).
+discharged_kwh, discharged_grid_kwh (vehicle-to-grid: battery energy out, grid energy delivered),
+maint_due_s (duration of the maintenance it is due for), maint_next_km (odometer at which the odometer
+rule next makes it due; inf = never), maint_start_s (start of the current maintenance), maint_s
+(seconds spent in maintenance so far, completed stays), maint_reason (reason code of the due request).
 """
 
 from __future__ import annotations
@@ -36,21 +40,24 @@ from evfleet.fleet.status import VehicleStatus
 VI_STATUS, VI_ZONE, VI_DEST, VI_DEPOT, VI_JOB, VI_STATION, VI_ROUTE, VI_PORT, VI_PSTATION = 0, 1, 2, 3, 4, 5, 6, 7, 8
 VI_PLUGSEQ, VI_TRIPS, VI_ILIST, VI_IPOS = 9, 10, 11, 12
 N_VI = 13
-VB_STRAND, VB_ACTIVE, VB_PENDING, VB_HELD, VB_DISCHARGE = 0, 1, 2, 3, 4
-N_VB = 5
+VB_STRAND, VB_ACTIVE, VB_PENDING, VB_HELD, VB_DISCHARGE, VB_MAINT_DUE = 0, 1, 2, 3, 4, 5
+N_VB = 6
 VF_T0, VF_T1, VF_KWH, VF_KM, VF_EVENT, VF_CURSOR, VF_BUSY, VF_RATE, VF_TARGET = 0, 1, 2, 3, 4, 5, 6, 7, 8
 VF_POWER, VF_CHE, VF_CHH, VF_SOC, VF_SOH, VF_ODO, VF_DEADHEAD, VF_CHARGED = 9, 10, 11, 12, 13, 14, 15, 16
 VF_CHARGED_GRID, VF_REVENUE, VF_S_ARRIVE, VF_S_START, VF_S_KWH0, VF_S_GRID0, VF_S_SOC0 = 17, 18, 19, 20, 21, 22, 23
 VF_DISCH, VF_DISCH_GRID = 24, 25
-N_VF = 26
+# vehicle maintenance ([downtime] vehicle rules)
+VF_MAINT_DUE_S, VF_MAINT_NEXT_KM, VF_MAINT_START, VF_MAINT_S, VF_MAINT_REASON = 26, 27, 28, 29, 30
+N_VF = 31
 
 _VI_NAMES = ("status", "zone", "dest", "depot", "job", "station", "route_station", "port", "pending_station",
              "plug_seq", "trips", "idle_list", "idle_pos")
-_VB_NAMES = ("strand", "charge_active", "charge_pending", "held", "discharge")
+_VB_NAMES = ("strand", "charge_active", "charge_pending", "held", "discharge", "maint_due")
 _VF_NAMES = ("leg_t0_s", "leg_t1_s", "leg_kwh", "leg_km", "event_s", "cursor_s", "busy_until_s", "rate_kw",
              "target_soc", "power_kw", "ch_e_kwh", "ch_h", "soc", "soh", "odometer_km", "deadhead_km",
              "charged_kwh", "charged_grid_kwh", "revenue", "sess_arrive_s", "sess_start_s", "sess_kwh0",
-             "sess_grid0", "sess_soc0", "discharged_kwh", "discharged_grid_kwh")
+             "sess_grid0", "sess_soc0", "discharged_kwh", "discharged_grid_kwh", "maint_due_s", "maint_next_km",
+             "maint_start_s", "maint_s", "maint_reason")
 
 
 class FleetBlocks(NamedTuple):
@@ -82,6 +89,7 @@ class FleetArrays(NamedTuple):
     charge_pending: npt.NDArray[np.bool_]
     held: npt.NDArray[np.bool_]
     discharge: npt.NDArray[np.bool_]
+    maint_due: npt.NDArray[np.bool_]
     leg_t0_s: npt.NDArray[np.float64]
     leg_t1_s: npt.NDArray[np.float64]
     leg_kwh: npt.NDArray[np.float64]
@@ -108,6 +116,11 @@ class FleetArrays(NamedTuple):
     sess_soc0: npt.NDArray[np.float64]
     discharged_kwh: npt.NDArray[np.float64]
     discharged_grid_kwh: npt.NDArray[np.float64]
+    maint_due_s: npt.NDArray[np.float64]
+    maint_next_km: npt.NDArray[np.float64]
+    maint_start_s: npt.NDArray[np.float64]
+    maint_s: npt.NDArray[np.float64]
+    maint_reason: npt.NDArray[np.float64]
 
 
 def new_fleet(
@@ -144,6 +157,7 @@ def new_fleet(
     vf[VF_TARGET] = np.nan
     vf[VF_SOC] = soc
     vf[VF_SOH] = soh
+    vf[VF_MAINT_NEXT_KM] = np.inf
     return FleetBlocks(vi, vb, vf)
 
 

@@ -23,6 +23,8 @@ class VehicleStatus(IntEnum):
     RETIRED: left service for good (state of health below the retirement threshold).
     REPOSITIONING: driving empty to another zone to wait for work (policy.reposition; not dispatched
         until it arrives, since legs are never interrupted).
+    MAINTENANCE: out of service for maintenance or a repair ([downtime] vehicle rules), where it stood
+        when it came due (after finishing its leg and job); IDLE there again at the end.
     """
 
     IDLE = 0
@@ -34,6 +36,7 @@ class VehicleStatus(IntEnum):
     RECOVERY = 6
     RETIRED = 7
     REPOSITIONING = 8
+    MAINTENANCE = 9
 
 
 S = VehicleStatus
@@ -67,6 +70,11 @@ LEGAL_VEHICLE_TRANSITIONS: frozenset[tuple[VehicleStatus, VehicleStatus]] = froz
         (S.REPOSITIONING, S.IDLE),
         (S.REPOSITIONING, S.TO_CHARGER),  # a deferred charge order, or the event rule, at arrival
         (S.REPOSITIONING, S.RECOVERY),
+        # a vehicle due for maintenance enters it at the instant it would become IDLE (the engine's
+        # reference passes through IDLE); one charging on a port that fails queues at the same station
+        (S.IDLE, S.MAINTENANCE),
+        (S.MAINTENANCE, S.IDLE),
+        (S.CHARGING, S.WAITING),
     }
 )
 

@@ -29,6 +29,7 @@ ENCODED_STATUSES = tuple(VehicleStatus)[: VehicleStatus.RETIRED + 1]
 N_STATUS = len(ENCODED_STATUSES)
 _ENCODED_AS = np.arange(len(VehicleStatus))
 _ENCODED_AS[VehicleStatus.REPOSITIONING] = VehicleStatus.IDLE  # driving empty to wait elsewhere
+_ENCODED_AS[VehicleStatus.MAINTENANCE] = VehicleStatus.RECOVERY  # out of service for a while, then back
 
 #: Charge decision threshold on the rescaled action (paper: 0.5).
 CHARGE_THRESHOLD = 0.5

@@ -139,6 +139,10 @@ class Simulator:
         ge = resolve_grid_events(scenario, self.S.max_kw.copy(), float(min(self.grid_limit_kw, self.S.max_kw.sum())),
                                  self.seed, self.start_s, self.end_s)
         self.grid_caps, self.outages, self._grid_schedule = ge.caps, ge.outages, ge.schedule
+        self.port_outages, self.vehicle_downtime = ge.port_outages, ge.vehicle_downtime
+        dt = scenario.downtime
+        if dt is not None and dt.vehicle_every_km is not None:
+            self.F.maint_next_km[:] = dt.vehicle_every_km
         self._cap_notice_s = np.asarray(ge.notices, dtype=np.int64)
         self._tariffs = station_tariff_tables(scenario)
         rec_events = scenario.output.event_log if record_events is None else bool(record_events)
@@ -248,6 +252,11 @@ class Simulator:
         ep[KS.EP_LOOKAHEAD_H] = sc.policy.reposition_lookahead_s / SECONDS_PER_HOUR
         ep[KS.EP_RESERVE_KWH] = sc.policy.reserve_kwh
         ep[KS.EP_START] = self.start_s
+        dt = sc.downtime
+        if dt is not None and dt.vehicle_rules:
+            ep[KS.EP_VMAINT] = 1.0
+            ep[KS.EP_VMAINT_KM] = dt.vehicle_every_km or 0.0
+            ep[KS.EP_VMAINT_SERVICE_S] = dt.vehicle_service_h * SECONDS_PER_HOUR
         return ep
 
     def _new_state(self) -> KS.KernelState:
@@ -280,6 +289,7 @@ class Simulator:
             tk=self.tk,
             rng=kernel_state(stream(self.seed, "traffic")),
             grid=self._grid_schedule,
+            vdown=self.vehicle_downtime,
         )
 
     # ------------------------------------------------------------------ state groups
@@ -452,8 +462,8 @@ class Simulator:
             fr = int(self.ctr[KS.C_RELEASED])
             for v, j in zip(vs.tolist(), jobs.tolist(), strict=True):
                 status = VehicleStatus(int(self.F.status[v]))
-                if status in (VehicleStatus.RECOVERY, VehicleStatus.RETIRED):
-                    continue
+                if status in (VehicleStatus.RECOVERY, VehicleStatus.RETIRED, VehicleStatus.MAINTENANCE):
+                    continue  # orders to a vehicle out of service are ignored
                 if j >= fr:
                     raise SimulationError(f"vehicle {v}: serve job {j}: no such released job (released: 0..{fr - 1})")
                 if j < self.job_base:
@@ -570,6 +580,20 @@ class Simulator:
             "energy_discharged_battery_kwh": float(a[KS.A_DISCH_KWH]),
             "energy_discharged_grid_kwh": float(a[KS.A_EXPORT_KWH]),
         }
+
+    def downtime_totals(self) -> dict[str, Any]:
+        """Vehicle maintenance and port-outage totals since the start ([downtime]; zeros without it)."""
+        return {
+            "vehicle_maintenances": int(self.ctr[KS.C_MAINTS]),
+            "vehicle_downtime_h": float(self.maintenance_s().sum()) / SECONDS_PER_HOUR,
+            "port_moves": int(self.ctr[KS.C_PORT_MOVES]),
+        }
+
+    def maintenance_s(self) -> npt.NDArray[np.float64]:
+        """Seconds each vehicle spent in maintenance so far (the current stay up to now included)."""
+        F = self.F
+        now = np.where(F.status == VehicleStatus.MAINTENANCE, self.t_s - F.maint_start_s, 0.0)
+        return F.maint_s + now
 
     def _state_items(self) -> list[tuple[str, npt.NDArray[Any]]]:
         n = self.jobs_loaded - self.job_base

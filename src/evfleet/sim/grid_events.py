@@ -1,4 +1,4 @@
-"""Resolve a scenario's demand-response events and station downtime into the engine's intervals and schedule."""
+"""Resolve a scenario's demand-response events and downtime into the engine's intervals and schedules."""
 
 from __future__ import annotations
 
@@ -7,9 +7,17 @@ from typing import NamedTuple
 import numpy as np
 import numpy.typing as npt
 
-from evfleet.charging.schedule import GridSchedule, Interval, grid_schedule, random_outages
+from evfleet.charging.schedule import (
+    GridSchedule,
+    Interval,
+    PortOutage,
+    grid_schedule,
+    random_outages,
+    random_port_outages,
+)
 from evfleet.config.grid_events import FLEET, check_grid_events
 from evfleet.config.scenario import Scenario
+from evfleet.fleet.maintenance import VehicleDowntime, vehicle_downtime_schedule
 from evfleet.rng import stream
 from evfleet.units import SECONDS_PER_DAY, SECONDS_PER_HOUR
 
@@ -21,18 +29,25 @@ class GridEvents(NamedTuple):
         caps: demand-response caps (station index, -1 = fleet; absolute kW), in file order.
         notices: announcement time of each cap, sim s.
         outages: station outages (cap NaN), scheduled then random.
+        port_outages: port outages, scheduled then random (one port each).
         schedule: the merged piecewise-constant schedule.
+        vehicle_downtime: periodic and random vehicle maintenance requests.
     """
 
     caps: list[Interval]
     notices: list[int]
     outages: list[Interval]
+    port_outages: list[PortOutage]
     schedule: GridSchedule
+    vehicle_downtime: VehicleDowntime
 
 
 def resolve_grid_events(scenario: Scenario, station_max_kw: npt.NDArray[np.float64], grid_limit_kw: float,
                         seed: int, start_s: int, end_s: int) -> GridEvents:
-    """Demand-response caps and outages of a scenario (random failures drawn from stream "downtime").
+    """Demand-response caps, outages and vehicle maintenance of a scenario.
+
+    Random failures are drawn from the streams "downtime" (stations), "port_downtime" (ports) and
+    "vehicle_downtime" (vehicles), each only when its rule is on.
 
     Raises:
         ConfigError: an event names an unknown station or does not start and end on tick boundaries.
@@ -41,16 +56,30 @@ def resolve_grid_events(scenario: Scenario, station_max_kw: npt.NDArray[np.float
     tick = scenario.clock.tick_s
     events = scenario.demand_response.resolved() if scenario.demand_response else ()
     windows = scenario.downtime.resolved() if scenario.downtime else ()
-    check_grid_events(events, windows, names, tick)
+    check_grid_events(events, windows, names, tick, tuple(st.ports for st in scenario.stations))
     caps, notices = [], []
     for e in events:
         s = -1 if e.station == FLEET else names.index(e.station)
         nominal = grid_limit_kw if s < 0 else float(station_max_kw[s])
         caps.append(Interval(s, e.start_s, e.end_s, e.cap_of(nominal)))
         notices.append(e.start_s - e.notice_s)
-    outages = [Interval(names.index(o.station), o.start_s, o.end_s, float("nan")) for o in windows]
+    outages = [Interval(names.index(o.station), o.start_s, o.end_s, float("nan")) for o in windows if o.ports is None]
+    ports = [PortOutage(names.index(o.station), o.start_s, o.end_s, int(o.ports)) for o in windows
+             if o.ports is not None]
     dt = scenario.downtime
     if dt is not None and dt.station_mtbf_days is not None:
         outages += random_outages(stream(seed, "downtime"), len(names), dt.station_mtbf_days * SECONDS_PER_DAY,
                                   dt.station_mttr_h * SECONDS_PER_HOUR, start_s, end_s, tick)
-    return GridEvents(caps, notices, outages, grid_schedule(caps, outages, len(names)))
+    if dt is not None and dt.port_mtbf_days is not None:
+        ports += random_port_outages(stream(seed, "port_downtime"), [st.ports for st in scenario.stations],
+                                     dt.port_mtbf_days * SECONDS_PER_DAY, dt.port_mttr_h * SECONDS_PER_HOUR,
+                                     start_s, end_s, tick)
+    vd = vehicle_downtime_schedule(
+        stream(seed, "vehicle_downtime") if dt is not None and dt.vehicle_mtbf_days is not None else None,
+        scenario.fleet.size, start_s, end_s, tick,
+        None if dt is None or dt.vehicle_every_days is None else dt.vehicle_every_days * SECONDS_PER_DAY,
+        0.0 if dt is None else dt.vehicle_service_h * SECONDS_PER_HOUR,
+        None if dt is None or dt.vehicle_mtbf_days is None else dt.vehicle_mtbf_days * SECONDS_PER_DAY,
+        SECONDS_PER_HOUR if dt is None else dt.vehicle_mttr_h * SECONDS_PER_HOUR,
+    )
+    return GridEvents(caps, notices, outages, ports, grid_schedule(caps, outages, len(names), ports), vd)

@@ -40,7 +40,22 @@ queued at a down station (in queue order) and then those plugged in there (in po
 nearest station that is up (expected travel time, ties to the lower index), and a station that is up
 again plugs its queue into free ports (power from the allocation that follows). A vehicle sent to a
 station that is down goes to the nearest one up instead, and one arriving at a down station drives on
-to it; with every station down, vehicles queue where they are.
+to it; with every station down, vehicles queue where they are. Port outages (`GridSchedule.ports_down`)
+take a station's highest-numbered ports out (all of them: the station is down); at the tick start a
+vehicle plugged into a failed port is unplugged and queues at the front of the station's queue (in port
+order), and then the queue fills the free working ports.
+
+Vehicle maintenance (`ks.vdown`, `evfleet.fleet.maintenance`; [downtime] vehicle rules): at each tick
+start, after the station downtime, the requests due by then mark their vehicle due (a vehicle already due
+keeps the longer duration; retired ones ignore them), and the odometer rule marks a vehicle due once its
+odometer reaches its next multiple of the interval (checked when it would become IDLE or end a trip or a
+move, and at each tick start for vehicles neither moving nor out of service). A due vehicle goes out of
+service (MAINTENANCE, for the duration, where it is) at the instant it would become IDLE, so it finishes
+its leg and job first: at the tick start, due vehicles that are IDLE (held or not), queued or plugged in
+(in vehicle order) leave their queue or port and enter it, and one driving to a station has its charge
+order withdrawn (it stops at the station, then enters it); at a drop-off or the end of a move, a due
+vehicle enters it before any deferred charge order or event rule. At the end it becomes IDLE where it
+is (or enters a maintenance it became due for meanwhile). Orders to a vehicle in MAINTENANCE are ignored.
 
 Vehicle-to-grid: a DISCHARGE order is a charge order whose power flows to the grid: its request is
 -min(rate, port export max, battery max power x discharge efficiency) while the SoC is above the floor
@@ -104,15 +119,18 @@ from evfleet.charging.stations import (
     SF_XUSED,
     SI_BUSY,
     SI_DOWN,
+    SI_PDOWN,
     SI_PORTS,
     SI_QLEN,
     SI_ZONE,
 )
 from evfleet.demand.jobs import JobState
+from evfleet.fleet.maintenance import REASON_ODOMETER
 from evfleet.fleet.state import (
     VB_ACTIVE,
     VB_DISCHARGE,
     VB_HELD,
+    VB_MAINT_DUE,
     VB_PENDING,
     VB_STRAND,
     VF_BUSY,
@@ -127,6 +145,11 @@ from evfleet.fleet.state import (
     VF_EVENT,
     VF_KM,
     VF_KWH,
+    VF_MAINT_DUE_S,
+    VF_MAINT_NEXT_KM,
+    VF_MAINT_REASON,
+    VF_MAINT_S,
+    VF_MAINT_START,
     VF_ODO,
     VF_POWER,
     VF_RATE,
@@ -200,6 +223,7 @@ from evfleet.sim.state import (
     C_LAST_DECISION,
     C_LOADED,
     C_LOADED_UNTIL,
+    C_MAINTS,
     C_NDAILY,
     C_NEV,
     C_NIDLE,
@@ -207,6 +231,7 @@ from evfleet.sim.state import (
     C_NSTRAND,
     C_NTS,
     C_PLUGSEQ,
+    C_PORT_MOVES,
     C_REJECTED,
     C_RELEASED,
     C_REROUTES,
@@ -215,8 +240,10 @@ from evfleet.sim.state import (
     C_T,
     C_TICKS,
     C_TS_TICKS,
+    C_VD_NEXT,
     DY_CHARGED,
     DY_DAY,
+    DY_MAINT_S,
     DY_ODO,
     DY_RETIRED,
     DY_REVENUE,
@@ -246,6 +273,9 @@ from evfleet.sim.state import (
     EP_TICK,
     EP_TOL,
     EP_TSINT,
+    EP_VMAINT,
+    EP_VMAINT_KM,
+    EP_VMAINT_SERVICE_S,
     EP_WEEKDAY,
     EV_ROOM_PER_VEHICLE,
     EV_ROOM_SLACK,
@@ -329,7 +359,8 @@ def _drop_stale_cache() -> None:
     pkg = here.parents[1]
     deps = ("battery/kernel.py", "battery/state.py", "traffic/kernel.py", "charging/power.py",
             "charging/stations.py", "fleet/state.py", "fleet/status.py", "demand/jobs.py", "sim/api.py",
-            "sim/dispatch.py", "sim/events.py", "sim/operations.py", "sim/state.py", "units.py", "rng.py")
+            "sim/dispatch.py", "sim/events.py", "sim/operations.py", "sim/state.py", "units.py", "rng.py",
+            "charging/schedule.py", "fleet/maintenance.py")
     digest = hashlib.sha256()
     for rel in deps:
         try:
@@ -365,7 +396,7 @@ _VS, _JS, _EK = VehicleStatus, JobState, EventKind
 IDLE, TO_PICKUP, WITH_PASSENGER, TO_CHARGER = int(_VS.IDLE), int(_VS.TO_PICKUP), int(_VS.WITH_PASSENGER), int(
     _VS.TO_CHARGER)
 WAITING, CHARGING, RECOVERY, RETIRED = int(_VS.WAITING), int(_VS.CHARGING), int(_VS.RECOVERY), int(_VS.RETIRED)
-REPOSITIONING = int(_VS.REPOSITIONING)
+REPOSITIONING, MAINTENANCE = int(_VS.REPOSITIONING), int(_VS.MAINTENANCE)
 J_ARRIVED, J_ASSIGNED, J_IN_PROGRESS = int(_JS.ARRIVED), int(_JS.ASSIGNED), int(_JS.IN_PROGRESS)
 J_COMPLETE, J_REJECTED, J_FAILED = int(_JS.COMPLETE), int(_JS.REJECTED), int(_JS.FAILED)
 K_KEEP, K_SERVE = int(OrderKind.KEEP), int(OrderKind.SERVE)
@@ -376,6 +407,7 @@ EV_QUEUE, EV_PLUG, EV_UNPLUG, EV_FULL = int(_EK.QUEUE), int(_EK.PLUG), int(_EK.U
 EV_STRAND, EV_RECOVERED, EV_REJECT = int(_EK.STRAND), int(_EK.RECOVERED), int(_EK.REJECT)
 EV_RETIRE, EV_IDLE_AT_STATION = int(_EK.RETIRE), int(_EK.IDLE_AT_STATION)
 EV_REPOSITION, EV_REPOSITIONED = int(_EK.REPOSITION), int(_EK.REPOSITIONED)
+EV_MAINTENANCE, EV_MAINTENANCE_END = int(_EK.MAINTENANCE), int(_EK.MAINTENANCE_END)
 
 #: The kernel's functions that never allocate are compiled without numba's reference-counting runtime
 #: (`_nrt=False`, a long-standing CPU target option; the battery kernel does the same): every function
@@ -699,6 +731,8 @@ def _become_idle(ks: KernelState, v: int, t: float) -> None:
         ctr[C_RETIRED] += 1
         _idle_remove(ks, v)
         _log(ks, t, v, EV_RETIRE, -1, vf[VF_SOC, v])
+    elif _maint_due(ks, v):
+        _enter_maintenance(ks, v, t)
     else:
         vi[VI_STATUS, v] = IDLE
         _idle_add(ks, v)
@@ -835,7 +869,8 @@ def _plug(ks: KernelState, v: int, s: int, p: int, t: float, in_tick: bool, t_en
 
 @_no_rc
 def _free_port(si: I64, pv: I64, s: int) -> int:
-    for p in range(si[SI_PORTS, s]):
+    """A free working port of station s (the lowest), or -1 (ports from ports - ports down on are out)."""
+    for p in range(si[SI_PORTS, s] - si[SI_PDOWN, s]):
         if pv[s, p] < 0:
             return p
     return -1
@@ -887,7 +922,7 @@ def _unplug(ks: KernelState, v: int, t: float, in_tick: bool, t_end: float) -> N
         acc[A_GRID_USED_KW] = max(0.0, acc[A_GRID_USED_KW] - vf[VF_POWER, v])
     vf[VF_POWER, v] = 0.0
     vi[VI_PORT, v] = -1
-    if si[SI_QLEN, s] > 0:
+    if si[SI_QLEN, s] > 0 and p < si[SI_PORTS, s] - si[SI_PDOWN, s]:  # a failed port is not handed on
         head = qu[s, 0]
         _dequeue(si, qu, s, head)
         _advance_vehicle(ks, head, t)
@@ -966,7 +1001,9 @@ def _leg_done(ks: KernelState, v: int, t: float) -> None:
     """After a drop-off or a repositioning move: a deferred charge order, the event rule, or IDLE."""
     vi, vb, vf = ks.fleet
     pol = ks.ops.pol
-    if vb[VB_PENDING, v]:
+    if _maint_due(ks, v):
+        _become_idle(ks, v, t)  # into maintenance before any deferred charge order or event rule
+    elif vb[VB_PENDING, v]:
         _depart_charger(ks, v, vi[VI_PSTATION, v], t)
     elif pol[POL_ON] != 0.0 and pol[POL_EVENTS] != 0.0 and _rule_charges(pol, t, IDLE, vf[VF_SOC, v]):
         vf[VF_RATE, v] = pol[POL_RATE]
@@ -1060,6 +1097,8 @@ def _on_event(ks: KernelState, v: int, t: float, t_end: float) -> None:
             _become_idle(ks, v, t)
     elif st == RECOVERY:
         _recover(ks, v, t)
+    elif st == MAINTENANCE:
+        _end_maintenance(ks, v, t)
     else:
         raise RuntimeError("engine: event for a vehicle in a status without events")
 
@@ -1114,7 +1153,9 @@ def _prepare_boundary(ks: KernelState, t: int) -> None:
         i = schedule_index(g.t_s, float(t))
         ep[EP_GRID_LIMIT] = ep[EP_GRID_NOM] if i < 0 else min(ep[EP_GRID_NOM], g.fleet_cap_kw[i])
         for s in range(sf.shape[1]):
-            down = i >= 0 and g.down[i, s] != 0
+            pdown = 0 if i < 0 else min(g.ports_down[i, s], si[SI_PORTS, s])
+            si[SI_PDOWN, s] = pdown
+            down = i >= 0 and (g.down[i, s] != 0 or pdown >= si[SI_PORTS, s])  # every port down: the station
             si[SI_DOWN, s] = 1 if down else 0
             if down:
                 sf[SF_LIMIT, s] = 0.0
@@ -1150,7 +1191,8 @@ def _nearest_up(ks: KernelState, s: int, z: int, b: int) -> int:
 def _apply_downtime(ks: KernelState, t: int) -> None:
     """At a tick start, vehicles at a down station leave for the nearest one up; one back up fills its ports.
 
-    Queued vehicles go first, in queue order, then plugged ones in port order.
+    Queued vehicles go first, in queue order, then plugged ones in port order. At a station that is up,
+    vehicles on failed ports (port outages) queue first, in port order, before the queue fills free ports.
     """
     si, _, pv, qu = ks.stations
     ctr = ks.counters.ctr
@@ -1174,6 +1216,8 @@ def _apply_downtime(ks: KernelState, t: int) -> None:
                     ctr[C_REROUTES] += 1
                     _depart_charger(ks, w, s, ft)
         else:
+            if si[SI_PDOWN, s] > 0:
+                _move_off_failed_ports(ks, s, ft)
             while si[SI_QLEN, s] > 0:
                 p = _free_port(si, pv, s)
                 if p < 0:
@@ -1182,6 +1226,114 @@ def _apply_downtime(ks: KernelState, t: int) -> None:
                 _dequeue(si, qu, s, w)
                 _advance_vehicle(ks, w, ft)
                 _plug(ks, w, s, p, ft, False, ft)
+
+
+@_no_rc
+def _move_off_failed_ports(ks: KernelState, s: int, t: float) -> None:
+    """Vehicles plugged into station s's failed ports are unplugged and queue at its front, in port order."""
+    vi, _, vf = ks.fleet
+    si, _, pv, qu = ks.stations
+    ctr = ks.counters.ctr
+    k = 0
+    for p in range(si[SI_PORTS, s] - si[SI_PDOWN, s], si[SI_PORTS, s]):
+        w = pv[s, p]
+        if w < 0:
+            continue
+        _advance_vehicle(ks, w, t)
+        _unplug(ks, w, t, False, t)
+        n = si[SI_QLEN, s]
+        for i in range(n, k, -1):
+            qu[s, i] = qu[s, i - 1]
+        qu[s, k] = w
+        si[SI_QLEN, s] = n + 1
+        k += 1
+        vi[VI_STATUS, w] = WAITING
+        vf[VF_EVENT, w] = np.inf
+        vf[VF_BUSY, w] = np.inf
+        ctr[C_PORT_MOVES] += 1
+        _log(ks, t, w, EV_QUEUE, s, vf[VF_SOC, w])
+
+
+# ----------------------------------------------------------------------------------------------------
+# vehicle maintenance ([downtime] vehicle rules; module docstring)
+
+
+@_no_rc
+def _maint_request(vb: B8, vf: F64, v: int, dur_s: float, reason: int) -> None:
+    """Vehicle v is due for a maintenance of dur_s (already due: the longer duration, the first reason)."""
+    if vb[VB_MAINT_DUE, v]:
+        vf[VF_MAINT_DUE_S, v] = max(vf[VF_MAINT_DUE_S, v], dur_s)
+    else:
+        vb[VB_MAINT_DUE, v] = True
+        vf[VF_MAINT_DUE_S, v] = dur_s
+        vf[VF_MAINT_REASON, v] = reason
+
+
+@_no_rc
+def _maint_due(ks: KernelState, v: int) -> bool:
+    """Whether v is due for maintenance (first applying the odometer rule to its odometer now)."""
+    vb, vf = ks.fleet.vb, ks.fleet.vf
+    if vf[VF_ODO, v] >= vf[VF_MAINT_NEXT_KM, v]:
+        ep = ks.params.ep
+        while vf[VF_MAINT_NEXT_KM, v] <= vf[VF_ODO, v]:
+            vf[VF_MAINT_NEXT_KM, v] += ep[EP_VMAINT_KM]
+        _maint_request(vb, vf, v, ep[EP_VMAINT_SERVICE_S], REASON_ODOMETER)
+    return vb[VB_MAINT_DUE, v]
+
+
+@_no_rc
+def _enter_maintenance(ks: KernelState, v: int, t: float) -> None:
+    """Due vehicle v (just freed, as `_become_idle` leaves it) goes out of service until t + its duration."""
+    vi, vb, vf = ks.fleet
+    _idle_remove(ks, v)
+    vi[VI_STATUS, v] = MAINTENANCE
+    vi[VI_PSTATION, v] = -1
+    vb[VB_MAINT_DUE, v] = False
+    vb[VB_HELD, v] = False
+    vb[VB_PENDING, v] = False
+    vf[VF_MAINT_START, v] = t
+    vf[VF_EVENT, v] = t + vf[VF_MAINT_DUE_S, v]
+    vf[VF_BUSY, v] = vf[VF_EVENT, v]
+    ks.counters.ctr[C_MAINTS] += 1
+    _log(ks, t, v, EV_MAINTENANCE, int(vf[VF_MAINT_REASON, v]), vf[VF_SOC, v])
+
+
+@_no_rc
+def _end_maintenance(ks: KernelState, v: int, t: float) -> None:
+    vf = ks.fleet.vf
+    vf[VF_MAINT_S, v] += t - vf[VF_MAINT_START, v]
+    _log(ks, t, v, EV_MAINTENANCE_END, -1, vf[VF_SOC, v])
+    _become_idle(ks, v, t)
+
+
+@_no_rc
+def _apply_vehicle_downtime(ks: KernelState, t: int) -> None:
+    """At a tick start: the requests due by t, then due vehicles that are free enough go out of service."""
+    vi, vb, _ = ks.fleet
+    si, _, _, qu = ks.stations
+    ctr = ks.counters.ctr
+    vd = ks.vdown
+    ft = float(t)
+    i = ctr[C_VD_NEXT]
+    while i < vd.t_s.shape[0] and vd.t_s[i] <= t:
+        v = vd.vehicle[i]
+        if vi[VI_STATUS, v] != RETIRED:
+            _maint_request(vb, ks.fleet.vf, v, vd.dur_s[i], vd.reason[i])
+        i += 1
+    ctr[C_VD_NEXT] = i
+    for v in range(vi.shape[1]):
+        st = vi[VI_STATUS, v]
+        if st == IDLE or st == WAITING or st == CHARGING:
+            if not _maint_due(ks, v):
+                continue
+            _advance_vehicle(ks, v, ft)
+            if st == WAITING:
+                _dequeue(si, qu, vi[VI_STATION, v], v)
+            elif st == CHARGING:
+                _unplug(ks, v, ft, False, ft)
+            _become_idle(ks, v, ft)
+        elif st == TO_CHARGER and vb[VB_MAINT_DUE, v]:
+            vb[VB_ACTIVE, v] = False  # it stops at the station (IDLE_AT_STATION) and enters maintenance there
 
 
 @_no_rc
@@ -1542,6 +1694,10 @@ def _record_daily_rows(ks: KernelState, t1: int) -> None:
         dy[r + v, DY_STATUS] = vi[VI_STATUS, v]
         dy[r + v, DY_RETIRED] = 1.0 if vi[VI_STATUS, v] == RETIRED else 0.0
         dy[r + v, DY_ZONE] = vi[VI_ZONE, v]
+        m = vf[VF_MAINT_S, v]
+        if vi[VI_STATUS, v] == MAINTENANCE:
+            m += t1 - vf[VF_MAINT_START, v]
+        dy[r + v, DY_MAINT_S] = m
     ctr[C_NDAILY] = r + n
 
 
@@ -1579,6 +1735,8 @@ def tick(ks: KernelState) -> None:
     g0 = acc[A_GRID_KWH] - acc[A_EXPORT_KWH]  # net grid energy (vehicle-to-grid exports count negative)
     if ks.grid.t_s.shape[0] > 0:
         _apply_downtime(ks, t0)
+    if ep[EP_VMAINT] != 0.0:
+        _apply_vehicle_downtime(ks, t0)
     if ctr[C_NIDLE] > 0 and ctr[C_HEAD] < ctr[C_RELEASED]:  # else nothing to match (skip the call)
         _dispatch(ks, t0)
     repos = ep[EP_REPOS] != REPOSITION_NONE
@@ -1767,7 +1925,7 @@ def _apply_orders(ks: KernelState, orders: OrderArrays) -> None:
     for v in range(n):
         k = kind[v]
         st = vi[VI_STATUS, v]
-        if k == K_KEEP or st == RECOVERY or st == RETIRED:
+        if k == K_KEEP or st == RECOVERY or st == RETIRED or st == MAINTENANCE:
             continue
         _advance_vehicle(ks, v, t)
         if k == K_SERVE or k == K_HOLD:

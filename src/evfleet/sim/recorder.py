@@ -19,6 +19,7 @@ import numpy.typing as npt
 from evfleet.errors import SimulationError
 from evfleet.sim import state as KS
 from evfleet.sim.job_counts import ZoneHourCounts, whole_seconds
+from evfleet.units import SECONDS_PER_HOUR
 
 Columns = dict[str, npt.NDArray[Any]]
 
@@ -54,7 +55,7 @@ class RecordSource(Protocol):
 
 STATUS_COLUMNS = (
     "n_idle", "n_to_pickup", "n_with_passenger", "n_to_charger", "n_waiting", "n_charging", "n_recovery", "n_retired",
-    "n_repositioning",
+    "n_repositioning", "n_maintenance",
 )
 assert len(STATUS_COLUMNS) == KS.N_STATUS
 
@@ -62,7 +63,8 @@ assert len(STATUS_COLUMNS) == KS.N_STATUS
 #: Names of the streamable tables (the `sinks` keys of a Recorder), with the record buffer each drains.
 TABLE_BUFFERS = {"events": "ev", "sessions": "se", "strandings": "sd", "timeseries": "ts", "vehicles_daily": "dy"}
 _TABLE_OF = {v: k for k, v in TABLE_BUFFERS.items()}
-_DAILY_CUM = (KS.DY_CHARGED, KS.DY_TRIPS, KS.DY_REVENUE)  # cumulative daily columns, differenced per day
+# cumulative daily columns, differenced per day
+_DAILY_CUM = (KS.DY_CHARGED, KS.DY_TRIPS, KS.DY_REVENUE, KS.DY_MAINT_S)
 
 Sink = Callable[[Columns], None]
 
@@ -394,6 +396,7 @@ def daily_columns(
         "soh": r[:, KS.DY_SOH], "soc": r[:, KS.DY_SOC], "odometer_km": r[:, KS.DY_ODO],
         "energy_charged_kwh": per_day[:, 0], "trips": per_day[:, 1].astype(np.int32), "revenue": per_day[:, 2],
         "status": r[:, KS.DY_STATUS].astype(np.int8), "retired": r[:, KS.DY_RETIRED] > 0.5,
+        "downtime_h": per_day[:, 3] / SECONDS_PER_HOUR,
     }
     return cols, (cum[-1].copy() if days else last)
 

@@ -15,7 +15,9 @@ group when one of its arrays is reallocated (jobs grow, the event buffer grows).
 - `work` (`Work`): per-tick scratch (the event heap, a per-vehicle float scratch row);
 - `idle_zones` (`evfleet.sim.dispatch.ZoneIndex`): the IDLE vehicles by zone (derived from the fleet:
   kept by the kernel where a vehicle enters or leaves IDLE, rebuilt after a checkpoint is loaded);
-- `bp`, `bs`, `tk`, `rng`: battery parameters and state, the travel kernel, the traffic RNG state.
+- `bp`, `bs`, `tk`, `rng`: battery parameters and state, the travel kernel, the traffic RNG state;
+- `grid` (`evfleet.charging.schedule.GridSchedule`), `vdown` (`evfleet.fleet.maintenance.VehicleDowntime`):
+  the demand-response / outage schedule and the vehicle maintenance requests.
 
 Adding a row to a block is one place: append its constant (and bump `N_*`) here, or in the fleet/station
 module for those blocks. Adding a group: a NamedTuple here, a field of `KernelState`, and its
@@ -32,6 +34,7 @@ import numpy.typing as npt
 from evfleet.battery.state import BatteryParams, BatteryState
 from evfleet.charging.schedule import GridSchedule
 from evfleet.charging.stations import StationBlocks
+from evfleet.fleet.maintenance import VehicleDowntime
 from evfleet.fleet.state import FleetBlocks
 from evfleet.sim.dispatch import ZoneIndex
 from evfleet.traffic.kernel import TravelKernel
@@ -54,7 +57,9 @@ EP_MAXPICKUP, EP_WEEKDAY, EP_RETIRE, EP_REC_EVENTS, EP_RECORD, EP_HISTBIN, EP_TO
 EP_GRID_NOM = 15  # the nominal fleet-wide limit (EP_GRID_LIMIT is the one in force: demand response)
 # idle repositioning (policy.reposition: evfleet.sim.operations codes), its bounds, the run's start time
 EP_REPOS, EP_REPOS_MAX_S, EP_LOOKAHEAD_H, EP_RESERVE_KWH, EP_START = range(16, 21)
-N_EP = 21
+# vehicle maintenance: any rule on (0/1), odometer interval km (0: none), its service duration s
+EP_VMAINT, EP_VMAINT_KM, EP_VMAINT_SERVICE_S = 21, 22, 23
+N_EP = 24
 
 # Native (compiled) threshold policies (pol, float64): the same rules as evfleet.policies.baseline.
 POL_ON, POL_KIND, POL_LOW, POL_HIGH, POL_RATE, POL_LEVEL, POL_WSTART, POL_WEND, POL_INTERVAL, POL_START = range(10)
@@ -71,7 +76,9 @@ C_REROUTES = 22  # vehicles sent on from a station that was down
 # demand forecast: next job to count, whole days counted (evfleet.sim.operations)
 C_FC_NEXT, C_FC_DAYS = 23, 24
 C_JOB_BASE = 25  # id of the job in column 0 of the job arrays (finished jobs below it were dropped)
-N_CTR = 26
+# vehicle maintenance: next row of ks.vdown to apply, maintenances started; vehicles moved off failed ports
+C_VD_NEXT, C_MAINTS, C_PORT_MOVES = 26, 27, 28
+N_CTR = 29
 # Float accumulators (acc).
 A_REVENUE, A_GRID_KWH, A_BATT_KWH, A_DIST_KM, A_DEADHEAD_KM, A_PEAK_KW, A_STEP_PEAK_KW = range(7)
 A_EXCESS_KWH, A_RECOVERY_KWH, A_CAP_LOSS_KWH, A_TS_GRID_KWH, A_TS_PEAK_KW, A_GRID_USED_KW = range(7, 13)
@@ -94,19 +101,21 @@ SD_VEHICLE, SD_T, SD_ZONE, SD_JOB, SD_STATUS = range(5)
 SD_COLS = 5
 # Fleet time series (timeseries.parquet): TS_STATUS + k = vehicles in status k (N_STATUS columns); one
 # spare column; then one mean-kW column per station from TS_FIXED.
-N_STATUS = 9
+N_STATUS = 10
 TS_T, TS_GRID_KW, TS_PEAK_KW, TS_STATUS = range(4)
 TS_WAITING, TS_COMPLETED, TS_REVENUE, TS_SOH_MEDIAN = range(TS_STATUS + N_STATUS, TS_STATUS + N_STATUS + 4)
 TS_FIXED = TS_SOH_MEDIAN + 2
 # Per-vehicle daily rows (vehicles_daily.parquet); the charged, trips and revenue columns are cumulative.
 DY_DAY, DY_VEHICLE, DY_SOH, DY_SOC, DY_ODO, DY_CHARGED, DY_TRIPS, DY_REVENUE, DY_STATUS, DY_RETIRED = range(10)
 DY_ZONE = 10
-DY_COLS = 11
+DY_MAINT_S = 11  # cumulative seconds in maintenance (completed stays and the current one up to the day end)
+DY_COLS = 12
 
 # Room a buffer must have before a tick runs (per vehicle, plus slack): `advance` returns NEED_FLUSH (or
-# NEED_GROW) when it has less. Events: at most 14 per vehicle and tick, plus one rejection per visible job.
-EV_ROOM_PER_VEHICLE, EV_ROOM_SLACK = 14, 64
-SE_ROOM_PER_VEHICLE, SE_ROOM_SLACK = 3, 8
+# NEED_GROW) when it has less. Events: at most 18 per vehicle and tick (14 before maintenance and port moves),
+# plus one rejection per visible job.
+EV_ROOM_PER_VEHICLE, EV_ROOM_SLACK = 18, 64
+SE_ROOM_PER_VEHICLE, SE_ROOM_SLACK = 4, 8
 SD_ROOM_PER_VEHICLE, SD_ROOM_SLACK = 1, 8
 TS_ROOM = 2
 # Initial buffer rows (the buffers are drained when nearly full; the event buffer grows when a tick needs it).
@@ -217,6 +226,7 @@ class KernelState(NamedTuple):
     tk: TravelKernel
     rng: npt.NDArray[np.uint64]
     grid: GridSchedule
+    vdown: VehicleDowntime
 
 
 def empty_jobs(capacity: int) -> Jobs:
