@@ -36,7 +36,7 @@ def test_kernel_literals_match_enums() -> None:
     from evfleet.demand.jobs import JobState
 
     assert [K.IDLE, K.TO_PICKUP, K.WITH_PASSENGER, K.TO_CHARGER, K.WAITING, K.CHARGING, K.RECOVERY,
-            K.RETIRED, K.REPOSITIONING] == [int(s) for s in S]
+            K.RETIRED, K.REPOSITIONING, K.MAINTENANCE] == [int(s) for s in S]
     assert [K.J_ARRIVED, K.J_ASSIGNED, K.J_IN_PROGRESS, K.J_COMPLETE, K.J_REJECTED, K.J_FAILED] == [
         int(s) for s in JobState]
 

@@ -14,7 +14,6 @@ from evfleet.config.grid_events import DowntimeConfig
 from evfleet.errors import ConfigError
 from evfleet.fleet.status import VehicleStatus
 from evfleet.policies import EightyTwentyPolicy, ThresholdPolicy
-from evfleet.sim import state as KS
 from evfleet.sim.engine import Simulator
 from evfleet.sim.events import EventKind as E
 
@@ -110,9 +109,12 @@ def test_random_vehicle_downtime_is_deterministic_for_a_seed(make_sim: Callable[
     assert not np.array_equal(a.vehicle_downtime.t_s, c.vehicle_downtime.t_s[: a.vehicle_downtime.t_s.size])
     ev = a.recorder.event_rows()
     assert np.sum(ev[:, 2] == MAINT) >= 3
-    # the breakdowns do not disturb the other streams: the demand is the same as without them
-    plain = make_sim(base_scenario())
-    np.testing.assert_array_equal(plain.ji[KS.JI_RELEASE, :50], a.ji[KS.JI_RELEASE, :50])
+    # the breakdowns do not disturb the other streams: demand and traffic draws as without them
+    plain, fresh = make_sim(base_scenario()), make_sim(base_scenario(**over))
+    n = plain.jobs_loaded
+    assert n == fresh.jobs_loaded and n > 0
+    np.testing.assert_array_equal(plain.ji[:, :n], fresh.ji[:, :n])
+    np.testing.assert_array_equal(plain.rng, fresh.rng)
 
 
 def test_port_outage_reduces_ports_and_moves_the_vehicle_on_it(make_sim: Callable[..., Simulator]) -> None:
@@ -122,7 +124,7 @@ def test_port_outage_reduces_ports_and_moves_the_vehicle_on_it(make_sim: Callabl
     busy: list[tuple[int, int]] = []
     sim = run(make_sim(sc, keep_events=True), ThresholdPolicy(0.5, 0.9),
               lambda s: busy.append((s.t_s, int(s.S.busy[0]))))
-    during = [b for t, b in busy if 7200 <= t < 8 * 3600]
+    during = [b for t, b in busy if 7200 < t < 8 * 3600]  # at 7200 itself the move is still to come
     assert during and max(during) <= 1 and max(b for t, b in busy if t < 7200) == 2
     ev = sim.recorder.event_rows()
     at = ev[ev[:, 0] == 7200.0]

@@ -394,6 +394,7 @@ class SimView:
         station_limit_kw: station limit now (nominal times the grid-headroom factor, capped by a
             demand-response event in force, 0 while the station is down), kW.
         station_down: the station is down now (an outage: no power, takes no vehicle), int64 0/1.
+        station_ports_down: ports down now (port outages; the highest-numbered ports), int64.
         station_efficiency: grid-to-battery efficiency.
         station_discharge_max_kw: vehicle-to-grid export limit of one port, kW (0: charge-only ports).
         station_discharge_efficiency: battery-to-grid efficiency of a discharge.
@@ -416,7 +417,7 @@ class SimView:
         "charge_pending", "discharging", "held", "power_kw", "station_zone", "station_ports", "station_port_max_kw",
         "station_max_kw", "station_limit_kw", "station_efficiency", "station_discharge_max_kw",
         "station_discharge_efficiency", "station_ports_busy", "station_queue_len", "station_power_kw", "station_down",
-        "zone_ids", "tick_s", "decision_interval_s", "horizon_s",
+        "station_ports_down", "zone_ids", "tick_s", "decision_interval_s", "horizon_s",
         "start_weekday", "n_vehicles", "n_stations", "n_zones", "capacity_nominal_kwh",
         "vehicle_max_charge_kw", "grid_limit_kw", "delta_kw",
     )
@@ -451,6 +452,7 @@ class SimView:
     station_queue_len: npt.NDArray[np.int64]
     station_power_kw: npt.NDArray[np.float64]
     station_down: npt.NDArray[np.int64]
+    station_ports_down: npt.NDArray[np.int64]
     zone_ids: npt.NDArray[np.int32]
     tick_s: int
     decision_interval_s: int
@@ -559,7 +561,7 @@ _VIEW_ARRAYS = (
     "held",
     "power_kw", "station_zone", "station_ports", "station_port_max_kw", "station_max_kw", "station_limit_kw",
     "station_efficiency", "station_discharge_max_kw", "station_discharge_efficiency", "station_ports_busy",
-    "station_queue_len", "station_power_kw", "station_down", "zone_ids",
+    "station_queue_len", "station_power_kw", "station_down", "station_ports_down", "zone_ids",
 )
 _VIEW_STATIC = (
     "tick_s", "decision_interval_s", "horizon_s", "start_weekday", "n_vehicles", "n_stations", "n_zones",

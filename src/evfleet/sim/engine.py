@@ -657,7 +657,8 @@ class Simulator:
             "held": F.held, "power_kw": F.power_kw, "station_zone": S.zone, "station_ports": S.n_ports,
             "station_port_max_kw": S.port_max_kw, "station_max_kw": S.max_kw, "station_limit_kw": S.limit_kw,
             "station_efficiency": S.efficiency, "station_ports_busy": S.busy, "station_queue_len": S.queue_len,
-            "station_power_kw": S.power_kw, "station_down": S.down, "zone_ids": self.zone_ids,
+            "station_power_kw": S.power_kw, "station_down": S.down, "station_ports_down": S.ports_down,
+            "zone_ids": self.zone_ids,
             "station_discharge_max_kw": S.discharge_max_kw, "station_discharge_efficiency": S.discharge_efficiency,
         }
 
