@@ -54,6 +54,10 @@ def main() -> None:
     run_scenario(plain.with_overrides({"clock.horizon_days": 1.0}), None, context=ctx)  # compile
     run_scenario(feat.with_overrides({"clock.horizon_days": 1.0, "demand_response.events": []}), None, context=ctx)
     w0, s0 = timed(plain, ctx)
+    # the same features under the compiled 80-20 rule (what the engine adds), then with the V2G example policy
+    # (a Python policy: it decides every hour in Python where the plain run's 80-20 is compiled)
+    native = feat.with_overrides({"policy.name": "eighty-twenty"})
+    wn, _ = timed(native, ctx)
     w1, s1 = timed(feat, ctx)
     print(f"paper-nyc {a.years:g} years: plain 80-20 {w0:.1f} s; tariff + V2G policy + demand response + station, "
           f"port and vehicle downtime {w1:.1f} s")
@@ -62,6 +66,7 @@ def main() -> None:
           f"DR kWh above cap {s1['dr_kwh_above_cap']:.3g}; {s1['port_outages']} port outages, "
           f"{s1['vehicle_maintenances']} maintenances ({s1['vehicle_downtime_h']:,.0f} vehicle-h), V2G "
           f"{s1.get('energy_v2g_grid_kwh', 0.0):,.0f} kWh to the grid; plain revenue {s0['revenue_total']:,.0f}")
+    print(f"  the same features under the compiled 80-20 rule: {wn:.1f} s, ratio {wn / w0:.2f}")
     ratio = w1 / w0
     print(f"  ratio {ratio:.2f} (target < 1.5: {'OK' if ratio < 1.5 else 'MISSED'})")
 

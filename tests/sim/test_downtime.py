@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -10,7 +11,7 @@ import pytest
 from test_parity import assert_same, run_both
 
 from conftest import base_scenario
-from evfleet.config.grid_events import DowntimeConfig
+from evfleet.config.grid_events import DowntimeConfig, read_outages
 from evfleet.errors import ConfigError
 from evfleet.fleet.status import VehicleStatus
 from evfleet.policies import EightyTwentyPolicy, ThresholdPolicy
@@ -139,8 +140,14 @@ def test_port_outage_reduces_ports_and_moves_the_vehicle_on_it(make_sim: Callabl
     assert st_a.sum() >= 1  # the working port keeps serving
 
 
-def test_downtime_config_is_validated_naming_the_field() -> None:
+def test_downtime_config_is_validated_naming_the_field(tmp_path: Path) -> None:
     """Bad downtime values are errors naming the field; a port outage cannot take more ports than the station has."""
+    f = tmp_path / "out.csv"
+    f.write_text("station,start_s,end_s,ports\na,60,120,\nb,120,180,1\n")
+    assert [o.ports for o in read_outages(str(f))] == [None, 1]
+    f.write_text("station,start_s,end_s,ports\na,60,120,1.5\n")
+    with pytest.raises(ConfigError, match=r"row 2: ports = '1.5' must be a whole number"):
+        read_outages(str(f))
     with pytest.raises(ConfigError, match=r"downtime\.vehicle_every_km = -5\.0 is out of range"):
         DowntimeConfig(vehicle_every_km=-5.0)
     with pytest.raises(ConfigError, match=r"downtime\.vehicle_service_h = 0\.0 is out of range"):

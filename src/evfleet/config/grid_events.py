@@ -187,7 +187,8 @@ def _num(path: str, line: int, row: dict[str, str], key: str, kind: type) -> int
         raise ConfigError(f"{path}: row {line}: {key} = {v!r} is not a number") from None
     if kind is int:
         if not x.is_integer():
-            raise ConfigError(f"{path}: row {line}: {key} = {v!r} must be a whole number of seconds")
+            what = "a whole number of seconds" if key.endswith("_s") else "a whole number"
+            raise ConfigError(f"{path}: row {line}: {key} = {v!r} must be {what}")
         return int(x)
     return x
 
