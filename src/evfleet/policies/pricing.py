@@ -12,7 +12,7 @@ import numpy.typing as npt
 
 from evfleet.config.sim import PolicyConfig
 from evfleet.fleet.status import VehicleStatus
-from evfleet.sim.api import OrderKind, Orders, SimView
+from evfleet.sim.api import NativePolicySpec, OrderKind, Orders, SimView, price_rank
 from evfleet.units import HOURS_PER_DAY, SECONDS_PER_HOUR
 
 _OUT = (VehicleStatus.RECOVERY, VehicleStatus.RETIRED)
@@ -20,10 +20,7 @@ _OUT = (VehicleStatus.RECOVERY, VehicleStatus.RETIRED)
 
 def day_price_rank(view: SimView) -> npt.NDArray[np.float64]:
     """Where the price of each station now lies between the next 24 h's cheapest (0) and dearest (1) hour."""
-    hours = view.energy_price_per_kwh(view.t_s + SECONDS_PER_HOUR * np.arange(HOURS_PER_DAY))  # (24, n_stations)
-    lo, hi = hours.min(axis=0), hours.max(axis=0)
-    span = np.where(hi > lo, hi - lo, 1.0)
-    return np.where(hi > lo, (hours[0] - lo) / span, 0.0)
+    return price_rank(view.energy_price_per_kwh(view.t_s + SECONDS_PER_HOUR * np.arange(HOURS_PER_DAY)))
 
 
 class PriceAwarePolicy:
@@ -59,6 +56,13 @@ class PriceAwarePolicy:
 
     def reset(self, view: SimView, seed: int) -> None:
         """Stateless: nothing to reset."""
+
+    def native_spec(self) -> NativePolicySpec | None:
+        """The compiled fast path of these rules (kind 3); None for subclasses that change them."""
+        if type(self).decide is not PriceAwarePolicy.decide:
+            return None
+        return NativePolicySpec(3, self.low_soc, self.high_soc, self.rate_kw, 0.0, np.nan, np.nan, False,
+                                critical_soc=self.critical_soc, cheap_rank=self.cheap, dear_rank=self.expensive)
 
     def decide(self, view: SimView) -> Orders:
         """The orders of the rule in the class docstring."""

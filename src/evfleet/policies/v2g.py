@@ -14,7 +14,7 @@ from evfleet.config.sim import PolicyConfig
 from evfleet.fleet.status import VehicleStatus
 from evfleet.policies.baseline import ThresholdPolicy
 from evfleet.policies.pricing import day_price_rank
-from evfleet.sim.api import OrderKind, Orders, SimView
+from evfleet.sim.api import NativePolicySpec, OrderKind, Orders, SimView
 
 
 class EveningPeakV2GPolicy(ThresholdPolicy):
@@ -64,6 +64,10 @@ class EveningPeakV2GPolicy(ThresholdPolicy):
         orders.kind[stop & (orders.kind == 0)] = OrderKind.SERVE
         return orders
 
-    def native_spec(self) -> None:
-        """No compiled fast path (the discharge rule is Python)."""
-        return None
+    def native_spec(self) -> NativePolicySpec | None:
+        """The compiled fast path of these rules (kind 2); None for subclasses that change them."""
+        if type(self).decide is not EveningPeakV2GPolicy.decide or self.window_start_h is not None:
+            return None
+        return NativePolicySpec(2, self.low_soc, self.high_soc, self.rate_kw, 0.0, np.nan, np.nan, False,
+                                dear_rank=self.peak_rank, discharge_above=self.discharge_above,
+                                floor_soc=self.floor_soc, discharge_kw=self.discharge_kw)

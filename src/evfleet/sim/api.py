@@ -258,11 +258,15 @@ class NativePolicySpec(NamedTuple):
 
     A policy whose `native_spec()` returns one lets `evfleet run` advance whole days per kernel call
     instead of returning to Python at every decision. The rules are those of
-    `evfleet.policies.ThresholdPolicy` (kind 0) and `UncontrolledPolicy` (kind 1).
+    `evfleet.policies.ThresholdPolicy` (kind 0), `UncontrolledPolicy` (kind 1),
+    `evfleet.policies.v2g.EveningPeakV2GPolicy` (kind 2: the threshold rule, then its discharge rule) and
+    `evfleet.policies.pricing.PriceAwarePolicy` (kind 3). For kinds 2 and 3 the engine computes the price
+    ranks of every decision time (`price_rank`, from the stations' tariffs) and the kernel applies the rule.
 
     Attributes:
-        kind: 0 threshold, 1 uncontrolled.
-        low_soc: vehicles below this (in service, not already charging or deferred) get CHARGE.
+        kind: 0 threshold, 1 uncontrolled, 2 vehicle-to-grid example, 3 price-aware.
+        low_soc: vehicles below this (in service, not already charging or deferred) get CHARGE (kind 3:
+            unless the hour is dear).
         high_soc: target SoC of those orders (1.0 for uncontrolled).
         rate_kw: requested grid-side power, kW (inf: maximum).
         level_soc: uncontrolled only: IDLE vehicles below this also charge.
@@ -270,6 +274,13 @@ class NativePolicySpec(NamedTuple):
         at_events: also apply the rule at vehicle events (`policy.event_decisions`): at a drop-off and at
             the end of a repositioning move, a vehicle the rule would send to charge departs to the nearest
             station at once instead of waiting for the next decision time.
+        critical_soc: kind 3: charge regardless of price below this; charging vehicles at or above it
+            are sent back to serve while their station's hour is dear.
+        cheap_rank: kind 3: price rank at or below which an hour is cheap (IDLE vehicles fill up).
+        dear_rank: kind 3: rank at or above which an hour is dear; kind 2: the peak.
+        discharge_above: kind 2: IDLE vehicles above this SoC discharge in the peak.
+        floor_soc: kind 2: the discharge stops at this SoC.
+        discharge_kw: kind 2: requested export power, kW (grid side).
     """
 
     kind: int
@@ -280,6 +291,29 @@ class NativePolicySpec(NamedTuple):
     window_start_h: float
     window_end_h: float
     at_events: bool = False
+    critical_soc: float = float("nan")
+    cheap_rank: float = float("nan")
+    dear_rank: float = float("nan")
+    discharge_above: float = float("nan")
+    floor_soc: float = float("nan")
+    discharge_kw: float = float("nan")
+
+
+def price_rank(hours: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+    """Where the first hour's price lies between the cheapest (0) and the dearest (1) of `hours`.
+
+    Args:
+        hours: prices, shape (..., n_hours, n_stations): axis -2 is the hours, the first one is now.
+
+    Returns:
+        shape (..., n_stations); 0 where every hour has the same price.
+
+    >>> price_rank(np.array([[0.2, 0.1], [0.4, 0.1], [0.1, 0.1]])).tolist()
+    [0.3333333333333333, 0.0]
+    """
+    lo, hi = hours.min(axis=-2), hours.max(axis=-2)
+    span = np.where(hi > lo, hi - lo, 1.0)
+    return np.where(hi > lo, (hours[..., 0, :] - lo) / span, 0.0)
 
 
 class WaitingJobs(NamedTuple):

@@ -37,6 +37,7 @@ from evfleet.sim.api import (
     SimView,
     StepStats,
     WaitingJobs,
+    price_rank,
 )
 from evfleet.sim.dispatch import new_zone_index, visit_order
 from evfleet.sim.grid_events import resolve_grid_events
@@ -45,7 +46,7 @@ from evfleet.sim.recorder import Recorder, Sink
 from evfleet.traffic.kernel import TravelKernel, time_bucket
 from evfleet.traffic.protocol import TravelModel
 from evfleet.traffic.quantile import distance_quantile_km
-from evfleet.units import SECONDS_PER_DAY, SECONDS_PER_HOUR
+from evfleet.units import HOURS_PER_DAY, SECONDS_PER_DAY, SECONDS_PER_HOUR
 
 #: Bin width of the internal (tick-resolution) power histogram, kW; outputs aggregate it.
 HIST_BIN_KW = 0.1
@@ -484,8 +485,13 @@ class Simulator:
             np.asarray(orders.target_soc, dtype=np.float64),
         ))
 
-    def native_policy_array(self, spec: NativePolicySpec) -> npt.NDArray[np.float64]:
-        """The kernel's parameter array for a compiled threshold policy."""
+    def native_policy_array(self, spec: NativePolicySpec, t_end: int | None = None) -> npt.NDArray[np.float64]:
+        """The kernel's parameter array for a compiled policy (from now; price rules: a table until t_end).
+
+        The price rules (kinds 2 and 3) get one row per decision time from now to t_end (at most a day;
+        the kernel asks for the next table there): the same price ranks, peaks and nearest stations
+        their Python `decide` computes from the SimView at that time.
+        """
         pol = np.zeros(KS.N_POL)
         pol[KS.POL_ON] = 1.0
         pol[KS.POL_KIND] = spec.kind
@@ -498,7 +504,46 @@ class Simulator:
         pol[KS.POL_INTERVAL] = self.decision_interval_s
         pol[KS.POL_START] = self.start_s
         pol[KS.POL_EVENTS] = 1.0 if spec.at_events else 0.0
-        return pol
+        if spec.kind not in (KS.POLICY_V2G, KS.POLICY_PRICE_AWARE):
+            return pol
+        bidi = np.flatnonzero(self.S.discharge_max_kw > 0.0)
+        if spec.kind == KS.POLICY_V2G and bidi.size == 0:
+            pol[KS.POL_KIND] = KS.POLICY_THRESHOLD  # no bidirectional station: the policy is its 80-20 rule
+            return pol
+        for slot, value in ((KS.POL_CRITICAL, spec.critical_soc), (KS.POL_CHEAP, spec.cheap_rank),
+                            (KS.POL_DEAR, spec.dear_rank), (KS.POL_DIS_ABOVE, spec.discharge_above),
+                            (KS.POL_DIS_FLOOR, spec.floor_soc), (KS.POL_DIS_KW, spec.discharge_kw)):
+            pol[slot] = value
+        t0, iv = self.t_s, self.decision_interval_s
+        t1 = min(self.end_s if t_end is None else int(t_end), t0 + SECONDS_PER_DAY)
+        first = self.start_s + -(-(t0 - self.start_s) // iv) * iv
+        times = np.arange(first, max(first, t1), iv, dtype=np.int64)
+        m, nz = self.n_stations, int(self.tk.n_zones)
+        pol[KS.POL_TAB_T0], pol[KS.POL_TAB_END], pol[KS.POL_NST], pol[KS.POL_ROW] = first, t1, m, m + nz
+        table = np.zeros((times.size, m + nz))
+        if times.size == 0:
+            return np.concatenate([pol, table.ravel()])
+        # the Python rules' `day_price_rank(view)` at each decision time (same operations, same values)
+        rank = price_rank(self.view_energy_price(times[:, None] + SECONDS_PER_HOUR * np.arange(HOURS_PER_DAY)))
+        weekday = int(self.ep[KS.EP_WEEKDAY])
+        buckets = [int(time_bucket(self.tk, float(t), weekday)) for t in times]
+        if spec.kind == KS.POLICY_PRICE_AWARE:
+            table[:, :m] = rank
+            for i, b in enumerate(buckets):
+                table[i, m:] = rank[i, self.nearest[b]]
+            return np.concatenate([pol, table.ravel()])
+        peak = rank[:, bidi] >= spec.dear_rank  # EveningPeakV2GPolicy.decide
+        table[:, bidi] = peak
+        table[:, m:] = -1.0
+        near_of: dict[tuple[int, bytes], npt.NDArray[np.int64]] = {}
+        for i, b in enumerate(buckets):
+            if peak[i].any():
+                key = (b, peak[i].tobytes())
+                if key not in near_of:
+                    on = bidi[peak[i]]
+                    near_of[key] = on[np.argmin(self.tk.expected_duration_s[b][:, self.S.zone[on]], axis=1)]
+                table[i, m:] = near_of[key]
+        return np.concatenate([pol, table.ravel()])
 
     def advance_until(self, t_s: int, native: NativePolicySpec | None = None) -> StepStats:
         """Simulate until t_s (a tick multiple, <= the horizon end); return what happened meanwhile.
@@ -519,7 +564,7 @@ class Simulator:
         self.acc[KS.A_STEP_PEAK_KW] = 0.0
         while self.t_s < t_s:
             self._load_jobs_until(min(t_s, self.t_s + SECONDS_PER_DAY) + self.tick_s)
-            pol = self._pol_off if native is None else self.native_policy_array(native)
+            pol = self._pol_off if native is None else self.native_policy_array(native, t_s)
             code = K.advance(self.state, t_s, pol, self._native_orders)
             if code == K.NEED_FLUSH:
                 self.recorder.drain()

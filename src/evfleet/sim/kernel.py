@@ -295,19 +295,32 @@ from evfleet.sim.state import (
     LOG_SOC,
     LOG_T,
     LOG_VEHICLE,
+    N_POL,
     N_STATUS,
+    POL_CHEAP,
+    POL_CRITICAL,
+    POL_DEAR,
+    POL_DIS_ABOVE,
+    POL_DIS_FLOOR,
+    POL_DIS_KW,
     POL_EVENTS,
     POL_HIGH,
     POL_INTERVAL,
     POL_KIND,
     POL_LEVEL,
     POL_LOW,
+    POL_NST,
     POL_ON,
     POL_RATE,
+    POL_ROW,
     POL_START,
+    POL_TAB_END,
+    POL_TAB_T0,
     POL_WEND,
     POL_WSTART,
+    POLICY_PRICE_AWARE,
     POLICY_UNCONTROLLED,
+    POLICY_V2G,
     SD_JOB,
     SD_ROOM_PER_VEHICLE,
     SD_ROOM_SLACK,
@@ -1827,19 +1840,23 @@ def advance(ks: KernelState, t_end: int, pol: F64, orders: OrderArrays) -> int:
     With `pol[POL_ON]`, a compiled threshold policy decides at every decision time (writing into the
     scratch `orders`, shape (n,) each), exactly as the Python loop `apply_orders(decide(view));
     advance_until(next decision)` would. Returns NEED_FLUSH early, at a boundary, when a buffer is nearly
-    full or more jobs must be loaded (NEED_GROW: the event buffer must be enlarged).
+    full or more jobs must be loaded (NEED_GROW: the event buffer must be enlarged), or when a price rule's
+    per-decision table ends (POL_TAB_END: the engine builds the next one).
     """
     ctr = ks.counters.ctr
     tick_s = int(ks.params.ep[EP_TICK])
-    ks.ops.pol[:] = pol  # the event rule of `_leg_done` reads it
+    ks.ops.pol[:] = pol[:N_POL]  # the event rule of `_leg_done` reads it
     native = pol[POL_ON] != 0.0
     interval = int(pol[POL_INTERVAL]) if native else 1
     start = int(pol[POL_START]) if native else 0
+    tabled = native and (pol[POL_KIND] == POLICY_V2G or pol[POL_KIND] == POLICY_PRICE_AWARE)
     while ctr[C_T] < t_end:
         code = _buffers_code(ks)
         if code != DONE:
             return code
         if ctr[C_LOADED_UNTIL] <= ctr[C_T] + tick_s:
+            return NEED_FLUSH
+        if tabled and ctr[C_T] >= pol[POL_TAB_END]:
             return NEED_FLUSH
         t = ctr[C_T]
         if native and (t - start) % interval == 0 and ctr[C_LAST_DECISION] != t:
@@ -1880,7 +1897,12 @@ def _rule_charges(pol: F64, t: float, st: int, soc: float) -> bool:
 
 @_no_rc
 def _native_decide(fleet: FleetBlocks, pol: F64, t: int, orders: OrderArrays) -> None:
-    """The threshold / uncontrolled rules of evfleet.policies.baseline, compiled (identical orders)."""
+    """The native policies, compiled: identical orders to their Python `decide` (NativePolicySpec kinds).
+
+    Threshold and uncontrolled (evfleet.policies.baseline), the vehicle-to-grid example (80-20 plus
+    `_v2g_decide`, evfleet.policies.v2g) and the price-aware rule (`_price_aware_decide`,
+    evfleet.policies.pricing; the price rules read their table row of decision time t in `pol`).
+    """
     vi, vb, vf = fleet
     ok, oj, os_, orate, otarget = orders
     n = vi.shape[1]
@@ -1890,6 +1912,9 @@ def _native_decide(fleet: FleetBlocks, pol: F64, t: int, orders: OrderArrays) ->
         os_[v] = -1
         orate[v] = np.inf
         otarget[v] = np.nan
+    if pol[POL_KIND] == POLICY_PRICE_AWARE:
+        _price_aware_decide(fleet, pol, t, orders)
+        return
     if not _in_window(pol, t):
         return
     for v in range(n):
@@ -1899,6 +1924,71 @@ def _native_decide(fleet: FleetBlocks, pol: F64, t: int, orders: OrderArrays) ->
             ok[v] = K_CHARGE
             orate[v] = pol[POL_RATE]
             otarget[v] = pol[POL_HIGH]
+    if pol[POL_KIND] == POLICY_V2G:
+        _v2g_decide(fleet, pol, t, orders)
+
+
+@nb.njit(cache=True, inline="always")
+def _table_row(pol: F64, t: float) -> int:
+    """Offset in `pol` of the price rules' table row of decision time t."""
+    return N_POL + int((t - pol[POL_TAB_T0]) // pol[POL_INTERVAL]) * int(pol[POL_ROW])
+
+
+@_no_rc
+def _v2g_decide(fleet: FleetBlocks, pol: F64, t: int, orders: OrderArrays) -> None:
+    """EveningPeakV2GPolicy after its threshold orders: DISCHARGE in the peak, SERVE after it.
+
+    Table row: 1.0 for each station in its price peak (bidirectional ones only), then the nearest such
+    station of each zone (-1: no station in its peak).
+    """
+    vi, vb, vf = fleet
+    ok, _, os_, orate, otarget = orders
+    n = vi.shape[1]
+    row = _table_row(pol, t)
+    m = int(pol[POL_NST])
+    for v in range(n):
+        if (ok[v] == K_KEEP and vi[VI_STATUS, v] == IDLE and not vb[VB_HELD, v]
+                and vf[VF_SOC, v] > pol[POL_DIS_ABOVE]):
+            s = int(pol[row + m + vi[VI_ZONE, v]])
+            if s >= 0:
+                ok[v] = K_DISCHARGE
+                os_[v] = s
+                orate[v] = pol[POL_DIS_KW]
+                otarget[v] = pol[POL_DIS_FLOOR]
+    for v in range(n):
+        s = vi[VI_STATION, v]
+        if (vb[VB_DISCHARGE, v] and s >= 0 and pol[row + s] == 0.0 and vi[VI_STATUS, v] != TO_PICKUP
+                and ok[v] == K_KEEP):
+            ok[v] = K_SERVE
+
+
+@_no_rc
+def _price_aware_decide(fleet: FleetBlocks, pol: F64, t: int, orders: OrderArrays) -> None:
+    """PriceAwarePolicy: CHARGE by SoC and the price rank of the nearest station; SERVE when dear.
+
+    Table row: each station's price rank now (0 cheapest - 1 dearest hour of the next 24 h), then that
+    of the nearest station of each zone.
+    """
+    vi, vb, vf = fleet
+    ok, _, _, orate, otarget = orders
+    n = vi.shape[1]
+    row = _table_row(pol, t)
+    m = int(pol[POL_NST])
+    crit, low, high = pol[POL_CRITICAL], pol[POL_LOW], pol[POL_HIGH]
+    for v in range(n):
+        st = vi[VI_STATUS, v]
+        soc = vf[VF_SOC, v]
+        s = vi[VI_STATION, v]
+        free = s < 0 and not vb[VB_PENDING, v] and st != RECOVERY and st != RETIRED
+        rank = pol[row + m + vi[VI_ZONE, v]]
+        cheap = rank <= pol[POL_CHEAP]
+        dear = rank >= pol[POL_DEAR]
+        if free and (soc < crit or (soc < low and not dear) or (soc < high and cheap and st == IDLE)):
+            ok[v] = K_CHARGE
+            orate[v] = pol[POL_RATE]
+            otarget[v] = high
+        if st == CHARGING and soc >= crit and pol[row + (s if s >= 0 else 0)] >= pol[POL_DEAR]:
+            ok[v] = K_SERVE
 
 
 @nb.njit(cache=True)

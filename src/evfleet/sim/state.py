@@ -64,8 +64,14 @@ N_EP = 24
 # Native (compiled) threshold policies (pol, float64): the same rules as evfleet.policies.baseline.
 POL_ON, POL_KIND, POL_LOW, POL_HIGH, POL_RATE, POL_LEVEL, POL_WSTART, POL_WEND, POL_INTERVAL, POL_START = range(10)
 POL_EVENTS = 10  # also decide at vehicle events (NativePolicySpec.at_events)
-N_POL = 12
-POLICY_THRESHOLD, POLICY_UNCONTROLLED = 0, 1
+# price rules (NativePolicySpec kinds 2 and 3): critical SoC, cheap / dear price ranks, the discharge rule
+POL_CRITICAL, POL_CHEAP, POL_DEAR, POL_DIS_ABOVE, POL_DIS_FLOOR, POL_DIS_KW = range(12, 18)
+# their per-decision table, appended after the N_POL slots: one row of POL_ROW values per decision time
+# POL_TAB_T0, POL_TAB_T0 + interval, ... before POL_TAB_END (the kernel returns NEED_FLUSH there for a new
+# table); a row is POL_NST station values then one value per zone (Simulator.native_policy_array)
+POL_TAB_T0, POL_TAB_END, POL_NST, POL_ROW = range(18, 22)
+N_POL = 22
+POLICY_THRESHOLD, POLICY_UNCONTROLLED, POLICY_V2G, POLICY_PRICE_AWARE = 0, 1, 2, 3
 
 # ---------------------------------------------------------------------------------------------- counters
 # Integer counters (ctr). C_NEV .. C_NDAILY are the filled rows of the record buffers.
@@ -198,7 +204,8 @@ class Operations(NamedTuple):
     stands: int64 (k,), stand zone indices of "return-to-stand";
     forecast: float64 (24, n_zones), requests released per hour of day and pickup zone over whole past days;
     supply: float64 (n_zones,), scratch for the demand-seeking rule;
-    pol: float64 (N_POL,), the native policy of the current `advance` call (its event rule, POL_EVENTS).
+    pol: float64 (N_POL,), the native policy of the current `advance` call (its event rule, POL_EVENTS;
+        without the per-decision table of the price rules).
     """
 
     range_km: F64
