@@ -23,19 +23,21 @@ TOU = "energy_per_kwh = 0.20\n[[energy]]\nhours = [0, 6]\nprice_per_kwh = 0.08\n
       "[[energy]]\nhours = [16, 21]\nprice_per_kwh = 0.55\n"
 
 
-def _scenario(tmp_path: Path, soc: float) -> Any:
+def _scenario(tmp_path: Path, soc: float, size: int) -> Any:
     tariff = tmp_path / "tou.toml"
     tariff.write_text(TOU)
     flat = tmp_path / "flat.toml"
     flat.write_text("energy_per_kwh = 0.15\n")
     stations = [dict(BIDI[0], tariff=str(tariff)), dict(BIDI[1], tariff=str(flat))]
-    return base_scenario(**{"fleet.initial_soc": soc, "stations": stations, "clock.horizon_days": 3.0,
-                            "economics.tariff": str(tariff), "output.timeseries_interval_s": 900})
+    return base_scenario(**{"fleet.initial_soc": soc, "fleet.size": size, "stations": stations,
+                            "clock.horizon_days": 3.0, "economics.tariff": str(tariff),
+                            "output.timeseries_interval_s": 900})
 
 
+# (policy, initial SoC, fleet size): 20 vehicles leave some IDLE at the start of the evening peak
 POLICIES = {
-    "v2g": (lambda: EveningPeakV2GPolicy(discharge_above=0.6, floor_soc=0.4), 0.9),
-    "price-aware": (lambda: PriceAwarePolicy(low_soc=0.35, high_soc=0.9, critical_soc=0.15), 0.5),
+    "v2g": (lambda: EveningPeakV2GPolicy(discharge_above=0.6, floor_soc=0.4), 0.9, 20),
+    "price-aware": (lambda: PriceAwarePolicy(low_soc=0.35, high_soc=0.9, critical_soc=0.15), 0.5, 8),
 }
 
 
@@ -43,11 +45,11 @@ POLICIES = {
 def test_native_orders_equal_python_at_every_decision(make_sim: Callable[..., Simulator], tmp_path: Path,
                                                       name: str) -> None:
     """At every decision of a Python-driven run, the compiled rule writes exactly the Python decide() orders."""
-    make, soc = POLICIES[name]
+    make, soc, size = POLICIES[name]
     policy = make()
     spec = policy.native_spec()
     assert spec is not None and spec.kind in (KS.POLICY_V2G, KS.POLICY_PRICE_AWARE)
-    sim = make_sim(_scenario(tmp_path, soc))
+    sim = make_sim(_scenario(tmp_path, soc, size))
     policy.reset(sim.view, 0)
     scratch = KS.new_order_arrays(sim.n_vehicles)
     seen: set[int] = set()
@@ -73,8 +75,8 @@ def test_native_orders_equal_python_at_every_decision(make_sim: Callable[..., Si
 def test_native_run_equals_python_run(make_sim: Callable[..., Simulator], tmp_path: Path, name: str,
                                       chunk: str) -> None:
     """The compiled fast path gives the Python loop's event log, vehicle states and totals, however it is called."""
-    make, soc = POLICIES[name]
-    sc = _scenario(tmp_path, soc)
+    make, soc, size = POLICIES[name]
+    sc = _scenario(tmp_path, soc, size)
     slow, fast = make_sim(sc, keep_events=True), make_sim(sc, keep_events=True)
     policy = make()
     policy.reset(slow.view, 0)
