@@ -55,7 +55,7 @@ def main() -> None:
     run_scenario(feat.with_overrides({"clock.horizon_days": 1.0, "demand_response.events": []}), None, context=ctx)
     w0, s0 = timed(plain, ctx)
     # the same features under the compiled 80-20 rule (what the engine adds), then with the V2G example policy
-    # (a Python policy: it decides every hour in Python where the plain run's 80-20 is compiled)
+    # (compiled too: its native_spec, kind 2; the engine tabulates the price peaks once per day)
     native = feat.with_overrides({"policy.name": "eighty-twenty"})
     wn, _ = timed(native, ctx)
     w1, s1 = timed(feat, ctx)

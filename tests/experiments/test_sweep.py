@@ -423,3 +423,19 @@ def test_cli_sweep_reports_failures_and_resumes(tmp_path: Path, capsys: pytest.C
     assert "1 complete (1 reused), 1 failed" in capsys.readouterr().out
     assert main(["sweep", str(p), "--out", str(out), "--dry-run"]) == 0
     assert capsys.readouterr().out.count("policy.name=") == 2
+
+
+def test_cli_sweep_set_changes_common_overrides(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """`evfleet sweep --set` adds or replaces a common override of every run and refuses a varied path."""
+    from evfleet.cli import main
+
+    p = tmp_path / "sweep.toml"
+    p.write_text(_TINY + '[grid]\n"policy.low_soc" = [0.2, 0.3]\n')
+    out = tmp_path / "out"
+    assert main(["sweep", str(p), "--out", str(out), "--dry-run", "--set", "clock.horizon_days=0.5",
+                 "--set", "grid.limit_kw=300"]) == 0
+    printed = capsys.readouterr().out
+    assert printed.count("clock.horizon_days=0.5") == 2 and printed.count("grid.limit_kw=300") == 2
+    assert "horizon_days=1.0" not in printed
+    assert main(["sweep", str(p), "--out", str(out), "--dry-run", "--set", "policy.low_soc=0.5"]) != 0
+    assert "--set policy.low_soc: " in capsys.readouterr().err

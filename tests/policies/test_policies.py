@@ -111,3 +111,16 @@ def test_native_specs_match_the_rules() -> None:
     u = UncontrolledPolicy(0.6, 0.1).native_spec()
     assert u is not None and (u.kind, u.level_soc, u.high_soc) == (1, 0.6, 1.0)
     assert isinstance(Orders.keep(2), Orders)
+
+
+def test_native_specs_of_the_price_rules() -> None:
+    """The V2G example (kind 2) and the price-aware rule (kind 3) carry their own settings to the kernel."""
+    from evfleet.policies.pricing import PriceAwarePolicy
+    from evfleet.policies.v2g import EveningPeakV2GPolicy
+
+    v = EveningPeakV2GPolicy(0.75, 0.45, 15.0, 0.9).native_spec()
+    assert v is not None and (v.kind, v.low_soc, v.high_soc, v.rate_kw) == (2, 0.2, 0.8, np.inf)
+    assert (v.discharge_above, v.floor_soc, v.discharge_kw, v.dear_rank, v.at_events) == (0.75, 0.45, 15.0, 0.9, False)
+    p = PriceAwarePolicy(0.3, 0.9, 0.1, 20.0, 0.25, 0.7).native_spec()
+    assert p is not None and (p.kind, p.low_soc, p.high_soc, p.critical_soc, p.rate_kw) == (3, 0.3, 0.9, 0.1, 20.0)
+    assert (p.cheap_rank, p.dear_rank) == (0.25, 0.7)

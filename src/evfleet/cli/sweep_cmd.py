@@ -3,9 +3,13 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from evfleet.config.sweep import SweepConfig
 
 
 def _parser(sub: Any, what: str, file_metavar: str, help_text: str, description: str) -> argparse.ArgumentParser:
@@ -30,6 +34,9 @@ def register(sub: Any) -> None:
                 "Expand SWEEP.toml into runs (grid = cartesian product, zip = element-wise, runs = explicit), "
                 "validate them all, run them, and collect the sweep table (sweep.parquet, sweep.csv).")
     p.add_argument("--dry-run", action="store_true", help="print the expanded runs and exit")
+    p.add_argument("--set", action="append", default=[], metavar="PATH=VALUE",
+                   help="add or change a common override of every run (TOML value syntax), e.g. --set "
+                        "clock.horizon_days=14 for a short trial; not a path the sweep varies")
     p.set_defaults(func=_sweep)
     q = _parser(sub, "search", "SEARCH.toml",
                 "tune policy parameters on revenue, median SoH and peak grid power (Optuna)",
@@ -49,11 +56,30 @@ def _executor(args: argparse.Namespace) -> Any:
     return make_executor(args.workers, args.ray_address)
 
 
+def with_sets(cfg: SweepConfig, sets: dict[str, Any]) -> SweepConfig:
+    """The sweep with `--set` values as common overrides (replacing the file's value of the same path).
+
+    Raises:
+        ConfigError: a path the sweep varies ([grid], [zip] or [[runs]]).
+    """
+    from evfleet.errors import ConfigError
+
+    if not sets:
+        return cfg
+    varied = {p for p, _ in cfg.grid} | {p for p, _ in cfg.zip} | {p for r in cfg.runs for p, _ in r}
+    clash = [p for p in sets if p in varied]
+    if clash:
+        raise ConfigError(f"--set {clash[0]}: {cfg.source} varies this path ([grid], [zip] or [[runs]]); --set "
+                          "changes only what every run shares: edit the sweep file to change the varied values")
+    return dataclasses.replace(cfg, overrides=tuple({**dict(cfg.overrides), **sets}.items()))
+
+
 def _sweep(args: argparse.Namespace) -> int:
+    from evfleet.cli.options import parse_sets
     from evfleet.config.sweep import load_sweep
     from evfleet.experiments.sweep import run_sweep
 
-    cfg = load_sweep(args.config)
+    cfg = with_sets(load_sweep(args.config), parse_sets(args.set, example="clock.horizon_days=14"))
     runs = cfg.expand()
     if args.dry_run:
         for r in runs:
