@@ -147,6 +147,18 @@ def test_parity_range_check(make_sim: Callable[..., Simulator]) -> None:
     assert sim.totals()["jobs_completed"] >= 1
 
 
+def test_parity_busy_fleet_with_idle_vehicles_short_of_range(make_sim: Callable[..., Simulator]) -> None:
+    """Idle vehicles short of range among waiting jobs (the dispatch cache) are passed over as in the reference."""
+    sc = base_scenario(**{"fleet.size": 10, "fleet.initial_soc": 0.3, "clock.horizon_days": 2.0,
+                          "policy.reserve_kwh": 6.0, "policy.max_pickup_s": 3600.0, "output.timeseries_interval_s": 60})
+    sim, ref = run_both(make_sim, sc, ThresholdPolicy(0.1, 0.5))
+    assert_same(sim, ref)
+    ts = sim.recorder.timeseries()
+    both = (ts["n_idle"] > 0) & (ts["jobs_waiting"] > 0)
+    assert both.sum() > 100  # many ticks with available vehicles and waiting jobs that they cannot take
+    assert sim.totals()["jobs_completed"] > 50
+
+
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_parity_dispatch_on_random_cities(seed: int) -> None:
     """On random small cities (size, fleet, demand, pickup bound, held vehicles) dispatch equals the reference scan."""

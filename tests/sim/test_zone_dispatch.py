@@ -5,7 +5,17 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from evfleet.sim.dispatch import nearest_in_zones, new_zone_index, visit_order, zone_add, zone_next, zone_remove
+from evfleet.sim.dispatch import (
+    BOUND_SLACK_KWH,
+    coverable_need,
+    nearest_in_list,
+    nearest_in_zones,
+    new_zone_index,
+    visit_order,
+    zone_add,
+    zone_next,
+    zone_remove,
+)
 
 
 def _members(zx: object, z: int) -> list[int]:
@@ -60,7 +70,12 @@ def _scan(cost_of: np.ndarray, dist_of: np.ndarray, zone: np.ndarray, avail: np.
 
 @pytest.mark.parametrize("seed", range(40))
 def test_zone_search_equals_scanning_every_vehicle(seed: int) -> None:
-    """On random cities (tied costs, unreachable zones, held, low-energy vehicles) the zone search picks the scan's."""
+    """On random cities (tied costs, unreachable zones, held, low-energy vehicles) both searches pick the scan's.
+
+    The zone search and the scan of the index's members in a shuffled order (what the engine uses when
+    few vehicles are idle); the coverable-need bound refuses only jobs that no vehicle can take, and is
+    below the need of every job that finds none.
+    """
     rng = np.random.default_rng(seed)
     nz = int(rng.integers(1, 12))
     n = int(rng.integers(1, 300))
@@ -86,7 +101,14 @@ def test_zone_search_equals_scanning_every_vehicle(seed: int) -> None:
         cost, d = np.ascontiguousarray(exp[b, :, pz]), np.ascontiguousarray(dist[b, :, pz])
         want = _scan(cost, d, zone, avail, held, energy, need, kwh_per_km, max_cost)
         got = nearest_in_zones(zx, order[b, pz], cost, d, need, kwh_per_km, energy, held, max_cost)
+        members = rng.permutation(np.flatnonzero(avail)).astype(np.int64)
         assert got == want
+        assert nearest_in_list(zx, members, cost, d, need, kwh_per_km, energy, held, max_cost) == want
+        bound = coverable_need(zx, members, cost, d, kwh_per_km, energy, held, max_cost)
+        if bound == -np.inf or need > bound + BOUND_SLACK_KWH:  # what the engine's dispatch bound refuses
+            assert want == -1
+        if want == -1 and need > -np.inf:
+            assert need > bound
         if got >= 0:  # the vehicle is taken, as dispatch does
             zone_remove(zx, got)
             avail[got] = False

@@ -263,3 +263,97 @@ def nearest_in_zones(zx: ZoneIndex, order: npt.NDArray[np.int32], cost: npt.NDAr
                 break
             v = zone_next(zx, z, v + 1)
     return best
+
+
+#: At most this many available vehicles: `nearest_in_list` (a scan of them) is cheaper than a zone search,
+#: whose cost is the number of zones within the pickup bound when few vehicles are idle and none is eligible.
+SCAN_MAX_VEHICLES = 32
+#: At most this many available vehicles: the engine keeps per-zone bounds of the coverable need
+#: (`coverable_need`, one scan of them after a search that found no vehicle); above, none.
+BOUND_MAX_VEHICLES = 256
+#: A job is refused by a bound only when its need exceeds the bound by this much (kWh): rounding of
+#: energy - distance x consumption against need + distance x consumption can never refuse a match.
+BOUND_SLACK_KWH = 1e-6
+
+
+@nb.njit(cache=True)
+def nearest_in_list(zx: ZoneIndex, members: npt.NDArray[np.int64], cost: npt.NDArray[np.float64],
+                    dist_km: npt.NDArray[np.float64], need_kwh: float, kwh_per_km: float,
+                    energy_kwh: npt.NDArray[np.float64], held: npt.NDArray[np.bool_], max_cost: float) -> int:
+    """`nearest_in_zones` by a scan of the index's members (any order): the same vehicle, or -1.
+
+    Args:
+        zx: the zone index of available vehicles (its `zone_of` gives each member's zone).
+        members: the vehicles in the index.
+        cost: expected time from each origin zone to the pickup, s.
+        dist_km: expected distance from each origin zone to the pickup, km.
+        need_kwh: energy the job needs beyond the pickup drive, kWh.
+        kwh_per_km: consumption, kWh/km.
+        energy_kwh: stored energy of each vehicle, kWh.
+        held: held flag of each vehicle (held vehicles are not dispatched).
+        max_cost: the pickup bound, s.
+    """
+    best = -1
+    best_c = np.inf
+    for i in range(members.shape[0]):
+        v = members[i]
+        z = zx.zone_of[v]
+        if z < 0 or held[v]:
+            continue
+        c = cost[z]
+        if not c <= max_cost or c == np.inf or c > best_c or (c == best_c and v > best):
+            continue
+        if energy_kwh[v] >= need_kwh + dist_km[z] * kwh_per_km:
+            best = v
+            best_c = c
+    return best
+
+
+@nb.njit(cache=True)
+def coverable_need(zx: ZoneIndex, members: npt.NDArray[np.int64], cost: npt.NDArray[np.float64],
+                   dist_km: npt.NDArray[np.float64], kwh_per_km: float, energy_kwh: npt.NDArray[np.float64],
+                   held: npt.NDArray[np.bool_], max_cost: float) -> float:
+    """The largest need_kwh for which `nearest_in_zones` finds a vehicle among the members (-inf: for none).
+
+    A vehicle within the bound covers any need up to energy_kwh - dist_km[zone] x kwh_per_km.
+
+    Args:
+        zx: the zone index of available vehicles (its `zone_of` gives each member's zone).
+        members: the vehicles in the index.
+        cost: expected time from each origin zone to the pickup, s.
+        dist_km: expected distance from each origin zone to the pickup, km.
+        kwh_per_km: consumption, kWh/km.
+        energy_kwh: stored energy of each vehicle, kWh.
+        held: held flag of each vehicle (held vehicles are not dispatched).
+        max_cost: the pickup bound, s.
+    """
+    best = -np.inf
+    for i in range(members.shape[0]):
+        v = members[i]
+        z = zx.zone_of[v]
+        if z < 0 or held[v]:
+            continue
+        c = cost[z]
+        if not c <= max_cost or c == np.inf:
+            continue
+        best = max(best, energy_kwh[v] - dist_km[z] * kwh_per_km)
+    return best
+
+
+@nb.njit(cache=True)
+def raise_bounds(bound: npt.NDArray[np.float64], cost: npt.NDArray[np.float64], dist_km: npt.NDArray[np.float64],
+                 energy_kwh: float, kwh_per_km: float, max_cost: float) -> None:
+    """A vehicle joins the available set: each known bound (not NaN) covers what it can cover (`coverable_need`).
+
+    Args:
+        bound: the per pickup zone bounds, updated in place.
+        cost: expected time from the vehicle's zone to each pickup zone, s.
+        dist_km: expected distance from the vehicle's zone to each pickup zone, km.
+        energy_kwh: the vehicle's stored energy, kWh.
+        kwh_per_km: consumption, kWh/km.
+        max_cost: the pickup bound, s.
+    """
+    for z in range(bound.shape[0]):
+        c = cost[z]
+        if bound[z] == bound[z] and c <= max_cost and c != np.inf:
+            bound[z] = max(bound[z], energy_kwh - dist_km[z] * kwh_per_km)

@@ -84,8 +84,8 @@ arrays, so a call names what it passes and a row index names what it reads:
 - `ks.counters` (ctr: C_*, acc: A_*, the power histogram);
 - `ks.records` (ev, se, sd, ts, dy: row buffers with the LOG_*, SE_*, SD_*, TS_*, DY_* columns the
   recorder reads back);
-- `ks.work` (the tick's event heap and a scratch row), and `ks.bp`, `ks.bs`, `ks.tk`, `ks.rng` (battery
-  parameters and state, travel kernel, traffic RNG).
+- `ks.work` (the tick's event heap, a scratch row per vehicle and one per zone), and `ks.bp`, `ks.bs`,
+  `ks.tk`, `ks.rng` (battery parameters and state, travel kernel, traffic RNG).
 
 Transitions take `ks` and unpack the arrays they use into local names; small hot helpers (battery
 advance, heap, idle set, power request) take just their arrays. To add per-vehicle state, add a row to
@@ -181,7 +181,19 @@ from evfleet.fleet.state import (
 )
 from evfleet.fleet.status import VehicleStatus
 from evfleet.sim.api import OrderKind
-from evfleet.sim.dispatch import FORBIDDEN_COST, linear_sum_assignment, nearest_in_zones, zone_add, zone_remove
+from evfleet.sim.dispatch import (
+    BOUND_MAX_VEHICLES,
+    BOUND_SLACK_KWH,
+    FORBIDDEN_COST,
+    SCAN_MAX_VEHICLES,
+    coverable_need,
+    linear_sum_assignment,
+    nearest_in_list,
+    nearest_in_zones,
+    raise_bounds,
+    zone_add,
+    zone_remove,
+)
 from evfleet.sim.events import EventKind
 from evfleet.sim.operations import (
     REPOSITION_DEMAND,
@@ -241,6 +253,12 @@ from evfleet.sim.state import (
     C_TICKS,
     C_TS_TICKS,
     C_VD_NEXT,
+    DK_BOUND_B,
+    DK_JOINED,
+    DK_JOINS,
+    DK_OFFERED,
+    DK_PASS_B,
+    DK_PASS_T,
     DY_CHARGED,
     DY_DAY,
     DY_MAINT_S,
@@ -623,12 +641,39 @@ def _idle_add(ks: KernelState, v: int) -> None:
     """Vehicle v becomes IDLE: into the idle list and its zone's set of the dispatch index (the only place)."""
     vi, ctr = ks.fleet.vi, ks.counters.ctr
     zone_add(ks.idle_zones, vi[VI_ZONE, v], v)
+    _note_join(ks, v)
     if vi[VI_IPOS, v] >= 0:
         return
     k = ctr[C_NIDLE]
     vi[VI_ILIST, k] = v
     vi[VI_IPOS, v] = k
     ctr[C_NIDLE] = k + 1
+
+
+@_no_rc
+def _note_join(ks: KernelState, v: int) -> None:
+    """Vehicle v joins the available set: the dispatch cache counts it as not offered and raises its bounds."""
+    key = ks.work.dispatch_key
+    if key[DK_JOINS] == 0:
+        key[DK_JOINED] = v
+    key[DK_JOINS] += 1
+    b = key[DK_BOUND_B]
+    if b >= 0 and not ks.fleet.vb[VB_HELD, v]:
+        z = ks.fleet.vi[VI_ZONE, v]
+        raise_bounds(ks.work.dispatch_bound, ks.tk.expected_duration_s[b, z], ks.ops.range_km[b, z],
+                     ks.bs.energy_kwh[v], ks.bp.consumption_kwh_per_km, ks.params.ep[EP_MAXPICKUP])
+
+
+@_no_rc
+def _drop_dispatch_cache(ks: KernelState) -> None:
+    """Nothing of the dispatch cache holds (orders may have released held vehicles): Work's DISPATCH_KEY_NONE."""
+    key = ks.work.dispatch_key
+    key[DK_BOUND_B] = -1
+    key[DK_PASS_T] = -1
+    key[DK_PASS_B] = -1
+    key[DK_OFFERED] = -1
+    key[DK_JOINS] = 1
+    key[DK_JOINED] = -1
 
 
 @_no_rc
@@ -1357,8 +1402,16 @@ def _dispatch(ks: KernelState, t: int) -> None:
         ctr = ks.counters.ctr
         ft = float(t)
         b = time_bucket(ks.tk, ft, int(ks.params.ep[EP_WEEKDAY]))
+        key = ks.work.dispatch_key
+        j0 = ctr[C_HEAD]
+        if key[DK_PASS_T] == t - int(ks.params.ep[EP_TICK]) and key[DK_PASS_B] == b and key[DK_JOINS] == 0:
+            # the pass at the previous boundary (same time bucket) left every waiting job without a vehicle,
+            # each vehicle that joined since was offered the jobs waiting then (`_take_waiting`), and the jobs
+            # below DK_OFFERED were offered at their release to the vehicles available then (a superset of
+            # those now, with no less energy): only the jobs from DK_OFFERED on can match
+            j0 = max(j0, key[DK_OFFERED])
         jb = ctr[C_JOB_BASE]
-        for j in range(ctr[C_HEAD], ctr[C_RELEASED]):
+        for j in range(j0, ctr[C_RELEASED]):
             if ji[JI_STATE, j - jb] != J_ARRIVED:
                 continue
             v = _nearest_idle(ks, j, b)
@@ -1367,6 +1420,11 @@ def _dispatch(ks: KernelState, t: int) -> None:
                 _depart_pickup(ks, v, j, ft)
                 if ctr[C_NIDLE] == 0:
                     break
+        key[DK_PASS_T] = t
+        key[DK_PASS_B] = b
+        key[DK_OFFERED] = ctr[C_RELEASED]
+        key[DK_JOINS] = 0
+        key[DK_JOINED] = -1
         return
     _dispatch_batch(ks, t)
 
@@ -1377,14 +1435,43 @@ def _nearest_idle(ks: KernelState, j: int, b: int) -> int:
 
     The least expected travel time within `max_pickup_s` among vehicles passing the range check (on
     `ops.range_km`), ties to the lower vehicle index: what a scan of every available vehicle returns.
+
+    With at most BOUND_MAX_VEHICLES idle, a search that finds no vehicle leaves a bound for the pickup zone
+    (`Work.dispatch_bound`: the most energy need any available vehicle can cover there), so later jobs there
+    needing more are answered at once. The bound is an upper one while vehicles only leave the available
+    set; it is dropped when one joins (`_idle_add`), when orders may release held vehicles (`_apply_orders`),
+    and when the time bucket changes. A fleet that is all busy but for vehicles short of range (aged batteries, a
+    threshold policy that does not send them to charge) would otherwise search for every waiting job at
+    every tick.
     """
     ji, jf = ks.jobs
     tk = ks.tk
-    c = j - ks.counters.ctr[C_JOB_BASE]
+    ctr = ks.counters.ctr
+    c = j - ctr[C_JOB_BASE]
     pz = ji[JI_PU, c]
-    return nearest_in_zones(ks.idle_zones, ks.params.visit[b, pz], tk.expected_duration_s[b, :, pz],
-                            ks.ops.range_km[b, :, pz], jf[JF_NEED_KWH, c], ks.bp.consumption_kwh_per_km,
-                            ks.bs.energy_kwh, ks.fleet.vb[VB_HELD], ks.params.ep[EP_MAXPICKUP])
+    cost, dist_km = tk.expected_duration_s[b, :, pz], ks.ops.range_km[b, :, pz]
+    need, kwh_per_km = jf[JF_NEED_KWH, c], ks.bp.consumption_kwh_per_km
+    held, max_cost = ks.fleet.vb[VB_HELD], ks.params.ep[EP_MAXPICKUP]
+    n_idle = ctr[C_NIDLE]
+    if n_idle > BOUND_MAX_VEHICLES:
+        return nearest_in_zones(ks.idle_zones, ks.params.visit[b, pz], cost, dist_km, need, kwh_per_km,
+                                ks.bs.energy_kwh, held, max_cost)
+    bound, key = ks.work.dispatch_bound, ks.work.dispatch_key
+    if key[DK_BOUND_B] != b:
+        bound[:] = np.nan
+        key[DK_BOUND_B] = b
+    m = bound[pz]
+    if m == -np.inf or need > m + BOUND_SLACK_KWH:
+        return -1
+    members = ks.fleet.vi[VI_ILIST, :n_idle]
+    if n_idle <= SCAN_MAX_VEHICLES:  # few idle: scanning them beats visiting every zone in reach
+        v = nearest_in_list(ks.idle_zones, members, cost, dist_km, need, kwh_per_km, ks.bs.energy_kwh, held, max_cost)
+    else:
+        v = nearest_in_zones(ks.idle_zones, ks.params.visit[b, pz], cost, dist_km, need, kwh_per_km,
+                             ks.bs.energy_kwh, held, max_cost)
+    if v < 0:
+        bound[pz] = coverable_need(ks.idle_zones, members, cost, dist_km, kwh_per_km, ks.bs.energy_kwh, held, max_cost)
+    return v
 
 
 @_rc
@@ -1459,6 +1546,9 @@ def _release_job(ks: KernelState, j: int, t: float) -> None:
     ctr[C_RELEASED] = j + 1
     if ctr[C_NIDLE] == 0:
         return
+    key = ks.work.dispatch_key
+    if key[DK_OFFERED] == j:  # the jobs before were offered too (see _dispatch)
+        key[DK_OFFERED] = j + 1
     v = _nearest_idle(ks, j, time_bucket(ks.tk, t, int(ks.params.ep[EP_WEEKDAY])))
     if v >= 0:
         _advance_vehicle(ks, v, t)
@@ -1483,6 +1573,9 @@ def _take_waiting(ks: KernelState, v: int, t: float) -> None:
     max_pickup = ep[EP_MAXPICKUP]
     patience = ep[EP_PATIENCE]
     jb = ctr[C_JOB_BASE]
+    key = ks.work.dispatch_key
+    if key[DK_JOINS] == 1 and key[DK_JOINED] == v:  # the join that `_dispatch` waits for is offered now
+        key[DK_JOINS] = 0
     for j in range(ctr[C_HEAD], ctr[C_RELEASED]):
         c = j - jb
         if ji[JI_STATE, c] != J_ARRIVED or t - ji[JI_RELEASE, c] > patience:
@@ -1738,7 +1831,7 @@ def tick(ks: KernelState) -> None:
     ji = ks.jobs.ji
     ep = ks.params.ep
     ctr, acc, _ = ks.counters
-    ht, hv, _ = ks.work
+    ht, hv = ks.work.heap_t, ks.work.heap_v
     t0 = ctr[C_T]
     t1 = t0 + int(ep[EP_TICK])
     ft0 = float(t0)
@@ -2011,6 +2104,7 @@ def _apply_orders(ks: KernelState, orders: OrderArrays) -> None:
     kind, job, station, rate_kw, target_soc = orders
     t = float(ctr[C_T])
     ctr[C_HEAP] = 0
+    _drop_dispatch_cache(ks)  # orders may release held vehicles (see _nearest_idle)
     n = vi.shape[1]
     for v in range(n):
         k = kind[v]

@@ -177,12 +177,29 @@ class Records(NamedTuple):
 RECORD_COUNTERS = (C_NEV, C_NSESS, C_NSTRAND, C_NTS, C_NDAILY)
 
 
+#: Indices of Work.dispatch_key (see Work).
+DK_BOUND_B, DK_PASS_T, DK_PASS_B, DK_OFFERED, DK_JOINS, DK_JOINED = range(6)
+#: dispatch_key holding nothing: no bounds, no pass, one join not offered (so no pass can be skipped).
+DISPATCH_KEY_NONE = (-1, -1, -1, -1, 1, -1)
+
+
 class Work(NamedTuple):
-    """Per-tick scratch: the event heap (times, vehicles; n + 1 entries) and a float row of n."""
+    """Scratch: the tick's event heap (times, vehicles; n + 1 entries), a float row of n, the dispatch cache.
+
+    The dispatch cache of the nearest-vehicle rule (`kernel._nearest_idle`, `kernel._dispatch`), never saved
+    in checkpoints: `dispatch_bound[z]`, an upper bound on the energy need a job at pickup zone z can have
+    and still find an available vehicle (NaN: unknown); `dispatch_key` (DK_* indices): the time bucket the
+    bounds hold for, the tick boundary and time bucket of the last dispatch pass, the jobs offered (every
+    job id below it was offered to the available vehicles, at that pass or at its release), the vehicles
+    that joined the available set since without being offered the waiting jobs, and the first of them.
+    `drop_dispatch_cache` (orders may release held vehicles) leaves nothing to rely on.
+    """
 
     heap_t: F64
     heap_v: I64
     scratch: F64
+    dispatch_bound: F64
+    dispatch_key: I64
 
 
 class OrderArrays(NamedTuple):
@@ -276,10 +293,11 @@ def new_counters(start_s: int, n_vehicles: int, hist_bins: int) -> Counters:
     return Counters(ctr=ctr, acc=np.zeros(N_ACC, dtype=np.float64), hist=np.zeros(hist_bins, dtype=np.int64))
 
 
-def new_work(n_vehicles: int) -> Work:
-    """Scratch arrays of a fleet of n vehicles."""
+def new_work(n_vehicles: int, n_zones: int) -> Work:
+    """Scratch arrays of a fleet of n vehicles in a city of n_zones zones."""
     n = n_vehicles
-    return Work(heap_t=np.zeros(n + 1), heap_v=np.zeros(n + 1, dtype=np.int64), scratch=np.zeros(n))
+    return Work(heap_t=np.zeros(n + 1), heap_v=np.zeros(n + 1, dtype=np.int64), scratch=np.zeros(n),
+                dispatch_bound=np.full(n_zones, np.nan), dispatch_key=np.array(DISPATCH_KEY_NONE, dtype=np.int64))
 
 
 def new_order_arrays(n_vehicles: int) -> OrderArrays:
