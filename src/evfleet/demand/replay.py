@@ -188,15 +188,25 @@ class TripReplay:
         Only the window's rows are materialised: a cycle is kept as (row, release time) pairs drawn from its
         seeded stream when the clock first reaches it, and the job columns are gathered for the window.
         """
+        return self._gather(*self.window(t0_s, t1_s))
+
+    def window(self, t0_s: int, t1_s: int) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]]:
+        """The jobs released in [t0_s, t1_s) as (row of `period_jobs()`, release time, s), sorted by release."""
         if t1_s <= t0_s:
-            return _empty_jobs()
-        parts = []
+            return np.zeros(0, np.int64), np.zeros(0, np.int64)
+        rows, rels = [], []
         for c in range(int(t0_s // self.period_s), int((t1_s - 1) // self.period_s) + 1):
             idx, rel = self._cycle_order(c)
             lo, hi = np.searchsorted(rel, [t0_s, t1_s], side="left")
-            if hi > lo:
-                parts.append(self._gather(idx[lo:hi], rel[lo:hi]))
-        return JobTable.concat(parts)
+            rows.append(idx[lo:hi])
+            rels.append(rel[lo:hi])
+        if len(rows) == 1:
+            return rows[0], rels[0]
+        return np.concatenate(rows), np.concatenate(rels)
+
+    def period_jobs(self) -> JobTable:
+        """The trips of one cycled period as jobs released at their data offsets (rows as `window` numbers them)."""
+        return self._gather(np.arange(self._offset_s.shape[0]), self._offset_s)
 
     def data_time_s(self, t_s: npt.ArrayLike) -> npt.NDArray[np.int64]:
         """Epoch seconds (naive local) of the data moment that sim time t_s replays."""

@@ -82,12 +82,15 @@ class RunStreams:
         return self.out_dir / CHECKPOINT_DIR / _PARTS_DIR
 
     def sinks(self) -> dict[str, Callable[[dict[str, npt.NDArray[Any]]], None]]:
-        """{table: sink} for `Simulator(sinks=...)`; the event sink exists only when the log is asked for."""
+        """{table: sink} for `Simulator(sinks=...)`; the event and job sinks exist only when their table is asked for.
+
+        (Without a job sink and with `keep_jobs` off, the recorder only counts finished jobs: no job rows are built.)
+        """
         out: dict[str, Callable[[dict[str, npt.NDArray[Any]]], None]] = {}
         for name in STREAM_FILES:
             if name in self.wanted:
                 out[name] = functools.partial(self._write, name)
-            elif name != "events":
+            elif name not in ("events", "jobs"):
                 out[name] = _drop
         return out
 

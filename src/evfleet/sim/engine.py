@@ -125,6 +125,7 @@ class Simulator:
         self.scenario = scenario
         self.replay = replay
         self.travel = travel
+        self._period_job_rows: KS.Jobs | None = None
         self.seed = scenario.seed if seed is None else int(seed)
         self._set_clock(start_s, horizon_s)
         n = scenario.fleet.size
@@ -399,6 +400,29 @@ class Simulator:
         self.jf[:, :m] = self.jf[:, k : k + m]
         c[KS.C_JOB_BASE] = live
 
+    def _period_rows(self) -> KS.Jobs:
+        """The job columns of every trip of the replay's cycled period (zone indices, energy need), built once.
+
+        Raises:
+            DataError: a trip's zone is not in the travel model's zone set (named).
+        """
+        if self._period_job_rows is None:
+            pj: JobTable = self.replay.period_jobs()
+            ji = np.zeros((KS.N_JI, pj.size), np.int64)
+            jf = np.zeros((KS.N_JF, pj.size))
+            ji[KS.JI_PU] = self.travel.zone_index(pj.pickup_zone)
+            ji[KS.JI_DO] = self.travel.zone_index(pj.dropoff_zone)
+            jf[KS.JF_DIST] = pj.distance_km
+            jf[KS.JF_DUR] = pj.duration_s
+            jf[KS.JF_FARE] = pj.fare
+            if self._range_check:
+                km = pj.distance_km + self.station_reserve_km[ji[KS.JI_DO]]
+                jf[KS.JF_NEED_KWH] = km * self.bp.consumption_kwh_per_km + self._reserve_kwh
+            else:
+                jf[KS.JF_NEED_KWH] = -np.inf
+            self._period_job_rows = KS.Jobs(ji, jf)
+        return self._period_job_rows
+
     def _load_jobs_until(self, t_s: int) -> None:
         """Load jobs so that every job released before t_s (and one boundary further) is present."""
         until = int(self.ctr[KS.C_LOADED_UNTIL])
@@ -406,8 +430,8 @@ class Simulator:
             return
         self._drop_finished_jobs()
         new_until = (t_s // SECONDS_PER_DAY + 1) * SECONDS_PER_DAY
-        jt: JobTable = self.replay.jobs(until, new_until)
-        k = jt.size
+        rows, release_s = self.replay.window(until, new_until)
+        k = rows.shape[0]
         n0 = self.jobs_loaded - self.job_base
         if n0 + k > self.ji.shape[1]:
             cap = max(2 * self.ji.shape[1], n0 + k + 1024)
@@ -415,19 +439,14 @@ class Simulator:
         if k:
             sl = slice(n0, n0 + k)
             ji, jf = self.ji, self.jf
-            ji[KS.JI_RELEASE, sl] = jt.release_s
-            ji[KS.JI_PU, sl] = self.travel.zone_index(jt.pickup_zone)
-            ji[KS.JI_DO, sl] = self.travel.zone_index(jt.dropoff_zone)
+            pr = self._period_rows()
+            ji[KS.JI_RELEASE, sl] = release_s
+            ji[KS.JI_PU, sl] = pr.ji[KS.JI_PU, rows]
+            ji[KS.JI_DO, sl] = pr.ji[KS.JI_DO, rows]
             ji[KS.JI_STATE, sl] = JobState.ARRIVED
             ji[KS.JI_VEHICLE, sl] = -1
-            jf[KS.JF_DIST, sl] = jt.distance_km
-            jf[KS.JF_DUR, sl] = jt.duration_s
-            jf[KS.JF_FARE, sl] = jt.fare
-            if self._range_check:
-                km = jt.distance_km + self.station_reserve_km[ji[KS.JI_DO, sl]]
-                jf[KS.JF_NEED_KWH, sl] = km * self.bp.consumption_kwh_per_km + self._reserve_kwh
-            else:
-                jf[KS.JF_NEED_KWH, sl] = -np.inf
+            for col in (KS.JF_DIST, KS.JF_DUR, KS.JF_FARE, KS.JF_NEED_KWH):
+                jf[col, sl] = pr.jf[col, rows]
             jf[KS.JF_PICKUP, sl] = -1.0
             jf[KS.JF_DROPOFF, sl] = -1.0
         self.ctr[KS.C_LOADED] += k

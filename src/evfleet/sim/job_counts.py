@@ -59,12 +59,12 @@ class ZoneHourCounts:
             self.counts[:, col] += by_state[:, s]
         if pickup_s is None or dropoff_s is None:
             return
-        pu, do = whole_seconds(pickup_s), whole_seconds(dropoff_s)
-        done = (pu >= 0) & (do >= 0)
+        got = np.flatnonzero(np.asarray(pickup_s) >= 0)  # picked up (most requests of a dense city never are)
+        pu, do, key, rel = whole_seconds(pickup_s[got]), whole_seconds(dropoff_s[got]), key[got], rel[got]
+        done = do >= 0
         self.counts[:, _PASSENGER] += np.bincount(key[done], weights=(do - pu)[done], minlength=m).astype(np.int64)
-        got = pu >= 0
-        if got.any():
-            w = np.bincount(pu[got] - rel[got])
+        if got.size:
+            w = np.bincount(pu - rel)
             if w.size > self.wait_hist.size:
                 self.wait_hist = np.concatenate([self.wait_hist, np.zeros(w.size - self.wait_hist.size, np.int64)])
             self.wait_hist[: w.size] += w
