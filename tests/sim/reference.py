@@ -21,6 +21,7 @@ import scipy.optimize
 from evfleet.battery.kernel import apply_segment, charge_energy, drive_energy_kwh, idle, max_charge_kw, temperature_c
 from evfleet.battery.state import copy_state
 from evfleet.demand.jobs import JobState, check_job_transition
+from evfleet.fleet.maintenance import REASON_SHIFT
 from evfleet.fleet.status import VehicleStatus as S
 from evfleet.fleet.status import check_vehicle_transition
 from evfleet.sim import kernel as K
@@ -83,6 +84,10 @@ class Vehicle:
     maint_next_km: float = INF
     maint_start: float = 0.0
     maint_s: float = 0.0
+    shift_until: float = 0.0
+    off_shift: bool = False
+    off_start: float = 0.0
+    off_s: float = 0.0
 
 
 @dataclass
@@ -143,7 +148,8 @@ class ReferenceEngine:
         self.reroutes = 0
         # vehicle maintenance ([downtime] vehicle rules): the resolved requests, the odometer rule
         dt = sc.downtime
-        self.vmaint = dt is not None and dt.vehicle_rules
+        self.vmaint = (dt is not None and dt.vehicle_rules) or sc.shifts is not None
+        self.shift_ends = 0
         vd = sim.vehicle_downtime
         self.vd_rows = list(zip(vd.t_s.tolist(), vd.vehicle.tolist(), vd.dur_s.tolist(), vd.reason.tolist(),
                                 strict=True))
@@ -385,6 +391,22 @@ class ReferenceEngine:
             self.log(t, v, K.EV_RETIRE, -1, veh.soc)
         elif self.maint_due(v):
             self.enter_maintenance(v, t)
+        elif veh.shift_until > t:
+            self.enter_off_shift(v, t)
+
+    # ------------------------------------------------------------------ driver shifts ([shifts])
+    def enter_off_shift(self, v: int, t: float) -> None:
+        """A freed vehicle whose shift has ended goes out of service until its next shift starts."""
+        veh = self.v[v]
+        self.set_status(v, S.MAINTENANCE)
+        veh.pstation = -1
+        veh.off_shift = True
+        veh.held = veh.pending = False
+        veh.off_start = t
+        veh.event = veh.shift_until
+        veh.shift_until = 0.0
+        self.shift_ends += 1
+        self.log(t, v, K.EV_SHIFT_END, -1, veh.soc)
 
     # ------------------------------------------------------------------ vehicle maintenance
     def maint_request(self, v: int, dur_s: float, reason: int) -> None:
@@ -419,13 +441,20 @@ class ReferenceEngine:
         """At a tick start: requests due by t, then due vehicles that are IDLE, queued or plugged in enter it."""
         while self.vd_next < len(self.vd_rows) and self.vd_rows[self.vd_next][0] <= t:
             _, v, d, r = self.vd_rows[self.vd_next]
-            if self.v[v].status != S.RETIRED:
+            if self.v[v].status == S.RETIRED:
+                pass
+            elif r == REASON_SHIFT:
+                self.v[v].shift_until = self.vd_rows[self.vd_next][0] + d
+            else:
                 self.maint_request(v, d, r)
             self.vd_next += 1
         ft = float(t)
         for v, veh in enumerate(self.v):
             if veh.status in (S.IDLE, S.WAITING, S.CHARGING):
                 if not self.maint_due(v):
+                    if veh.status == S.IDLE and veh.shift_until > ft:
+                        self.advance_to(v, ft)
+                        self.become_idle(v, ft)
                     continue
                 self.advance_to(v, ft)
                 if veh.status == S.WAITING:
@@ -674,6 +703,11 @@ class ReferenceEngine:
                 self.become_idle(v, t)
         elif st == S.RECOVERY:
             self.recover(v, t)
+        elif st == S.MAINTENANCE and veh.off_shift:
+            veh.off_shift = False
+            veh.off_s += t - veh.off_start
+            self.log(t, v, K.EV_SHIFT_START, -1, veh.soc)
+            self.become_idle(v, t)
         elif st == S.MAINTENANCE:
             veh.maint_s += t - veh.maint_start
             self.log(t, v, K.EV_MAINTENANCE_END, -1, veh.soc)

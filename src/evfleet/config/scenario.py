@@ -18,6 +18,7 @@ from evfleet.config.economics import EconomicsConfig
 from evfleet.config.fleet import FleetConfig
 from evfleet.config.grid_events import DemandResponseConfig, DowntimeConfig, check_grid_events
 from evfleet.config.rl import RLConfig
+from evfleet.config.shifts import ShiftsConfig
 from evfleet.config.sim import ClockConfig, OutputConfig, PolicyConfig
 from evfleet.config.traffic import TrafficConfig
 from evfleet.errors import ConfigError, DataError
@@ -42,6 +43,7 @@ class Scenario:
             scenario.toml lists the stations it placed).
         demand_response: demand-response events enforced as limits (None: none).
         downtime: station outages, scheduled and random (None: none).
+        shifts: driver shifts, vehicles out of service between them (None: always in service).
     """
 
     name: str = "unnamed"
@@ -62,6 +64,7 @@ class Scenario:
     economics: EconomicsConfig | None = None
     demand_response: DemandResponseConfig | None = None
     downtime: DowntimeConfig | None = None
+    shifts: ShiftsConfig | None = None
 
     def __post_init__(self) -> None:
         check_range("seed", self.seed, 0, 2**63 - 1)
@@ -76,6 +79,8 @@ class Scenario:
             check_grid_events(self.demand_response.events if self.demand_response else (),
                               self.downtime.outages if self.downtime else (), tuple(names), self.clock.tick_s,
                               tuple(s.ports for s in self.stations))
+        if self.shifts is not None:
+            self.shifts.check_fleet(self.fleet.size)
         if self.output.timeseries_interval_s % self.clock.tick_s:
             raise ConfigError(
                 f"output.timeseries_interval_s = {self.output.timeseries_interval_s} must be a multiple "

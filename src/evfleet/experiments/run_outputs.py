@@ -185,10 +185,12 @@ def grid_event_summary(scenario: Scenario, sim: Simulator) -> dict[str, Any]:
     exists outside events). With [downtime]: `port_outages`, `port_downtime_h` (port-hours down),
     `port_moves` (vehicles moved off a failed port), `vehicle_maintenances` and `vehicle_downtime_h` (hours
     out of service in maintenance, summed over vehicles; per vehicle and day in vehicles_daily `downtime_h`).
+    With [shifts]: `shift_ends` (off-shift stays started) and `off_shift_h` (hours off shift, summed over
+    vehicles; per vehicle and day in vehicles_daily `off_shift_h`).
     """
+    out: dict[str, Any] = {} if scenario.shifts is None else sim.shift_totals()
     if scenario.demand_response is None and scenario.downtime is None:
-        return {}
-    out: dict[str, Any] = {}
+        return out
     ts = sim.recorder.timeseries()
     t = ts["time_s"]
     dt_h = scenario.output.timeseries_interval_s / SECONDS_PER_HOUR

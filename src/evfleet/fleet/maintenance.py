@@ -15,6 +15,8 @@ import numpy.typing as npt
 
 #: Reason codes of a maintenance (the event log's `a` column of MAINTENANCE events).
 REASON_PERIODIC, REASON_ODOMETER, REASON_RANDOM = 0, 1, 2
+#: Reason code of an off-shift request ([shifts], `evfleet.fleet.shifts`): the row's end is absolute.
+REASON_SHIFT = 3
 
 
 class VehicleDowntime(NamedTuple):

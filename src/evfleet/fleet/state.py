@@ -14,7 +14,8 @@ idle_list, and each vehicle's position in it or -1; the count is kept by the eng
 bool rows (`VB_*`): strand (the current leg ends in a stranding), charge_active (executing a charge
 order), charge_pending (a charge order deferred until drop-off), held (held by a HOLD order), discharge
 (the charge order is a vehicle-to-grid DISCHARGE: power flows to the grid down to the target SoC),
-maint_due (due for maintenance: it goes out of service when it next becomes free).
+maint_due (due for maintenance: it goes out of service when it next becomes free), off_shift (out of
+service between driver shifts: [shifts]; status MAINTENANCE).
 
 float64 rows (`VF_*`): leg_t0_s, leg_t1_s, leg_kwh, leg_km (the current leg), event_s (next event),
 cursor_s (time up to which the battery has been advanced), busy_until_s, rate_kw (requested grid-side
@@ -25,7 +26,10 @@ sess_arrive_s, sess_start_s, sess_kwh0, sess_grid0, sess_soc0 (session energies 
 discharged_kwh, discharged_grid_kwh (vehicle-to-grid: battery energy out, grid energy delivered),
 maint_due_s (duration of the maintenance it is due for), maint_next_km (odometer at which the odometer
 rule next makes it due; inf = never), maint_start_s (start of the current maintenance), maint_s
-(seconds spent in maintenance so far, completed stays), maint_reason (reason code of the due request).
+(seconds spent in maintenance so far, completed stays), maint_reason (reason code of the due request),
+shift_until_s (off-shift due until this time: the vehicle goes off shift when it becomes free before it;
+0 = not due), off_start_s (start of the current off-shift stay), off_shift_s (seconds off shift so far,
+completed stays).
 """
 
 from __future__ import annotations
@@ -41,23 +45,26 @@ VI_STATUS, VI_ZONE, VI_DEST, VI_DEPOT, VI_JOB, VI_STATION, VI_ROUTE, VI_PORT, VI
 VI_PLUGSEQ, VI_TRIPS, VI_ILIST, VI_IPOS = 9, 10, 11, 12
 N_VI = 13
 VB_STRAND, VB_ACTIVE, VB_PENDING, VB_HELD, VB_DISCHARGE, VB_MAINT_DUE = 0, 1, 2, 3, 4, 5
-N_VB = 6
+VB_OFF_SHIFT = 6  # driver shifts ([shifts])
+N_VB = 7
 VF_T0, VF_T1, VF_KWH, VF_KM, VF_EVENT, VF_CURSOR, VF_BUSY, VF_RATE, VF_TARGET = 0, 1, 2, 3, 4, 5, 6, 7, 8
 VF_POWER, VF_CHE, VF_CHH, VF_SOC, VF_SOH, VF_ODO, VF_DEADHEAD, VF_CHARGED = 9, 10, 11, 12, 13, 14, 15, 16
 VF_CHARGED_GRID, VF_REVENUE, VF_S_ARRIVE, VF_S_START, VF_S_KWH0, VF_S_GRID0, VF_S_SOC0 = 17, 18, 19, 20, 21, 22, 23
 VF_DISCH, VF_DISCH_GRID = 24, 25
 # vehicle maintenance ([downtime] vehicle rules)
 VF_MAINT_DUE_S, VF_MAINT_NEXT_KM, VF_MAINT_START, VF_MAINT_S, VF_MAINT_REASON = 26, 27, 28, 29, 30
-N_VF = 31
+# driver shifts ([shifts])
+VF_SHIFT_UNTIL, VF_OFF_START, VF_OFF_S = 31, 32, 33
+N_VF = 34
 
 _VI_NAMES = ("status", "zone", "dest", "depot", "job", "station", "route_station", "port", "pending_station",
              "plug_seq", "trips", "idle_list", "idle_pos")
-_VB_NAMES = ("strand", "charge_active", "charge_pending", "held", "discharge", "maint_due")
+_VB_NAMES = ("strand", "charge_active", "charge_pending", "held", "discharge", "maint_due", "off_shift")
 _VF_NAMES = ("leg_t0_s", "leg_t1_s", "leg_kwh", "leg_km", "event_s", "cursor_s", "busy_until_s", "rate_kw",
              "target_soc", "power_kw", "ch_e_kwh", "ch_h", "soc", "soh", "odometer_km", "deadhead_km",
              "charged_kwh", "charged_grid_kwh", "revenue", "sess_arrive_s", "sess_start_s", "sess_kwh0",
              "sess_grid0", "sess_soc0", "discharged_kwh", "discharged_grid_kwh", "maint_due_s", "maint_next_km",
-             "maint_start_s", "maint_s", "maint_reason")
+             "maint_start_s", "maint_s", "maint_reason", "shift_until_s", "off_start_s", "off_shift_s")
 
 
 class FleetBlocks(NamedTuple):
@@ -90,6 +97,7 @@ class FleetArrays(NamedTuple):
     held: npt.NDArray[np.bool_]
     discharge: npt.NDArray[np.bool_]
     maint_due: npt.NDArray[np.bool_]
+    off_shift: npt.NDArray[np.bool_]
     leg_t0_s: npt.NDArray[np.float64]
     leg_t1_s: npt.NDArray[np.float64]
     leg_kwh: npt.NDArray[np.float64]
@@ -121,6 +129,9 @@ class FleetArrays(NamedTuple):
     maint_start_s: npt.NDArray[np.float64]
     maint_s: npt.NDArray[np.float64]
     maint_reason: npt.NDArray[np.float64]
+    shift_until_s: npt.NDArray[np.float64]
+    off_start_s: npt.NDArray[np.float64]
+    off_shift_s: npt.NDArray[np.float64]
 
 
 def new_fleet(

@@ -259,6 +259,8 @@ class Simulator:
             ep[KS.EP_VMAINT] = 1.0
             ep[KS.EP_VMAINT_KM] = dt.vehicle_every_km or 0.0
             ep[KS.EP_VMAINT_SERVICE_S] = dt.vehicle_service_h * SECONDS_PER_HOUR
+        if sc.shifts is not None:
+            ep[KS.EP_VMAINT] = 1.0  # off-shift requests are rows of the vehicle downtime schedule
         return ep
 
     def _new_state(self) -> KS.KernelState:
@@ -653,10 +655,21 @@ class Simulator:
             "port_moves": int(self.ctr[KS.C_PORT_MOVES]),
         }
 
+    def shift_totals(self) -> dict[str, Any]:
+        """Driver-shift totals since the start ([shifts]): off-shift stays started and hours off shift."""
+        return {"shift_ends": int(self.ctr[KS.C_SHIFT_ENDS]),
+                "off_shift_h": float(self.off_shift_s().sum()) / SECONDS_PER_HOUR}
+
+    def off_shift_s(self) -> npt.NDArray[np.float64]:
+        """Seconds each vehicle spent off shift so far (the current stay up to now included)."""
+        F = self.F
+        now = np.where((F.status == VehicleStatus.MAINTENANCE) & F.off_shift, self.t_s - F.off_start_s, 0.0)
+        return F.off_shift_s + now
+
     def maintenance_s(self) -> npt.NDArray[np.float64]:
         """Seconds each vehicle spent in maintenance so far (the current stay up to now included)."""
         F = self.F
-        now = np.where(F.status == VehicleStatus.MAINTENANCE, self.t_s - F.maint_start_s, 0.0)
+        now = np.where((F.status == VehicleStatus.MAINTENANCE) & ~F.off_shift, self.t_s - F.maint_start_s, 0.0)
         return F.maint_s + now
 
     def _state_items(self) -> list[tuple[str, npt.NDArray[Any]]]:

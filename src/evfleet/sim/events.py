@@ -13,6 +13,7 @@ class EventKind(IntEnum):
     REPOSITION (an idle vehicle leaves to wait elsewhere, policy.reposition), REPOSITIONED (it arrives):
     `a` is the target zone index. MAINTENANCE (a vehicle goes out of service, [downtime] vehicle rules):
     `a` is the reason (0 periodic, 1 odometer, 2 random breakdown); MAINTENANCE_END (back in service): -1.
+    SHIFT_END (a vehicle goes off shift, [shifts]), SHIFT_START (back in service at its shift start): -1.
     """
 
     DISPATCH = 1
@@ -32,3 +33,5 @@ class EventKind(IntEnum):
     REPOSITIONED = 15
     MAINTENANCE = 16
     MAINTENANCE_END = 17
+    SHIFT_END = 18
+    SHIFT_START = 19

@@ -18,6 +18,7 @@ from evfleet.charging.schedule import (
 from evfleet.config.grid_events import FLEET, check_grid_events
 from evfleet.config.scenario import Scenario
 from evfleet.fleet.maintenance import VehicleDowntime, vehicle_downtime_schedule
+from evfleet.fleet.shifts import merge_downtime, shift_downtime_schedule
 from evfleet.rng import stream
 from evfleet.units import SECONDS_PER_DAY, SECONDS_PER_HOUR
 
@@ -31,7 +32,7 @@ class GridEvents(NamedTuple):
         outages: station outages (cap NaN), scheduled then random.
         port_outages: port outages, scheduled then random (one port each).
         schedule: the merged piecewise-constant schedule.
-        vehicle_downtime: periodic and random vehicle maintenance requests.
+        vehicle_downtime: periodic and random vehicle maintenance requests, and off-shift requests ([shifts]).
     """
 
     caps: list[Interval]
@@ -82,4 +83,6 @@ def resolve_grid_events(scenario: Scenario, station_max_kw: npt.NDArray[np.float
         None if dt is None or dt.vehicle_mtbf_days is None else dt.vehicle_mtbf_days * SECONDS_PER_DAY,
         SECONDS_PER_HOUR if dt is None else dt.vehicle_mttr_h * SECONDS_PER_HOUR,
     )
+    if scenario.shifts is not None:  # off-shift stays use the maintenance mechanism (evfleet.fleet.shifts)
+        vd = merge_downtime(vd, shift_downtime_schedule(scenario.shifts, scenario.fleet.size, start_s, end_s, tick))
     return GridEvents(caps, notices, outages, ports, grid_schedule(caps, outages, len(names), ports), vd)

@@ -57,6 +57,16 @@ order withdrawn (it stops at the station, then enters it); at a drop-off or the 
 vehicle enters it before any deferred charge order or event rule. At the end it becomes IDLE where it
 is (or enters a maintenance it became due for meanwhile). Orders to a vehicle in MAINTENANCE are ignored.
 
+Driver shifts ([shifts], `evfleet.fleet.shifts`): off-shift requests are rows of `ks.vdown` (reason
+REASON_SHIFT) whose end is absolute: at the tick start they are due the vehicle's shift_until time is set
+(a later row replaces it). A vehicle goes off shift (status MAINTENANCE, off_shift set, event SHIFT_END,
+where it is) at the instant it would become IDLE before that time, after a maintenance it is due for: at
+the tick start, IDLE ones (held or not; after the maintenance moves, in vehicle order) go off shift; one
+driving, queued or charging keeps on (its leg, its job, a deferred charge order or the event rule at
+drop-off, its charge) until it would become IDLE. At shift_until it is back (SHIFT_START) and becomes
+IDLE where it is (or enters a maintenance it became due for meanwhile); one freed only after that time
+does not go off shift.
+
 Vehicle-to-grid: a DISCHARGE order is a charge order whose power flows to the grid: its request is
 -min(rate, port export max, battery max power x discharge efficiency) while the SoC is above the floor
 (the order's target); imports and exports are shared separately under the same station and fleet limits
@@ -125,12 +135,13 @@ from evfleet.charging.stations import (
     SI_ZONE,
 )
 from evfleet.demand.jobs import JobState
-from evfleet.fleet.maintenance import REASON_ODOMETER
+from evfleet.fleet.maintenance import REASON_ODOMETER, REASON_SHIFT
 from evfleet.fleet.state import (
     VB_ACTIVE,
     VB_DISCHARGE,
     VB_HELD,
     VB_MAINT_DUE,
+    VB_OFF_SHIFT,
     VB_PENDING,
     VB_STRAND,
     VF_BUSY,
@@ -151,6 +162,8 @@ from evfleet.fleet.state import (
     VF_MAINT_S,
     VF_MAINT_START,
     VF_ODO,
+    VF_OFF_S,
+    VF_OFF_START,
     VF_POWER,
     VF_RATE,
     VF_REVENUE,
@@ -159,6 +172,7 @@ from evfleet.fleet.state import (
     VF_S_KWH0,
     VF_S_SOC0,
     VF_S_START,
+    VF_SHIFT_UNTIL,
     VF_SOC,
     VF_SOH,
     VF_T0,
@@ -248,6 +262,7 @@ from evfleet.sim.state import (
     C_RELEASED,
     C_REROUTES,
     C_RETIRED,
+    C_SHIFT_ENDS,
     C_STRANDINGS,
     C_T,
     C_TICKS,
@@ -263,6 +278,7 @@ from evfleet.sim.state import (
     DY_DAY,
     DY_MAINT_S,
     DY_ODO,
+    DY_OFF_S,
     DY_RETIRED,
     DY_REVENUE,
     DY_SOC,
@@ -439,6 +455,7 @@ EV_STRAND, EV_RECOVERED, EV_REJECT = int(_EK.STRAND), int(_EK.RECOVERED), int(_E
 EV_RETIRE, EV_IDLE_AT_STATION = int(_EK.RETIRE), int(_EK.IDLE_AT_STATION)
 EV_REPOSITION, EV_REPOSITIONED = int(_EK.REPOSITION), int(_EK.REPOSITIONED)
 EV_MAINTENANCE, EV_MAINTENANCE_END = int(_EK.MAINTENANCE), int(_EK.MAINTENANCE_END)
+EV_SHIFT_END, EV_SHIFT_START = int(_EK.SHIFT_END), int(_EK.SHIFT_START)
 
 #: The kernel's functions that never allocate are compiled without numba's reference-counting runtime
 #: (`_nrt=False`, a long-standing CPU target option; the battery kernel does the same): every function
@@ -791,6 +808,8 @@ def _become_idle(ks: KernelState, v: int, t: float) -> None:
         _log(ks, t, v, EV_RETIRE, -1, vf[VF_SOC, v])
     elif _maint_due(ks, v):
         _enter_maintenance(ks, v, t)
+    elif vf[VF_SHIFT_UNTIL, v] > t:
+        _enter_off_shift(ks, v, t)
     else:
         vi[VI_STATUS, v] = IDLE
         _idle_add(ks, v)
@@ -1359,6 +1378,9 @@ def _enter_maintenance(ks: KernelState, v: int, t: float) -> None:
 @_no_rc
 def _end_maintenance(ks: KernelState, v: int, t: float) -> None:
     vf = ks.fleet.vf
+    if ks.fleet.vb[VB_OFF_SHIFT, v]:
+        _end_off_shift(ks, v, t)
+        return
     vf[VF_MAINT_S, v] += t - vf[VF_MAINT_START, v]
     _log(ks, t, v, EV_MAINTENANCE_END, -1, vf[VF_SOC, v])
     _become_idle(ks, v, t)
@@ -1375,7 +1397,11 @@ def _apply_vehicle_downtime(ks: KernelState, t: int) -> None:
     i = ctr[C_VD_NEXT]
     while i < vd.t_s.shape[0] and vd.t_s[i] <= t:
         v = vd.vehicle[i]
-        if vi[VI_STATUS, v] != RETIRED:
+        if vi[VI_STATUS, v] == RETIRED:
+            pass
+        elif vd.reason[i] == REASON_SHIFT:
+            ks.fleet.vf[VF_SHIFT_UNTIL, v] = vd.t_s[i] + vd.dur_s[i]  # off-shift due until this time
+        else:
             _maint_request(vb, ks.fleet.vf, v, vd.dur_s[i], vd.reason[i])
         i += 1
     ctr[C_VD_NEXT] = i
@@ -1383,6 +1409,9 @@ def _apply_vehicle_downtime(ks: KernelState, t: int) -> None:
         st = vi[VI_STATUS, v]
         if st == IDLE or st == WAITING or st == CHARGING:
             if not _maint_due(ks, v):
+                if st == IDLE and ks.fleet.vf[VF_SHIFT_UNTIL, v] > ft:  # off shift (one charging keeps on)
+                    _advance_vehicle(ks, v, ft)
+                    _become_idle(ks, v, ft)
                 continue
             _advance_vehicle(ks, v, ft)
             if st == WAITING:
@@ -1392,6 +1421,37 @@ def _apply_vehicle_downtime(ks: KernelState, t: int) -> None:
             _become_idle(ks, v, ft)
         elif st == TO_CHARGER and vb[VB_MAINT_DUE, v]:
             vb[VB_ACTIVE, v] = False  # it stops at the station (IDLE_AT_STATION) and enters maintenance there
+
+
+# ----------------------------------------------------------------------------------------------------
+# driver shifts ([shifts]; the maintenance mechanism with an absolute end; module docstring)
+
+
+@_no_rc
+def _enter_off_shift(ks: KernelState, v: int, t: float) -> None:
+    """Vehicle v (just freed, as `_become_idle` leaves it) goes off shift until its shift_until time."""
+    vi, vb, vf = ks.fleet
+    _idle_remove(ks, v)
+    vi[VI_STATUS, v] = MAINTENANCE
+    vi[VI_PSTATION, v] = -1
+    vb[VB_OFF_SHIFT, v] = True
+    vb[VB_HELD, v] = False
+    vb[VB_PENDING, v] = False
+    vf[VF_OFF_START, v] = t
+    vf[VF_EVENT, v] = vf[VF_SHIFT_UNTIL, v]
+    vf[VF_BUSY, v] = vf[VF_EVENT, v]
+    vf[VF_SHIFT_UNTIL, v] = 0.0
+    ks.counters.ctr[C_SHIFT_ENDS] += 1
+    _log(ks, t, v, EV_SHIFT_END, -1, vf[VF_SOC, v])
+
+
+@_no_rc
+def _end_off_shift(ks: KernelState, v: int, t: float) -> None:
+    vb, vf = ks.fleet.vb, ks.fleet.vf
+    vb[VB_OFF_SHIFT, v] = False
+    vf[VF_OFF_S, v] += t - vf[VF_OFF_START, v]
+    _log(ks, t, v, EV_SHIFT_START, -1, vf[VF_SOC, v])
+    _become_idle(ks, v, t)
 
 
 @_no_rc
@@ -1782,7 +1842,7 @@ def _record_timeseries_row(ks: KernelState, t1: int) -> None:
 @_no_rc
 def _record_daily_rows(ks: KernelState, t1: int) -> None:
     """One row per vehicle for the day ending at t1."""
-    vi, _, vf = ks.fleet
+    vi, vb, vf = ks.fleet
     ctr = ks.counters.ctr
     dy = ks.records.dy
     n = vi.shape[1]
@@ -1801,9 +1861,14 @@ def _record_daily_rows(ks: KernelState, t1: int) -> None:
         dy[r + v, DY_RETIRED] = 1.0 if vi[VI_STATUS, v] == RETIRED else 0.0
         dy[r + v, DY_ZONE] = vi[VI_ZONE, v]
         m = vf[VF_MAINT_S, v]
+        off = vf[VF_OFF_S, v]
         if vi[VI_STATUS, v] == MAINTENANCE:
-            m += t1 - vf[VF_MAINT_START, v]
+            if vb[VB_OFF_SHIFT, v]:
+                off += t1 - vf[VF_OFF_START, v]
+            else:
+                m += t1 - vf[VF_MAINT_START, v]
         dy[r + v, DY_MAINT_S] = m
+        dy[r + v, DY_OFF_S] = off
     ctr[C_NDAILY] = r + n
 
 

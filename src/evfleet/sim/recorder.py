@@ -64,7 +64,7 @@ assert len(STATUS_COLUMNS) == KS.N_STATUS
 TABLE_BUFFERS = {"events": "ev", "sessions": "se", "strandings": "sd", "timeseries": "ts", "vehicles_daily": "dy"}
 _TABLE_OF = {v: k for k, v in TABLE_BUFFERS.items()}
 # cumulative daily columns, differenced per day
-_DAILY_CUM = (KS.DY_CHARGED, KS.DY_TRIPS, KS.DY_REVENUE, KS.DY_MAINT_S)
+_DAILY_CUM = (KS.DY_CHARGED, KS.DY_TRIPS, KS.DY_REVENUE, KS.DY_MAINT_S, KS.DY_OFF_S)
 
 Sink = Callable[[Columns], None]
 
@@ -396,7 +396,7 @@ def daily_columns(
         "soh": r[:, KS.DY_SOH], "soc": r[:, KS.DY_SOC], "odometer_km": r[:, KS.DY_ODO],
         "energy_charged_kwh": per_day[:, 0], "trips": per_day[:, 1].astype(np.int32), "revenue": per_day[:, 2],
         "status": r[:, KS.DY_STATUS].astype(np.int8), "retired": r[:, KS.DY_RETIRED] > 0.5,
-        "downtime_h": per_day[:, 3] / SECONDS_PER_HOUR,
+        "downtime_h": per_day[:, 3] / SECONDS_PER_HOUR, "off_shift_h": per_day[:, 4] / SECONDS_PER_HOUR,
     }
     return cols, (cum[-1].copy() if days else last)
 

@@ -84,7 +84,8 @@ C_FC_NEXT, C_FC_DAYS = 23, 24
 C_JOB_BASE = 25  # id of the job in column 0 of the job arrays (finished jobs below it were dropped)
 # vehicle maintenance: next row of ks.vdown to apply, maintenances started; vehicles moved off failed ports
 C_VD_NEXT, C_MAINTS, C_PORT_MOVES = 26, 27, 28
-N_CTR = 29
+C_SHIFT_ENDS = 29  # off-shift stays started ([shifts])
+N_CTR = 30
 # Float accumulators (acc).
 A_REVENUE, A_GRID_KWH, A_BATT_KWH, A_DIST_KM, A_DEADHEAD_KM, A_PEAK_KW, A_STEP_PEAK_KW = range(7)
 A_EXCESS_KWH, A_RECOVERY_KWH, A_CAP_LOSS_KWH, A_TS_GRID_KWH, A_TS_PEAK_KW, A_GRID_USED_KW = range(7, 13)
@@ -115,7 +116,8 @@ TS_FIXED = TS_SOH_MEDIAN + 2
 DY_DAY, DY_VEHICLE, DY_SOH, DY_SOC, DY_ODO, DY_CHARGED, DY_TRIPS, DY_REVENUE, DY_STATUS, DY_RETIRED = range(10)
 DY_ZONE = 10
 DY_MAINT_S = 11  # cumulative seconds in maintenance (completed stays and the current one up to the day end)
-DY_COLS = 12
+DY_OFF_S = 12  # cumulative seconds off shift ([shifts]; as DY_MAINT_S)
+DY_COLS = 13
 
 # Room a buffer must have before a tick runs (per vehicle, plus slack): `advance` returns NEED_FLUSH (or
 # NEED_GROW) when it has less. Events: at most 18 per vehicle and tick (14 before maintenance and port moves),

@@ -1,0 +1,86 @@
+"""Driver shifts ([shifts]; absent = none, every vehicle always in service): typed config and validation."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+from evfleet.config.base import check_range
+from evfleet.errors import ConfigError
+
+
+@dataclass(frozen=True, kw_only=True)
+class Shift:
+    """One daily shift.
+
+    Attributes:
+        start_h: hour of the day the shift starts, [0, 24) (sim time 0 is a midnight).
+        length_h: length of the shift, hours, (0, 24].
+    """
+
+    start_h: float
+    length_h: float
+
+    def __post_init__(self) -> None:
+        check_range("shifts.schedule.start_h", self.start_h, 0.0, 24.0, hi_open=True)
+        check_range("shifts.schedule.length_h", self.length_h, 0.0, 24.0, lo_open=True)
+
+
+@dataclass(frozen=True, kw_only=True)
+class ShiftsConfig:
+    """Driver shifts: when each vehicle is out of service between shifts (issue 11).
+
+    A vehicle whose shift ends finishes its leg, its passenger job and any charge it has started or been
+    ordered (deferred to drop-off, or the event rule at drop-off), then goes out of service where it is
+    (status MAINTENANCE, event SHIFT_END) until the next shift starts (event SHIFT_START; IDLE there).
+    Out of service it serves no job, takes no order and does not charge. The mechanism is the one of
+    vehicle maintenance ([downtime]); a vehicle due for both takes the maintenance first.
+
+    Attributes:
+        mode: "parked": each vehicle drives one shift of `schedule` a day and is parked off shift;
+            "handover": the shifts of `schedule` follow each other round the clock and every vehicle
+            drives all of them; at each shift start the car stops for `handover_min` (0: no stop, the car
+            keeps serving through the change).
+        schedule: the shifts, e.g. ({start_h = 6, length_h = 11},) or two 12-h shifts.
+        assign: parked mode, which shift each vehicle drives: "round-robin" (vehicle v drives shift
+            v mod the number of shifts) or "groups" (`groups[k]` vehicles, in index order, drive shift k).
+        groups: vehicles per shift with assign = "groups" (they sum to fleet.size).
+        handover_min: handover mode, length of the stop at each shift change, minutes.
+    """
+
+    mode: Literal["parked", "handover"] = "parked"
+    schedule: tuple[Shift, ...] = ()
+    assign: Literal["round-robin", "groups"] = "round-robin"
+    groups: tuple[int, ...] = ()
+    handover_min: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not self.schedule:
+            raise ConfigError("shifts.schedule: give at least one shift ({ start_h = ..., length_h = ... })")
+        check_range("shifts.handover_min", self.handover_min, 0.0, 24.0 * 60.0, hi_open=True)
+        if self.assign == "groups":
+            if len(self.groups) != len(self.schedule):
+                raise ConfigError(f"shifts.groups = {list(self.groups)}: give one vehicle count per shift "
+                                  f"({len(self.schedule)} shifts)")
+            for g in self.groups:
+                check_range("shifts.groups", g, 0, None)
+        elif self.groups:
+            raise ConfigError(f"shifts.groups = {list(self.groups)} needs shifts.assign = \"groups\"")
+        if self.mode == "handover":
+            order = sorted(self.schedule, key=lambda s: s.start_h)
+            for a, b in zip(order, order[1:] + order[:1], strict=True):
+                gap_h = (a.start_h + a.length_h - b.start_h) % 24.0
+                if min(gap_h, 24.0 - gap_h) > 1e-9:
+                    raise ConfigError(
+                        f"shifts.schedule: with mode = \"handover\" the shifts must follow each other round the "
+                        f"clock; the shift starting at {a.start_h} h lasts {a.length_h} h but the next starts at "
+                        f"{b.start_h} h")
+            if self.assign != "round-robin" or self.groups:
+                raise ConfigError("shifts.assign: with mode = \"handover\" every vehicle drives every shift "
+                                  "(leave assign and groups unset)")
+
+    def check_fleet(self, n_vehicles: int) -> None:
+        """Raise ConfigError unless `groups` (when used) sums to the fleet size."""
+        if self.assign == "groups" and sum(self.groups) != n_vehicles:
+            raise ConfigError(f"shifts.groups = {list(self.groups)} sums to {sum(self.groups)}, "
+                              f"but fleet.size = {n_vehicles}")
