@@ -121,3 +121,14 @@ def test_map_draws_from_the_zone_files(tmp_path: Path, shared_data: Path) -> Non
     ff = make_figure("map", default_series([read_run(out)]), tmp_path / "fig")
     assert ff.png.stat().st_size > 10_000
     assert len(ff.data.read_text().splitlines()) == 1 + 3
+
+
+def test_on_duty_hours_leave_out_off_shift_hours(tmp_path: Path) -> None:
+    """Hours on duty are 24 h per vehicle-day less the daily off-shift hours ([shifts]) of vehicles_daily."""
+    out = _run(tmp_path)
+    before = {f.key: f for f in operating_figures(read_run(out))}["on_duty_hours_per_vehicle_day"].value
+    daily = pq.read_table(out / "vehicles_daily.parquet")
+    daily = daily.append_column("off_shift_h", pa.array(np.full(daily.num_rows, 13.0)))
+    pq.write_table(daily, out / "vehicles_daily.parquet")
+    after = {f.key: f for f in operating_figures(read_run(out))}["on_duty_hours_per_vehicle_day"].value
+    assert after == pytest.approx(before - 13.0)

@@ -165,7 +165,7 @@ def operating_figures(run: RunDir, references: dict[str, Reference] | None = Non
         add("passenger_hours_per_vehicle_day", "hours with a passenger per vehicle-day", "h", math.nan,
             "needs jobs.parquet (output.job_outcomes) or jobs_zone_hour.parquet")
     add("on_duty_hours_per_vehicle_day", "hours on duty per vehicle-day", "h", _on_duty_hours(run) * per_day,
-        "vehicles neither stranded nor retired, from the time series (no shifts: 24 h)")
+        "vehicles neither stranded, retired nor off shift, from the time series and daily rows (no shifts: 24 h)")
     ses = run.table("sessions.parquet")
     n_ses = 0 if ses is None else int(ses["vehicle"].size)
     ch_h = 0.0 if ses is None else float((ses["end_s"] - ses["arrive_s"]).sum()) / SECONDS_PER_HOUR
@@ -213,7 +213,11 @@ def _on_duty_hours(run: RunDir) -> float:
     dt = np.diff(np.append(t, max(end, float(t[-1]))))
     n = run.summary.n_vehicles
     off = sum((cols[c].astype(np.float64) for c in _OFF_DUTY if c in cols), np.zeros(t.size))
-    return float(((n - off) * dt).sum()) / SECONDS_PER_HOUR
+    daily = run.table("vehicles_daily.parquet")
+    off_shift_h = 0.0  # [shifts]: off-shift vehicles count as MAINTENANCE in the time series; use the daily hours
+    if daily is not None and "off_shift_h" in daily:
+        off_shift_h = float(np.sum(daily["off_shift_h"]))
+    return float(((n - off) * dt).sum()) / SECONDS_PER_HOUR - off_shift_h
 
 
 def out_of_range(figs: list[OperatingFigure]) -> list[OperatingFigure]:
