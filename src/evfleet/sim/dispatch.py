@@ -276,6 +276,17 @@ BOUND_MAX_VEHICLES = 256
 BOUND_SLACK_KWH = 1e-6
 
 
+@nb.njit(cache=True, inline="always")
+def _reach_zone(zx: ZoneIndex, v: int, cost: npt.NDArray[np.float64], held: npt.NDArray[np.bool_],
+                max_cost: float) -> int:
+    """Member v's zone when v is not held and its zone's cost is finite and within max_cost, else -1."""
+    z = zx.zone_of[v]
+    if z < 0 or held[v]:
+        return -1
+    c = cost[z]
+    return z if c <= max_cost and c != np.inf else -1
+
+
 @nb.njit(cache=True)
 def nearest_in_list(zx: ZoneIndex, members: npt.NDArray[np.int64], cost: npt.NDArray[np.float64],
                     dist_km: npt.NDArray[np.float64], need_kwh: float, kwh_per_km: float,
@@ -297,12 +308,10 @@ def nearest_in_list(zx: ZoneIndex, members: npt.NDArray[np.int64], cost: npt.NDA
     best_c = np.inf
     for i in range(members.shape[0]):
         v = members[i]
-        z = zx.zone_of[v]
-        if z < 0 or held[v]:
+        z = _reach_zone(zx, v, cost, held, max_cost)
+        if z < 0 or cost[z] > best_c or (cost[z] == best_c and v > best):
             continue
         c = cost[z]
-        if not c <= max_cost or c == np.inf or c > best_c or (c == best_c and v > best):
-            continue
         if energy_kwh[v] >= need_kwh + dist_km[z] * kwh_per_km:
             best = v
             best_c = c
@@ -330,13 +339,9 @@ def coverable_need(zx: ZoneIndex, members: npt.NDArray[np.int64], cost: npt.NDAr
     best = -np.inf
     for i in range(members.shape[0]):
         v = members[i]
-        z = zx.zone_of[v]
-        if z < 0 or held[v]:
-            continue
-        c = cost[z]
-        if not c <= max_cost or c == np.inf:
-            continue
-        best = max(best, energy_kwh[v] - dist_km[z] * kwh_per_km)
+        z = _reach_zone(zx, v, cost, held, max_cost)
+        if z >= 0:
+            best = max(best, energy_kwh[v] - dist_km[z] * kwh_per_km)
     return best
 
 

@@ -268,6 +268,7 @@ from evfleet.sim.state import (
     C_TICKS,
     C_TS_TICKS,
     C_VD_NEXT,
+    DISPATCH_KEY_NONE,
     DK_BOUND_B,
     DK_JOINED,
     DK_JOINS,
@@ -685,12 +686,8 @@ def _note_join(ks: KernelState, v: int) -> None:
 def _drop_dispatch_cache(ks: KernelState) -> None:
     """Nothing of the dispatch cache holds (orders may have released held vehicles): Work's DISPATCH_KEY_NONE."""
     key = ks.work.dispatch_key
-    key[DK_BOUND_B] = -1
-    key[DK_PASS_T] = -1
-    key[DK_PASS_B] = -1
-    key[DK_OFFERED] = -1
-    key[DK_JOINS] = 1
-    key[DK_JOINED] = -1
+    for i in range(key.shape[0]):
+        key[i] = DISPATCH_KEY_NONE[i]
 
 
 @_no_rc
@@ -1359,18 +1356,25 @@ def _maint_due(ks: KernelState, v: int) -> bool:
 
 
 @_no_rc
-def _enter_maintenance(ks: KernelState, v: int, t: float) -> None:
-    """Due vehicle v (just freed, as `_become_idle` leaves it) goes out of service until t + its duration."""
+def _out_of_service(ks: KernelState, v: int, until: float) -> None:
+    """Vehicle v (just freed, as `_become_idle` leaves it) is out of service (MAINTENANCE) until `until`."""
     vi, vb, vf = ks.fleet
     _idle_remove(ks, v)
     vi[VI_STATUS, v] = MAINTENANCE
     vi[VI_PSTATION, v] = -1
-    vb[VB_MAINT_DUE, v] = False
     vb[VB_HELD, v] = False
     vb[VB_PENDING, v] = False
+    vf[VF_EVENT, v] = until
+    vf[VF_BUSY, v] = until
+
+
+@_no_rc
+def _enter_maintenance(ks: KernelState, v: int, t: float) -> None:
+    """Due vehicle v (just freed, as `_become_idle` leaves it) goes out of service until t + its duration."""
+    vb, vf = ks.fleet.vb, ks.fleet.vf
+    _out_of_service(ks, v, t + vf[VF_MAINT_DUE_S, v])
+    vb[VB_MAINT_DUE, v] = False
     vf[VF_MAINT_START, v] = t
-    vf[VF_EVENT, v] = t + vf[VF_MAINT_DUE_S, v]
-    vf[VF_BUSY, v] = vf[VF_EVENT, v]
     ks.counters.ctr[C_MAINTS] += 1
     _log(ks, t, v, EV_MAINTENANCE, int(vf[VF_MAINT_REASON, v]), vf[VF_SOC, v])
 
@@ -1430,16 +1434,10 @@ def _apply_vehicle_downtime(ks: KernelState, t: int) -> None:
 @_no_rc
 def _enter_off_shift(ks: KernelState, v: int, t: float) -> None:
     """Vehicle v (just freed, as `_become_idle` leaves it) goes off shift until its shift_until time."""
-    vi, vb, vf = ks.fleet
-    _idle_remove(ks, v)
-    vi[VI_STATUS, v] = MAINTENANCE
-    vi[VI_PSTATION, v] = -1
+    vb, vf = ks.fleet.vb, ks.fleet.vf
+    _out_of_service(ks, v, vf[VF_SHIFT_UNTIL, v])
     vb[VB_OFF_SHIFT, v] = True
-    vb[VB_HELD, v] = False
-    vb[VB_PENDING, v] = False
     vf[VF_OFF_START, v] = t
-    vf[VF_EVENT, v] = vf[VF_SHIFT_UNTIL, v]
-    vf[VF_BUSY, v] = vf[VF_EVENT, v]
     vf[VF_SHIFT_UNTIL, v] = 0.0
     ks.counters.ctr[C_SHIFT_ENDS] += 1
     _log(ks, t, v, EV_SHIFT_END, -1, vf[VF_SOC, v])
