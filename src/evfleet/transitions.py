@@ -1,18 +1,30 @@
 """Legal state transitions: the boolean table of allowed (old, new) pairs and its vectorised check.
 
 Shared by the vehicle statuses (`evfleet.fleet.status`) and the job states (`evfleet.demand.jobs`), which
-each define their enum and their set of allowed pairs.
+each define their enum and the states each state may change to.
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 from enum import IntEnum
+from typing import TypeVar
 
 import numpy as np
 import numpy.typing as npt
 
 from evfleet.errors import SimulationError
+
+S = TypeVar("S", bound=int)
+
+
+def transition_pairs(successors: Mapping[S, Iterable[S]]) -> frozenset[tuple[S, S]]:
+    """The allowed (old, new) pairs of a table that lists, for each state, the states it may change to.
+
+    >>> sorted(transition_pairs({0: (1, 2), 1: (0,)}))
+    [(0, 1), (0, 2), (1, 0)]
+    """
+    return frozenset((old, new) for old, news in successors.items() for new in news)
 
 
 def legal_matrix(pairs: Iterable[tuple[int, int]], n_states: int) -> npt.NDArray[np.bool_]:
@@ -52,4 +64,4 @@ def check_transitions(
         )
 
 
-__all__ = ["check_transitions", "legal_matrix"]
+__all__ = ["check_transitions", "legal_matrix", "transition_pairs"]

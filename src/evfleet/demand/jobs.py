@@ -6,7 +6,7 @@ from enum import IntEnum
 
 import numpy.typing as npt
 
-from evfleet.transitions import check_transitions, legal_matrix
+from evfleet.transitions import check_transitions, legal_matrix, transition_pairs
 
 
 class JobState(IntEnum):
@@ -20,20 +20,14 @@ class JobState(IntEnum):
     FAILED = 5
 
 
-#: Allowed (old, new) pairs. ASSIGNED -> ASSIGNED is a reassignment before pickup; ASSIGNED -> ARRIVED
-#: releases a job whose vehicle was re-tasked before pickup (it keeps its release time and patience).
-LEGAL_JOB_TRANSITIONS: frozenset[tuple[JobState, JobState]] = frozenset(
-    {
-        (JobState.ARRIVED, JobState.ASSIGNED),
-        (JobState.ARRIVED, JobState.REJECTED),
-        (JobState.ASSIGNED, JobState.ASSIGNED),
-        (JobState.ASSIGNED, JobState.ARRIVED),
-        (JobState.ASSIGNED, JobState.IN_PROGRESS),
-        (JobState.ASSIGNED, JobState.FAILED),
-        (JobState.IN_PROGRESS, JobState.COMPLETE),
-        (JobState.IN_PROGRESS, JobState.FAILED),
-    }
-)
+#: Allowed (old, new) pairs, listed as the states each state may change to. ASSIGNED -> ASSIGNED is a
+#: reassignment before pickup; ASSIGNED -> ARRIVED releases a job whose vehicle was re-tasked before pickup
+#: (it keeps its release time and patience).
+LEGAL_JOB_TRANSITIONS: frozenset[tuple[JobState, JobState]] = transition_pairs({
+    JobState.ARRIVED: (JobState.ASSIGNED, JobState.REJECTED),
+    JobState.ASSIGNED: (JobState.ASSIGNED, JobState.ARRIVED, JobState.IN_PROGRESS, JobState.FAILED),
+    JobState.IN_PROGRESS: (JobState.COMPLETE, JobState.FAILED),
+})
 
 #: Boolean matrix LEGAL_JOB_MATRIX[old, new], for vectorised or compiled checks.
 LEGAL_JOB_MATRIX = legal_matrix(LEGAL_JOB_TRANSITIONS, len(JobState))
@@ -41,11 +35,6 @@ LEGAL_JOB_MATRIX = legal_matrix(LEGAL_JOB_TRANSITIONS, len(JobState))
 
 def check_job_transition(old: npt.ArrayLike, new: npt.ArrayLike, jobs: npt.ArrayLike | None = None) -> None:
     """Raise SimulationError if any old -> new job transition is illegal.
-
-    Args:
-        old: current states, shape (n,) or scalar.
-        new: requested states, same shape.
-        jobs: job ids for the message (defaults to positions).
 
     >>> check_job_transition(JobState.ARRIVED, JobState.ASSIGNED)
     >>> check_job_transition(JobState.COMPLETE, JobState.ARRIVED)

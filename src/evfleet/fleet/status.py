@@ -7,7 +7,7 @@ from enum import IntEnum
 import numpy as np
 import numpy.typing as npt
 
-from evfleet.transitions import check_transitions, legal_matrix
+from evfleet.transitions import check_transitions, legal_matrix, transition_pairs
 
 
 class VehicleStatus(IntEnum):
@@ -41,42 +41,26 @@ class VehicleStatus(IntEnum):
 
 S = VehicleStatus
 
-#: Allowed (old, new) pairs. Legs are never interrupted (an order that changes a moving vehicle's plan
-#: takes effect when its leg ends); any leg may end in RECOVERY when the battery runs empty.
-LEGAL_VEHICLE_TRANSITIONS: frozenset[tuple[VehicleStatus, VehicleStatus]] = frozenset(
-    {
-        (S.IDLE, S.TO_PICKUP),
-        (S.IDLE, S.TO_CHARGER),
-        (S.IDLE, S.RETIRED),
-        (S.TO_PICKUP, S.WITH_PASSENGER),
-        (S.TO_PICKUP, S.RECOVERY),
-        (S.WITH_PASSENGER, S.IDLE),
-        (S.WITH_PASSENGER, S.TO_CHARGER),  # a deferred charge order, executed at drop-off
-        (S.WITH_PASSENGER, S.RECOVERY),
-        (S.TO_CHARGER, S.CHARGING),
-        (S.TO_CHARGER, S.WAITING),
-        (S.TO_CHARGER, S.TO_CHARGER),  # re-routed to another station on arrival
-        (S.TO_CHARGER, S.IDLE),  # the charge order was withdrawn while driving
-        (S.TO_CHARGER, S.RECOVERY),
-        (S.WAITING, S.CHARGING),
-        (S.WAITING, S.IDLE),
-        (S.WAITING, S.TO_CHARGER),
-        (S.WAITING, S.TO_PICKUP),
-        (S.CHARGING, S.IDLE),
-        (S.CHARGING, S.TO_CHARGER),
-        (S.CHARGING, S.TO_PICKUP),
-        (S.RECOVERY, S.IDLE),
-        (S.IDLE, S.REPOSITIONING),
-        (S.REPOSITIONING, S.IDLE),
-        (S.REPOSITIONING, S.TO_CHARGER),  # a deferred charge order, or the event rule, at arrival
-        (S.REPOSITIONING, S.RECOVERY),
-        # a vehicle due for maintenance enters it at the instant it would become IDLE (the engine's
-        # reference passes through IDLE); one charging on a port that fails queues at the same station
-        (S.IDLE, S.MAINTENANCE),
-        (S.MAINTENANCE, S.IDLE),
-        (S.CHARGING, S.WAITING),
-    }
-)
+#: Allowed (old, new) pairs, listed as the statuses each status may change to. Legs are never interrupted (an
+#: order that changes a moving vehicle's plan takes effect when its leg ends); any leg may end in RECOVERY
+#: when the battery runs empty.
+LEGAL_VEHICLE_TRANSITIONS: frozenset[tuple[VehicleStatus, VehicleStatus]] = transition_pairs({
+    # a vehicle due for maintenance enters it at the instant it would become IDLE (the engine's reference
+    # passes through IDLE)
+    S.IDLE: (S.TO_PICKUP, S.TO_CHARGER, S.RETIRED, S.REPOSITIONING, S.MAINTENANCE),
+    S.TO_PICKUP: (S.WITH_PASSENGER, S.RECOVERY),
+    # TO_CHARGER: a deferred charge order, executed at drop-off
+    S.WITH_PASSENGER: (S.IDLE, S.TO_CHARGER, S.RECOVERY),
+    # TO_CHARGER: re-routed to another station on arrival; IDLE: the charge order was withdrawn while driving
+    S.TO_CHARGER: (S.CHARGING, S.WAITING, S.TO_CHARGER, S.IDLE, S.RECOVERY),
+    S.WAITING: (S.CHARGING, S.IDLE, S.TO_CHARGER, S.TO_PICKUP),
+    # WAITING: one charging on a port that fails queues at the same station
+    S.CHARGING: (S.IDLE, S.TO_CHARGER, S.TO_PICKUP, S.WAITING),
+    S.RECOVERY: (S.IDLE,),
+    # TO_CHARGER: a deferred charge order, or the event rule, at arrival
+    S.REPOSITIONING: (S.IDLE, S.TO_CHARGER, S.RECOVERY),
+    S.MAINTENANCE: (S.IDLE,),
+})
 
 #: Boolean matrix LEGAL_VEHICLE_MATRIX[old, new] for vectorised or compiled checks.
 LEGAL_VEHICLE_MATRIX: npt.NDArray[np.bool_] = legal_matrix(LEGAL_VEHICLE_TRANSITIONS, len(VehicleStatus))
@@ -91,11 +75,6 @@ ON_JOB = (S.TO_PICKUP, S.WITH_PASSENGER)
 
 def check_vehicle_transition(old: npt.ArrayLike, new: npt.ArrayLike, vehicles: npt.ArrayLike | None = None) -> None:
     """Raise SimulationError if any old -> new vehicle transition is illegal.
-
-    Args:
-        old: current statuses, shape (n,) or scalar.
-        new: requested statuses, same shape.
-        vehicles: vehicle indices for the message (defaults to positions).
 
     >>> check_vehicle_transition(VehicleStatus.IDLE, VehicleStatus.TO_PICKUP)
     >>> check_vehicle_transition(VehicleStatus.WITH_PASSENGER, VehicleStatus.CHARGING, vehicles=[7])

@@ -49,15 +49,18 @@ every array of the travel model is indexed that way.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from enum import IntEnum
-from typing import NamedTuple, Protocol, runtime_checkable
+from typing import Generic, NamedTuple, Protocol, TypeVar, overload, runtime_checkable
 
 import numba as nb
 import numpy as np
 import numpy.typing as npt
 
 from evfleet.errors import SimulationError
+
+T = TypeVar("T")
 
 
 class OrderKind(IntEnum):
@@ -383,6 +386,41 @@ class StepStats(NamedTuple):
     strandings: int
 
 
+_VIEW_ARRAYS = (
+    "status", "zone", "dest_zone", "depot", "soc", "soh", "energy_kwh", "capacity_kwh", "odometer_km",
+    "busy_until_s", "job", "station", "charge_rate_kw", "charge_target_soc", "charge_pending", "discharging",
+    "held",
+    "power_kw", "station_zone", "station_ports", "station_port_max_kw", "station_max_kw", "station_limit_kw",
+    "station_efficiency", "station_discharge_max_kw", "station_discharge_efficiency", "station_ports_busy",
+    "station_queue_len", "station_power_kw", "station_down", "station_ports_down", "zone_ids",
+)
+_VIEW_STATIC = (
+    "tick_s", "decision_interval_s", "horizon_s", "start_weekday", "n_vehicles", "n_stations", "n_zones",
+    "capacity_nominal_kwh", "vehicle_max_charge_kw", "grid_limit_kw", "delta_kw",
+)
+
+
+class _Dynamic(Generic[T]):
+    """A time-varying scalar of a SimView, read from its source at each access (`_ViewSource.view_dynamic`)."""
+
+    def __init__(self, cast: Callable[[int | float], T]) -> None:
+        self._cast = cast
+
+    def __set_name__(self, owner: type, name: str) -> None:
+        self._name = name
+
+    @overload
+    def __get__(self, view: None, owner: type) -> _Dynamic[T]: ...
+
+    @overload
+    def __get__(self, view: SimView, owner: type) -> T: ...
+
+    def __get__(self, view: SimView | None, owner: type) -> _Dynamic[T] | T:
+        if view is None:
+            return self
+        return self._cast(view._src.view_dynamic(self._name))
+
+
 class SimView:
     """Read-only view of the simulator at a decision time (the policy's only window on it).
 
@@ -435,7 +473,8 @@ class SimView:
         station_ports_busy: occupied ports, int64.
         station_queue_len: vehicles waiting, int64.
         station_power_kw: grid power drawn now, kW.
-        grid_limit_kw: nominal fleet-wide limit, kW (inf if none); `grid_limit_now_kw` includes caps.
+        grid_limit_kw: nominal fleet-wide limit, kW (inf if none).
+        grid_limit_now_kw: fleet-wide limit in force now (the nominal one capped by a demand-response event), kW.
         delta_kw: the grid-stress threshold of the indicators (grid limit, else `rl.reward_delta_kw`), kW.
         grid_power_kw: fleet grid power now, kW.
 
@@ -445,16 +484,7 @@ class SimView:
         jobs_completed, jobs_rejected, jobs_failed, revenue, strandings: running totals.
     """
 
-    __slots__ = (
-        "_src", "status", "zone", "dest_zone", "depot", "soc", "soh", "energy_kwh", "capacity_kwh",
-        "odometer_km", "busy_until_s", "job", "station", "charge_rate_kw", "charge_target_soc",
-        "charge_pending", "discharging", "held", "power_kw", "station_zone", "station_ports", "station_port_max_kw",
-        "station_max_kw", "station_limit_kw", "station_efficiency", "station_discharge_max_kw",
-        "station_discharge_efficiency", "station_ports_busy", "station_queue_len", "station_power_kw", "station_down",
-        "station_ports_down", "zone_ids", "tick_s", "decision_interval_s", "horizon_s",
-        "start_weekday", "n_vehicles", "n_stations", "n_zones", "capacity_nominal_kwh",
-        "vehicle_max_charge_kw", "grid_limit_kw", "delta_kw",
-    )
+    __slots__ = ("_src", *_VIEW_ARRAYS, *_VIEW_STATIC)
 
     status: npt.NDArray[np.int64]
     zone: npt.NDArray[np.int64]
@@ -515,55 +545,17 @@ class SimView:
     def __setattr__(self, name: str, value: object) -> None:
         raise AttributeError(f"SimView is read-only (tried to set {name!r})")
 
-    @property
-    def t_s(self) -> int:
-        """See the class docstring."""
-        return int(self._src.view_dynamic("t_s"))
-
-    @property
-    def time_bucket(self) -> int:
-        """See the class docstring."""
-        return int(self._src.view_dynamic("time_bucket"))
-
-    @property
-    def grid_power_kw(self) -> float:
-        """See the class docstring."""
-        return float(self._src.view_dynamic("grid_power_kw"))
-
-    @property
-    def n_waiting(self) -> int:
-        """See the class docstring."""
-        return int(self._src.view_dynamic("n_waiting"))
-
-    @property
-    def jobs_completed(self) -> int:
-        """See the class docstring."""
-        return int(self._src.view_dynamic("jobs_completed"))
-
-    @property
-    def jobs_rejected(self) -> int:
-        """See the class docstring."""
-        return int(self._src.view_dynamic("jobs_rejected"))
-
-    @property
-    def jobs_failed(self) -> int:
-        """See the class docstring."""
-        return int(self._src.view_dynamic("jobs_failed"))
-
-    @property
-    def revenue(self) -> float:
-        """See the class docstring."""
-        return float(self._src.view_dynamic("revenue"))
-
-    @property
-    def strandings(self) -> int:
-        """See the class docstring."""
-        return int(self._src.view_dynamic("strandings"))
-
-    @property
-    def grid_limit_now_kw(self) -> float:
-        """Fleet-wide limit in force now (the nominal one capped by a demand-response event), kW."""
-        return float(self._src.view_dynamic("grid_limit_now_kw"))
+    # the time-varying scalars (see the class docstring)
+    t_s = _Dynamic(int)
+    time_bucket = _Dynamic(int)
+    grid_power_kw = _Dynamic(float)
+    grid_limit_now_kw = _Dynamic(float)
+    n_waiting = _Dynamic(int)
+    jobs_completed = _Dynamic(int)
+    jobs_rejected = _Dynamic(int)
+    jobs_failed = _Dynamic(int)
+    revenue = _Dynamic(float)
+    strandings = _Dynamic(int)
 
     def demand_response(self) -> DemandResponseEvents:
         """Demand-response events announced by now and not yet over (current and coming caps)."""
@@ -587,20 +579,6 @@ class SimView:
     def nearest_station(self, zone: npt.ArrayLike | None = None) -> npt.NDArray[np.int64]:
         """Nearest station (expected travel time, current bucket) of zone indices (default: vehicle zones)."""
         return self._src.view_nearest_station(zone)
-
-
-_VIEW_ARRAYS = (
-    "status", "zone", "dest_zone", "depot", "soc", "soh", "energy_kwh", "capacity_kwh", "odometer_km",
-    "busy_until_s", "job", "station", "charge_rate_kw", "charge_target_soc", "charge_pending", "discharging",
-    "held",
-    "power_kw", "station_zone", "station_ports", "station_port_max_kw", "station_max_kw", "station_limit_kw",
-    "station_efficiency", "station_discharge_max_kw", "station_discharge_efficiency", "station_ports_busy",
-    "station_queue_len", "station_power_kw", "station_down", "station_ports_down", "zone_ids",
-)
-_VIEW_STATIC = (
-    "tick_s", "decision_interval_s", "horizon_s", "start_weekday", "n_vehicles", "n_stations", "n_zones",
-    "capacity_nominal_kwh", "vehicle_max_charge_kw", "grid_limit_kw", "delta_kw",
-)
 
 
 class _ViewSource(Protocol):

@@ -293,16 +293,8 @@ def nearest_in_list(zx: ZoneIndex, members: npt.NDArray[np.int64], cost: npt.NDA
                     energy_kwh: npt.NDArray[np.float64], held: npt.NDArray[np.bool_], max_cost: float) -> int:
     """`nearest_in_zones` by a scan of the index's members (any order): the same vehicle, or -1.
 
-    Args:
-        zx: the zone index of available vehicles (its `zone_of` gives each member's zone).
-        members: the vehicles in the index.
-        cost: expected time from each origin zone to the pickup, s.
-        dist_km: expected distance from each origin zone to the pickup, km.
-        need_kwh: energy the job needs beyond the pickup drive, kWh.
-        kwh_per_km: consumption, kWh/km.
-        energy_kwh: stored energy of each vehicle, kWh.
-        held: held flag of each vehicle (held vehicles are not dispatched).
-        max_cost: the pickup bound, s.
+    `members` are the vehicles in the index (its `zone_of` gives each member's zone); the other arguments
+    are those of `nearest_in_zones`.
     """
     best = -1
     best_c = np.inf
@@ -324,17 +316,8 @@ def coverable_need(zx: ZoneIndex, members: npt.NDArray[np.int64], cost: npt.NDAr
                    held: npt.NDArray[np.bool_], max_cost: float) -> float:
     """The largest need_kwh for which `nearest_in_zones` finds a vehicle among the members (-inf: for none).
 
-    A vehicle within the bound covers any need up to energy_kwh - dist_km[zone] x kwh_per_km.
-
-    Args:
-        zx: the zone index of available vehicles (its `zone_of` gives each member's zone).
-        members: the vehicles in the index.
-        cost: expected time from each origin zone to the pickup, s.
-        dist_km: expected distance from each origin zone to the pickup, km.
-        kwh_per_km: consumption, kWh/km.
-        energy_kwh: stored energy of each vehicle, kWh.
-        held: held flag of each vehicle (held vehicles are not dispatched).
-        max_cost: the pickup bound, s.
+    A vehicle within the bound covers any need up to energy_kwh - dist_km[zone] x kwh_per_km. The arguments
+    are those of `nearest_in_list`.
     """
     best = -np.inf
     for i in range(members.shape[0]):
