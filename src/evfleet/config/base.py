@@ -1,8 +1,9 @@
 """Generic machinery for typed, frozen config: dict <-> dataclass conversion, TOML dump, validation.
 
 Every section of a scenario is a frozen, keyword-only dataclass. `from_dict` builds one from a parsed
-TOML table, rejecting unknown keys and wrong types with the dotted path of the field; each dataclass
-validates its own ranges in `__post_init__` with `check_range` / `check_choice`.
+TOML table, rejecting unknown keys and wrong types with the dotted path of the field. A field's own range
+is declared with its default (`bounded`) and checked by `check_bounds` at the start of `__post_init__`;
+ranges that depend on other fields, and other rules, are checked there with `check_range` / `check_choice`.
 """
 
 from __future__ import annotations
@@ -49,6 +50,32 @@ def check_range(
         lo_s = "-inf" if lo is None else repr(lo)
         hi_s = "inf" if hi is None else repr(hi)
         raise ConfigError(f"{field} = {value!r} is out of range: allowed {left}{lo_s}, {hi_s}{right}")
+
+
+def bounded(
+    default: T, lo: float | None = None, hi: float | None = None, *, lo_open: bool = False, hi_open: bool = False
+) -> T:
+    """A dataclass field with its default and the range `check_bounds` enforces (the arguments of `check_range`).
+
+    >>> @dataclasses.dataclass(frozen=True)
+    ... class Demo:
+    ...     share: float = bounded(0.5, 0.0, 1.0, lo_open=True)
+    ...     def __post_init__(self) -> None:
+    ...         check_bounds(self)
+    >>> Demo(share=0.0)
+    Traceback (most recent call last):
+    ...
+    evfleet.errors.ConfigError: share = 0.0 is out of range: allowed (0.0, 1.0]
+    """
+    return dataclasses.field(default=default, metadata={"range": (lo, hi, lo_open, hi_open)})
+
+
+def check_bounds(config: Any) -> None:
+    """`check_range` on every field of a config dataclass declared with `bounded`, in field order."""
+    for f in dataclasses.fields(config):
+        if "range" in f.metadata:
+            lo, hi, lo_open, hi_open = f.metadata["range"]
+            check_range(f.name, getattr(config, f.name), lo, hi, lo_open=lo_open, hi_open=hi_open)
 
 
 def check_choice(field: str, value: str, choices: Sequence[str]) -> None:

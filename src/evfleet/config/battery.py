@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal
 
-from evfleet.config.base import check_range
+from evfleet.config.base import bounded, check_bounds, check_range
 from evfleet.errors import ConfigError
 from evfleet.units import DAYS_PER_YEAR
 
@@ -52,31 +52,32 @@ class BatteryConfig:
     """
 
     model: DegradationName = "wan_rainflow"
-    n_cref: float = 513.0
-    l_eol: float = 0.20
-    cycle_aging_scale: float = 1.0
-    c_clamp_lo_per_h: float = 0.5
+    n_cref: float = bounded(513.0, 0.0, None, lo_open=True)
+    l_eol: float = bounded(0.20, 0.0, 1.0, lo_open=True)
+    cycle_aging_scale: float = bounded(1.0, 0.0, 100.0)
+    c_clamp_lo_per_h: float = bounded(0.5, 0.0, None, lo_open=True)
     c_clamp_hi_per_h: float = 3.0
-    c_ref_per_h: float = 0.5
+    c_ref_per_h: float = bounded(0.5, 0.0, None, lo_open=True)
     temp_mode: Literal["celsius", "kelvin", "off"] = "celsius"
     t_clamp_lo_c: float = 15.0
     t_clamp_hi_c: float = 35.0
-    t_ref_c: float = 25.0
+    t_ref_c: float = bounded(25.0, -60.0, 80.0)
     kernel_var: Literal["soc", "dod_from_full"] = "soc"
     calendar: bool = False
-    calendar_k_ref_per_sqrt_yr: float = 0.0115
-    calendar_a_soc: float = 1.4
-    calendar_ea_over_r_k: float = 5700.0
-    temperature_c: float = 25.0
-    temperature_daily_amplitude_c: float = 0.0
-    temperature_daily_peak_h: float = 15.0
-    temperature_seasonal_amplitude_c: float = 0.0
-    temperature_seasonal_peak_day: float = 196.0
+    calendar_k_ref_per_sqrt_yr: float = bounded(0.0115, 0.0, 1.0)
+    calendar_a_soc: float = bounded(1.4, -2.0, 2.0)
+    calendar_ea_over_r_k: float = bounded(5700.0, 0.0, 50_000.0)
+    temperature_c: float = bounded(25.0, -60.0, 80.0)
+    temperature_daily_amplitude_c: float = bounded(0.0, 0.0, 40.0)
+    temperature_daily_peak_h: float = bounded(15.0, 0.0, 24.0, hi_open=True)
+    temperature_seasonal_amplitude_c: float = bounded(0.0, 0.0, 40.0)
+    temperature_seasonal_peak_day: float = bounded(196.0, 0.0, float(DAYS_PER_YEAR), hi_open=True)
     climate: ClimateName = "none"
     parameter_set: str = "wan2024"
-    retire_below_soh: float | None = None
+    retire_below_soh: float | None = bounded(None, 0.0, 1.0)
 
     def __post_init__(self) -> None:
+        check_bounds(self)
         if self.model == "paper_printed":
             raise ConfigError(
                 "model = 'paper_printed' is refused: the formula as printed in the paper, "
@@ -85,20 +86,8 @@ class BatteryConfig:
                 "have produced the paper's results (spec battery-degradation.md section 2.3). "
                 "Use 'wan_rainflow' (default), 'wan_kernel', or 'yuhas2025_reference' to reproduce the paper."
             )
-        check_range("n_cref", self.n_cref, 0.0, None, lo_open=True)
-        check_range("l_eol", self.l_eol, 0.0, 1.0, lo_open=True)
-        check_range("cycle_aging_scale", self.cycle_aging_scale, 0.0, 100.0)
-        check_range("c_clamp_lo_per_h", self.c_clamp_lo_per_h, 0.0, None, lo_open=True)
         check_range("c_clamp_hi_per_h", self.c_clamp_hi_per_h, self.c_clamp_lo_per_h, None)
-        check_range("c_ref_per_h", self.c_ref_per_h, 0.0, None, lo_open=True)
         check_range("t_clamp_hi_c", self.t_clamp_hi_c, self.t_clamp_lo_c, None)
-        check_range("temperature_c", self.temperature_c, -60.0, 80.0)
-        check_range("temperature_daily_amplitude_c", self.temperature_daily_amplitude_c, 0.0, 40.0)
-        check_range("temperature_daily_peak_h", self.temperature_daily_peak_h, 0.0, 24.0, hi_open=True)
-        check_range("temperature_seasonal_amplitude_c", self.temperature_seasonal_amplitude_c, 0.0, 40.0)
-        check_range("temperature_seasonal_peak_day", self.temperature_seasonal_peak_day, 0.0, float(DAYS_PER_YEAR),
-                    hi_open=True)
-        check_range("t_ref_c", self.t_ref_c, -60.0, 80.0)
         if self.climate != "none" and (
             self.temperature_c != 25.0 or self.temperature_daily_amplitude_c or self.temperature_seasonal_amplitude_c
         ):
@@ -115,12 +104,8 @@ class BatteryConfig:
                         f"{name} = {value!r} must be > 0 with temp_mode = 'celsius': the stress factor "
                         "exp(-psi (1/T - 1/T_ref)) takes T in deg C and is singular at 0 C (spec section 2.2)"
                     )
-        check_range("calendar_k_ref_per_sqrt_yr", self.calendar_k_ref_per_sqrt_yr, 0.0, 1.0)
-        check_range("calendar_a_soc", self.calendar_a_soc, -2.0, 2.0)
-        check_range("calendar_ea_over_r_k", self.calendar_ea_over_r_k, 0.0, 50_000.0)
         if not self.parameter_set or not self.parameter_set.replace("_", "").replace("-", "").isalnum():
             raise ConfigError(
                 f"parameter_set = {self.parameter_set!r} must be a file stem of evfleet/battery/params/ "
                 "(letters, digits, '_' or '-')"
             )
-        check_range("retire_below_soh", self.retire_below_soh, 0.0, 1.0)

@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal
 
-from evfleet.config.base import check_range
+from evfleet.config.base import bounded, check_bounds, check_range
 from evfleet.errors import ConfigError
 
 
@@ -30,22 +30,17 @@ class StationConfig:
 
     name: str = ""
     zone: int
-    ports: int = 10
-    port_max_kw: float = 50.0
-    max_kw: float = 500.0
-    efficiency: float = 0.9
+    ports: int = bounded(10, 1, 10_000)
+    port_max_kw: float = bounded(50.0, 0.0, 2000.0, lo_open=True)
+    max_kw: float = bounded(500.0, 0.0, None, lo_open=True)
+    efficiency: float = bounded(0.9, 0.0, 1.0, lo_open=True)
     tariff: str | None = None
-    discharge_max_kw: float | None = None
-    discharge_efficiency: float | None = None
+    discharge_max_kw: float | None = bounded(None, 0.0, 2000.0, lo_open=True)
+    discharge_efficiency: float | None = bounded(None, 0.0, 1.0, lo_open=True)
 
     def __post_init__(self) -> None:
+        check_bounds(self)
         check_range("zone", self.zone, 0, None)
-        check_range("ports", self.ports, 1, 10_000)
-        check_range("port_max_kw", self.port_max_kw, 0.0, 2000.0, lo_open=True)
-        check_range("max_kw", self.max_kw, 0.0, None, lo_open=True)
-        check_range("efficiency", self.efficiency, 0.0, 1.0, lo_open=True)
-        check_range("discharge_max_kw", self.discharge_max_kw, 0.0, 2000.0, lo_open=True)
-        check_range("discharge_efficiency", self.discharge_efficiency, 0.0, 1.0, lo_open=True)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -61,15 +56,14 @@ class GridConfig:
         tolerance_kw: allowed numerical excess over any limit, kW.
     """
 
-    limit_kw: float | None = None
+    limit_kw: float | None = bounded(None, 0.0, None, lo_open=True)
     sharing: Literal["proportional", "fifo"] = "proportional"
     headroom_hours: tuple[float, ...] = ()
     headroom_factors: tuple[float, ...] = ()
-    tolerance_kw: float = 1e-6
+    tolerance_kw: float = bounded(1e-6, 0.0, 1.0)
 
     def __post_init__(self) -> None:
-        check_range("limit_kw", self.limit_kw, 0.0, None, lo_open=True)
-        check_range("tolerance_kw", self.tolerance_kw, 0.0, 1.0)
+        check_bounds(self)
         if len(self.headroom_hours) != len(self.headroom_factors):
             raise ConfigError(
                 f"headroom_hours has {len(self.headroom_hours)} entries but headroom_factors has "
@@ -112,19 +106,15 @@ class StationNetworkConfig:
     """
 
     rule: Literal["busiest-dropoff", "dropoff-weighted", "file"] = "busiest-dropoff"
-    n_stations: int = 0
-    ports: int = 10
-    port_max_kw: float = 50.0
-    max_kw: float | None = None
-    efficiency: float = 0.9
+    n_stations: int = bounded(0, 0, 100_000)
+    ports: int = bounded(10, 1, 10_000)
+    port_max_kw: float = bounded(50.0, 0.0, 2000.0, lo_open=True)
+    max_kw: float | None = bounded(None, 0.0, None, lo_open=True)
+    efficiency: float = bounded(0.9, 0.0, 1.0, lo_open=True)
     path: str | None = None
 
     def __post_init__(self) -> None:
-        check_range("n_stations", self.n_stations, 0, 100_000)
-        check_range("ports", self.ports, 1, 10_000)
-        check_range("port_max_kw", self.port_max_kw, 0.0, 2000.0, lo_open=True)
-        check_range("max_kw", self.max_kw, 0.0, None, lo_open=True)
-        check_range("efficiency", self.efficiency, 0.0, 1.0, lo_open=True)
+        check_bounds(self)
         if self.rule == "file" and not self.path:
             raise ConfigError("path (a CSV of charger sites with a zone column) is required when rule = 'file'")
         if self.rule != "file" and self.n_stations < 1:

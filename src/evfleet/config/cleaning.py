@@ -6,7 +6,7 @@ import datetime as dt
 from dataclasses import dataclass
 from typing import Literal
 
-from evfleet.config.base import check_range
+from evfleet.config.base import bounded, check_bounds
 from evfleet.errors import ConfigError
 from evfleet.units import SECONDS_PER_DAY, SECONDS_PER_HOUR, SECONDS_PER_WEEK
 
@@ -33,12 +33,12 @@ class CleaningConfig:
         period_end: ISO date, exclusive; when set, replaces the end of every file's own period.
     """
 
-    min_duration_s: int = 60
-    max_duration_s: int = 4 * SECONDS_PER_HOUR
-    min_distance_km: float = 0.1
-    max_distance_km: float = 200.0
-    min_speed_kmh: float = 1.0
-    max_speed_kmh: float = 120.0
+    min_duration_s: int = bounded(60, 0, SECONDS_PER_DAY)
+    max_duration_s: int = bounded(4 * SECONDS_PER_HOUR, 1, SECONDS_PER_WEEK)
+    min_distance_km: float = bounded(0.1, 0.0, 1000.0)
+    max_distance_km: float = bounded(200.0, 0.0, 10_000.0, lo_open=True)
+    min_speed_kmh: float = bounded(1.0, 0.0, 1000.0)
+    max_speed_kmh: float = bounded(120.0, 0.0, 1000.0, lo_open=True)
     missing_fare: Literal["keep", "drop"] = "keep"
     drop_negative_fares: bool = True
     drop_duplicates: bool = True
@@ -46,12 +46,7 @@ class CleaningConfig:
     period_end: str | None = None
 
     def __post_init__(self) -> None:
-        check_range("min_duration_s", self.min_duration_s, 0, SECONDS_PER_DAY)
-        check_range("max_duration_s", self.max_duration_s, 1, SECONDS_PER_WEEK)
-        check_range("min_distance_km", self.min_distance_km, 0.0, 1000.0)
-        check_range("max_distance_km", self.max_distance_km, 0.0, 10_000.0, lo_open=True)
-        check_range("min_speed_kmh", self.min_speed_kmh, 0.0, 1000.0)
-        check_range("max_speed_kmh", self.max_speed_kmh, 0.0, 1000.0, lo_open=True)
+        check_bounds(self)
         if self.max_duration_s < self.min_duration_s:
             raise ConfigError(
                 f"max_duration_s = {self.max_duration_s} must be >= min_duration_s = {self.min_duration_s}"

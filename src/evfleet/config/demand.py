@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Literal
 
-from evfleet.config.base import check_range
+from evfleet.config.base import bounded, check_bounds
 from evfleet.config.cleaning import CleaningConfig
 from evfleet.errors import ConfigError
 from evfleet.units import SECONDS_PER_DAY, SECONDS_PER_HOUR, SECONDS_PER_WEEK
@@ -27,28 +27,21 @@ class SyntheticCityConfig:
         start_date: ISO date of the first generated day (a Monday keeps weekday alignment obvious).
     """
 
-    grid_size: int = 6
-    zone_km: float = 2.0
-    trips_per_day: float = 1500.0
-    weekend_factor: float = 0.8
-    days: int = 14
-    speed_kmh_offpeak: float = 30.0
-    speed_kmh_peak: float = 18.0
-    gravity_decay_per_km: float = 0.25
+    grid_size: int = bounded(6, 1, 100)
+    zone_km: float = bounded(2.0, 0.0, 50.0, lo_open=True)
+    trips_per_day: float = bounded(1500.0, 0.0, 1e7, lo_open=True)
+    weekend_factor: float = bounded(0.8, 0.0, 10.0)
+    days: int = bounded(14, 1, 3660)
+    speed_kmh_offpeak: float = bounded(30.0, 1.0, 200.0)
+    speed_kmh_peak: float = bounded(18.0, 1.0, 200.0)
+    gravity_decay_per_km: float = bounded(0.25, 0.0, 10.0)
     base_fare: float = 3.0
     fare_per_km: float = 1.75
     fare_per_min: float = 0.35
     start_date: str = "2024-01-01"
 
     def __post_init__(self) -> None:
-        check_range("grid_size", self.grid_size, 1, 100)
-        check_range("zone_km", self.zone_km, 0.0, 50.0, lo_open=True)
-        check_range("trips_per_day", self.trips_per_day, 0.0, 1e7, lo_open=True)
-        check_range("weekend_factor", self.weekend_factor, 0.0, 10.0)
-        check_range("days", self.days, 1, 3660)
-        check_range("speed_kmh_offpeak", self.speed_kmh_offpeak, 1.0, 200.0)
-        check_range("speed_kmh_peak", self.speed_kmh_peak, 1.0, 200.0)
-        check_range("gravity_decay_per_km", self.gravity_decay_per_km, 0.0, 10.0)
+        check_bounds(self)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -70,18 +63,15 @@ class DemandConfig:
     source: Literal["synthetic", "file"] = "synthetic"
     city: Literal["nyc", "chicago", "synthetic"] = "synthetic"
     path: str | None = None
-    share: float = 1.0
-    scale: float = 1.0
-    jitter_s: int = 600
-    patience_s: int = SECONDS_PER_HOUR
+    share: float = bounded(1.0, 0.0, 1.0, lo_open=True)
+    scale: float = bounded(1.0, 1.0, 1000.0)
+    jitter_s: int = bounded(600, 0, SECONDS_PER_DAY)
+    patience_s: int = bounded(SECONDS_PER_HOUR, 0, SECONDS_PER_WEEK)
     synthetic: SyntheticCityConfig = field(default_factory=SyntheticCityConfig)
     cleaning: CleaningConfig = field(default_factory=CleaningConfig)
 
     def __post_init__(self) -> None:
-        check_range("share", self.share, 0.0, 1.0, lo_open=True)
-        check_range("scale", self.scale, 1.0, 1000.0)
-        check_range("jitter_s", self.jitter_s, 0, SECONDS_PER_DAY)
-        check_range("patience_s", self.patience_s, 0, SECONDS_PER_WEEK)
+        check_bounds(self)
         if self.source == "file" and not self.path:
             raise ConfigError("path is required when source = 'file'")
         if self.source == "file" and self.city == "synthetic":

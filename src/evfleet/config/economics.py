@@ -39,7 +39,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Literal
 
-from evfleet.config.base import check_range, from_dict
+from evfleet.config.base import bounded, check_bounds, check_range, from_dict
 from evfleet.errors import ConfigError
 from evfleet.units import SECONDS_PER_DAY, SECONDS_PER_MINUTE
 
@@ -76,12 +76,12 @@ class EnergyPeriod:
     weekdays: tuple[int, ...] = ()
     hours: tuple[int, ...] = ()
     price_per_kwh: float
-    export_per_kwh: float | None = None
+    export_per_kwh: float | None = bounded(None, -10.0, 10.0)
 
     def __post_init__(self) -> None:
+        check_bounds(self)
         _check_window("energy", self.months, self.weekdays, self.hours)
         check_range("price_per_kwh", self.price_per_kwh, -10.0, 10.0)
-        check_range("export_per_kwh", self.export_per_kwh, -10.0, 10.0)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -130,20 +130,17 @@ class TariffConfig:
     source_date: str = ""
     example: bool = False
     currency: str = "USD"
-    demand_interval_s: int = 900
-    fixed_monthly: float = 0.0
-    energy_per_kwh: float = 0.0
-    export_per_kwh: float = 0.0
+    demand_interval_s: int = bounded(900, SECONDS_PER_MINUTE, SECONDS_PER_DAY)
+    fixed_monthly: float = bounded(0.0, 0.0, None)
+    energy_per_kwh: float = bounded(0.0, -10.0, 10.0)
+    export_per_kwh: float = bounded(0.0, -10.0, 10.0)
     energy: tuple[EnergyPeriod, ...] = ()
     demand: tuple[DemandCharge, ...] = ()
 
     def __post_init__(self) -> None:
-        check_range("demand_interval_s", self.demand_interval_s, SECONDS_PER_MINUTE, SECONDS_PER_DAY)
+        check_bounds(self)
         if SECONDS_PER_DAY % self.demand_interval_s:
             raise ConfigError(f"demand_interval_s = {self.demand_interval_s} must divide a day ({SECONDS_PER_DAY} s)")
-        check_range("fixed_monthly", self.fixed_monthly, 0.0, None)
-        check_range("energy_per_kwh", self.energy_per_kwh, -10.0, 10.0)
-        check_range("export_per_kwh", self.export_per_kwh, -10.0, 10.0)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -164,17 +161,14 @@ class EconomicsConfig:
     """
 
     tariff: str | None = None
-    pack_cost_per_kwh: float = 0.0
+    pack_cost_per_kwh: float = bounded(0.0, 0.0, None)
     battery_cost: Literal["replacement", "residual"] = "residual"
-    end_of_life_soh: float | None = None
-    vehicle_day_cost: float = 0.0
-    discount_rate: float = 0.0
+    end_of_life_soh: float | None = bounded(None, 0.0, 1.0, hi_open=True)
+    vehicle_day_cost: float = bounded(0.0, 0.0, None)
+    discount_rate: float = bounded(0.0, 0.0, 1.0)
 
     def __post_init__(self) -> None:
-        check_range("pack_cost_per_kwh", self.pack_cost_per_kwh, 0.0, None)
-        check_range("end_of_life_soh", self.end_of_life_soh, 0.0, 1.0, hi_open=True)
-        check_range("vehicle_day_cost", self.vehicle_day_cost, 0.0, None)
-        check_range("discount_rate", self.discount_rate, 0.0, 1.0)
+        check_bounds(self)
 
 
 def builtin_tariff_names() -> list[str]:

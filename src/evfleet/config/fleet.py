@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from evfleet.config.base import check_range
+from evfleet.config.base import bounded, check_bounds
 from evfleet.units import SECONDS_PER_DAY
 
 
@@ -22,18 +22,14 @@ class VehicleConfig:
     """
 
     preset: str = "byd_e6"
-    capacity_kwh: float = 71.7
-    consumption_kwh_per_km: float = 0.171
-    max_charge_kw: float = 60.0
-    taper_knee_soc: float = 0.8
-    taper_end_c_rate_per_h: float = 0.1
+    capacity_kwh: float = bounded(71.7, 0.0, 1000.0, lo_open=True)
+    consumption_kwh_per_km: float = bounded(0.171, 0.0, 5.0, lo_open=True)
+    max_charge_kw: float = bounded(60.0, 0.0, 2000.0, lo_open=True)
+    taper_knee_soc: float = bounded(0.8, 0.0, 1.0, lo_open=True)
+    taper_end_c_rate_per_h: float = bounded(0.1, 0.0, 10.0)
 
     def __post_init__(self) -> None:
-        check_range("capacity_kwh", self.capacity_kwh, 0.0, 1000.0, lo_open=True)
-        check_range("consumption_kwh_per_km", self.consumption_kwh_per_km, 0.0, 5.0, lo_open=True)
-        check_range("max_charge_kw", self.max_charge_kw, 0.0, 2000.0, lo_open=True)
-        check_range("taper_knee_soc", self.taper_knee_soc, 0.0, 1.0, lo_open=True)
-        check_range("taper_end_c_rate_per_h", self.taper_end_c_rate_per_h, 0.0, 10.0)
+        check_bounds(self)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -51,15 +47,12 @@ class FleetConfig:
             depot, s (paper: 24 h).
     """
 
-    size: int = 50
+    size: int = bounded(50, 1, 1_000_000)
     vehicle: VehicleConfig = field(default_factory=VehicleConfig)
     depot_zones: tuple[int, ...] = ()
-    initial_soc: float = 0.8
-    initial_soh: float = 1.0
-    recovery_s: int = SECONDS_PER_DAY
+    initial_soc: float = bounded(0.8, 0.0, 1.0)
+    initial_soh: float = bounded(1.0, 0.0, 1.0, lo_open=True)
+    recovery_s: int = bounded(SECONDS_PER_DAY, 0, 30 * SECONDS_PER_DAY)
 
     def __post_init__(self) -> None:
-        check_range("size", self.size, 1, 1_000_000)
-        check_range("initial_soc", self.initial_soc, 0.0, 1.0)
-        check_range("initial_soh", self.initial_soh, 0.0, 1.0, lo_open=True)
-        check_range("recovery_s", self.recovery_s, 0, 30 * SECONDS_PER_DAY)
+        check_bounds(self)

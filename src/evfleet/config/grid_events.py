@@ -23,7 +23,7 @@ import csv
 from dataclasses import dataclass
 from pathlib import Path
 
-from evfleet.config.base import check_range
+from evfleet.config.base import bounded, check_bounds, check_range
 from evfleet.errors import ConfigError
 
 FLEET = "fleet"
@@ -44,19 +44,17 @@ class DemandResponseEvent:
     start_s: int
     end_s: int
     station: str
-    cap_kw: float | None = None
-    reduction: float | None = None
-    notice_s: int = 0
+    cap_kw: float | None = bounded(None, 0.0, None)
+    reduction: float | None = bounded(None, 0.0, 1.0)
+    notice_s: int = bounded(0, 0, None)
 
     def __post_init__(self) -> None:
+        check_bounds(self)
         check_range("start_s", self.start_s, 0, None)
         if self.end_s <= self.start_s:
             raise ConfigError(f"end_s = {self.end_s} must be after start_s = {self.start_s}")
         if (self.cap_kw is None) == (self.reduction is None):
             raise ConfigError("give exactly one of cap_kw and reduction")
-        check_range("cap_kw", self.cap_kw, 0.0, None)
-        check_range("reduction", self.reduction, 0.0, 1.0)
-        check_range("notice_s", self.notice_s, 0, None)
 
     def cap_of(self, nominal_kw: float) -> float:
         """The cap in force for a limit of `nominal_kw` (kW).
@@ -92,13 +90,13 @@ class OutageWindow:
     station: str
     start_s: int
     end_s: int
-    ports: int | None = None
+    ports: int | None = bounded(None, 1, None)
 
     def __post_init__(self) -> None:
+        check_bounds(self)
         check_range("start_s", self.start_s, 0, None)
         if self.end_s <= self.start_s:
             raise ConfigError(f"end_s = {self.end_s} must be after start_s = {self.start_s}")
-        check_range("ports", self.ports, 1, None)
 
 
 @dataclass(frozen=True, kw_only=True)

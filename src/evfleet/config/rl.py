@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from evfleet.config.base import check_range
+from evfleet.config.base import bounded, check_bounds, check_range
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -37,15 +37,15 @@ class RLConfig:
         obs_status: add each vehicle's status one-hot (8 x n_vehicles features in {0, 1}).
     """
 
-    reward_lambda: float = 100.0
-    reward_delta_kw: float = 500.0
-    reward_mu: float = 1.0
-    dual_ascent_lr: float = 0.0
-    dual_budget_kwh: float = 0.0
-    episode_steps: int = 168
-    initial_soh_lo: float = 0.8
+    reward_lambda: float = bounded(100.0, 0.0, None)
+    reward_delta_kw: float = bounded(500.0, 0.0, None, lo_open=True)
+    reward_mu: float = bounded(1.0, 0.0, None)
+    dual_ascent_lr: float = bounded(0.0, 0.0, None)
+    dual_budget_kwh: float = bounded(0.0, 0.0, None)
+    episode_steps: int = bounded(168, 1, None)
+    initial_soh_lo: float = bounded(0.8, 0.0, 1.0, lo_open=True)
     initial_soh_hi: float = 1.0
-    initial_soc_lo: float = 0.2
+    initial_soc_lo: float = bounded(0.2, 0.0, 1.0)
     initial_soc_hi: float = 1.0
     obs_time: bool = False
     obs_waiting_jobs: bool = False
@@ -54,13 +54,6 @@ class RLConfig:
     obs_status: bool = False
 
     def __post_init__(self) -> None:
-        check_range("reward_lambda", self.reward_lambda, 0.0, None)
-        check_range("reward_delta_kw", self.reward_delta_kw, 0.0, None, lo_open=True)
-        check_range("reward_mu", self.reward_mu, 0.0, None)
-        check_range("dual_ascent_lr", self.dual_ascent_lr, 0.0, None)
-        check_range("dual_budget_kwh", self.dual_budget_kwh, 0.0, None)
-        check_range("episode_steps", self.episode_steps, 1, None)
-        check_range("initial_soh_lo", self.initial_soh_lo, 0.0, 1.0, lo_open=True)
+        check_bounds(self)
         check_range("initial_soh_hi", self.initial_soh_hi, self.initial_soh_lo, 1.0)
-        check_range("initial_soc_lo", self.initial_soc_lo, 0.0, 1.0)
         check_range("initial_soc_hi", self.initial_soc_hi, self.initial_soc_lo, 1.0)

@@ -9,7 +9,15 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from evfleet.config.base import check_range, dump_toml, from_dict, replace_paths, stable_hash, to_dict
+from evfleet.config.base import (
+    bounded,
+    check_bounds,
+    dump_toml,
+    from_dict,
+    replace_paths,
+    stable_hash,
+    to_dict,
+)
 from evfleet.config.battery import BatteryConfig
 from evfleet.config.charging import GridConfig, StationConfig, StationNetworkConfig
 from evfleet.config.cities import download_hint
@@ -48,7 +56,7 @@ class Scenario:
 
     name: str = "unnamed"
     description: str = ""
-    seed: int = 0
+    seed: int = bounded(0, 0, 2**63 - 1)
     data_dir: str | None = None
     fleet: FleetConfig = field(default_factory=FleetConfig)
     battery: BatteryConfig = field(default_factory=BatteryConfig)
@@ -67,7 +75,7 @@ class Scenario:
     shifts: ShiftsConfig | None = None
 
     def __post_init__(self) -> None:
-        check_range("seed", self.seed, 0, 2**63 - 1)
+        check_bounds(self)
         if self.station_network is not None and self.stations:
             raise ConfigError("give either [[stations]] or [station_network], not both")
         if not self.stations and self.station_network is None:

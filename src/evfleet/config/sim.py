@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Literal
 
-from evfleet.config.base import check_range
+from evfleet.config.base import bounded, check_bounds, check_range
 from evfleet.errors import ConfigError
 from evfleet.units import HOURS_PER_DAY, SECONDS_PER_DAY, SECONDS_PER_HOUR, SECONDS_PER_WEEK
 
@@ -20,14 +20,12 @@ class ClockConfig:
         horizon_days: simulated days (paper: 5 years = 1826 days).
     """
 
-    tick_s: int = 60
-    decision_interval_s: int = 3600
-    horizon_days: float = 7.0
+    tick_s: int = bounded(60, 1, SECONDS_PER_DAY)
+    decision_interval_s: int = bounded(3600, 1, SECONDS_PER_WEEK)
+    horizon_days: float = bounded(7.0, 0.0, 36_600.0, lo_open=True)
 
     def __post_init__(self) -> None:
-        check_range("tick_s", self.tick_s, 1, SECONDS_PER_DAY)
-        check_range("decision_interval_s", self.decision_interval_s, 1, SECONDS_PER_WEEK)
-        check_range("horizon_days", self.horizon_days, 0.0, 36_600.0, lo_open=True)
+        check_bounds(self)
         if self.decision_interval_s % self.tick_s:
             raise ConfigError(
                 f"decision_interval_s = {self.decision_interval_s} must be a multiple of tick_s = {self.tick_s}"
@@ -66,35 +64,31 @@ class LPConfig:
         forecast_weight: weight of the newest week in the hour-of-week demand forecast (EWMA), (0, 1].
     """
 
-    horizon_h: int = 12
+    horizon_h: int = bounded(12, 1, SECONDS_PER_WEEK // SECONDS_PER_HOUR)  # at most a week
     step_h: int = 2
     replan_every_h: int = 2
     soc_high: float = 0.8
-    soc_reserve: float = 0.4
+    soc_reserve: float = bounded(0.4, 0.0, 1.0)
     soc_max: float = 0.9
     degradation_cost_vehicle_h: float = 2400.0
     peak_cost_vehicle_h_per_kw: float = 1.0
     peak_free_kw: float = 450.0
-    peak_cap_kw: float | None = None
+    peak_cap_kw: float | None = bounded(None, 0.0, None, lo_open=True)
     reserve_cost_vehicle_h: float = 5.0
-    demand_margin: float = 1.2
+    demand_margin: float = bounded(1.2, 0.0, None)
     min_session_kwh: float = 10.0
     rate: Literal["fast", "spread"] = "fast"
-    forecast_weight: float = 0.5
+    forecast_weight: float = bounded(0.5, 0.0, 1.0, lo_open=True)
 
     def __post_init__(self) -> None:
-        check_range("horizon_h", self.horizon_h, 1, SECONDS_PER_WEEK // SECONDS_PER_HOUR)  # at most a week
+        check_bounds(self)
         check_range("step_h", self.step_h, 1, self.horizon_h)
         check_range("replan_every_h", self.replan_every_h, 1, self.horizon_h)
-        check_range("soc_reserve", self.soc_reserve, 0.0, 1.0)
         check_range("soc_high", self.soc_high, self.soc_reserve, 1.0, lo_open=True)
         check_range("soc_max", self.soc_max, self.soc_high, 1.0)
         for name in ("degradation_cost_vehicle_h", "peak_cost_vehicle_h_per_kw", "peak_free_kw",
                      "reserve_cost_vehicle_h", "min_session_kwh"):
             check_range(name, getattr(self, name), 0.0, None)
-        check_range("peak_cap_kw", self.peak_cap_kw, 0.0, None, lo_open=True)
-        check_range("demand_margin", self.demand_margin, 0.0, None)
-        check_range("forecast_weight", self.forecast_weight, 0.0, 1.0, lo_open=True)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -140,39 +134,31 @@ class PolicyConfig:
 
     name: str = "eighty-twenty"
     dispatch: Literal["nearest-vehicle", "batch"] = "nearest-vehicle"
-    low_soc: float = 0.2
+    low_soc: float = bounded(0.2, 0.0, 1.0)
     high_soc: float = 0.8
-    rate_kw: float | None = None
-    window_start_h: float | None = None
-    window_end_h: float | None = None
-    max_pickup_s: float = 3600.0
+    rate_kw: float | None = bounded(None, 0.0, None, lo_open=True)
+    window_start_h: float | None = bounded(None, 0.0, float(HOURS_PER_DAY))
+    window_end_h: float | None = bounded(None, 0.0, float(HOURS_PER_DAY))
+    max_pickup_s: float = bounded(3600.0, 0.0, None, lo_open=True)
     range_check: bool = True
-    reserve_kwh: float = 3.0
+    reserve_kwh: float = bounded(3.0, 0.0, None)
     lp: LPConfig = field(default_factory=LPConfig)
-    range_quantile: float | None = None
+    range_quantile: float | None = bounded(None, 0.0, 1.0, lo_open=True, hi_open=True)
     event_decisions: bool = False
     reposition: Literal["none", "demand-seeking", "return-to-stand"] = "none"
     stands: tuple[int, ...] = ()
-    reposition_max_s: float = 900.0
-    reposition_lookahead_s: float = 3600.0
+    reposition_max_s: float = bounded(900.0, 0.0, None, lo_open=True)
+    reposition_lookahead_s: float = bounded(3600.0, 0.0, None, lo_open=True)
 
     def __post_init__(self) -> None:
+        check_bounds(self)
         if not self.name:
             raise ConfigError("name must not be empty")
-        check_range("low_soc", self.low_soc, 0.0, 1.0)
         check_range("high_soc", self.high_soc, self.low_soc, 1.0)
-        check_range("rate_kw", self.rate_kw, 0.0, None, lo_open=True)
-        check_range("window_start_h", self.window_start_h, 0.0, float(HOURS_PER_DAY))
-        check_range("window_end_h", self.window_end_h, 0.0, float(HOURS_PER_DAY))
         if (self.window_start_h is None) != (self.window_end_h is None):
             raise ConfigError("window_start_h and window_end_h must be given together")
-        check_range("max_pickup_s", self.max_pickup_s, 0.0, None, lo_open=True)
-        check_range("reserve_kwh", self.reserve_kwh, 0.0, None)
-        check_range("range_quantile", self.range_quantile, 0.0, 1.0, lo_open=True, hi_open=True)
         for i, z in enumerate(self.stands):
             check_range(f"stands[{i}]", z, 0, None)
-        check_range("reposition_max_s", self.reposition_max_s, 0.0, None, lo_open=True)
-        check_range("reposition_lookahead_s", self.reposition_lookahead_s, 0.0, None, lo_open=True)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -188,12 +174,11 @@ class OutputConfig:
         checkpoint_every_days: write a resumable checkpoint this often, days; None = never.
     """
 
-    timeseries_interval_s: int = 3600
+    timeseries_interval_s: int = bounded(3600, 1, SECONDS_PER_DAY)
     vehicle_daily: bool = True
     job_outcomes: bool = False
     event_log: bool = False
-    checkpoint_every_days: float | None = None
+    checkpoint_every_days: float | None = bounded(None, 0.0, None, lo_open=True)
 
     def __post_init__(self) -> None:
-        check_range("timeseries_interval_s", self.timeseries_interval_s, 1, SECONDS_PER_DAY)
-        check_range("checkpoint_every_days", self.checkpoint_every_days, 0.0, None, lo_open=True)
+        check_bounds(self)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from evfleet.config.base import check_range
+from evfleet.config.base import bounded, check_bounds, check_range
 from evfleet.errors import ConfigError
 from evfleet.units import SECONDS_PER_HOUR
 
@@ -45,44 +45,32 @@ class TrafficConfig:
     tod_bucket_hours: tuple[int, ...] = (0, 6, 10, 16, 20)
     split_weekend: bool = True
     split_season: bool = False
-    min_trips_per_bucket: int = 10
-    min_trips_per_pair: int = 1
-    min_trips_per_leg: int = 2
-    max_support_per_pair: int = 256
-    bandwidth_scale: float = 1.0
-    bandwidth_prior_trips: float = 5.0
-    min_log_bandwidth: float = 0.02
-    min_speed_kmh: float = 1.0
+    min_trips_per_bucket: int = bounded(10, 1, None)
+    min_trips_per_pair: int = bounded(1, 1, None)
+    min_trips_per_leg: int = bounded(2, 1, None)
+    max_support_per_pair: int = bounded(256, 1, 100_000)
+    bandwidth_scale: float = bounded(1.0, 0.0, 10.0, lo_open=True)
+    bandwidth_prior_trips: float = bounded(5.0, 0.0, None)
+    min_log_bandwidth: float = bounded(0.02, 0.0, 1.0, lo_open=True)
+    min_speed_kmh: float = bounded(1.0, 0.0, None)
     max_speed_kmh: float = 120.0
-    min_duration_s: float = 30.0
+    min_duration_s: float = bounded(30.0, 0.0, None, lo_open=True)
     max_duration_s: float = 4.0 * SECONDS_PER_HOUR
-    min_distance_km: float = 0.05
+    min_distance_km: float = bounded(0.05, 0.0, None, lo_open=True)
     max_distance_km: float = 300.0
     calibrate_paths: bool = True
-    calibration_min_trips: int = 10
-    calibration_pairs: int = 300
-    fit_seed: int = 0
+    calibration_min_trips: int = bounded(10, 1, None)
+    calibration_pairs: int = bounded(300, 1, 100_000)
+    fit_seed: int = bounded(0, 0, None)
 
     def __post_init__(self) -> None:
+        check_bounds(self)
         h = self.tod_bucket_hours
         if not h or h[0] != 0 or any(b <= a for a, b in zip(h, h[1:], strict=False)) or h[-1] >= 24:
             raise ConfigError(f"tod_bucket_hours = {list(h)} must start at 0, increase and stay below 24")
-        check_range("min_trips_per_bucket", self.min_trips_per_bucket, 1, None)
-        check_range("min_trips_per_pair", self.min_trips_per_pair, 1, None)
-        check_range("min_trips_per_leg", self.min_trips_per_leg, 1, None)
-        check_range("max_support_per_pair", self.max_support_per_pair, 1, 100_000)
-        check_range("bandwidth_scale", self.bandwidth_scale, 0.0, 10.0, lo_open=True)
-        check_range("bandwidth_prior_trips", self.bandwidth_prior_trips, 0.0, None)
-        check_range("min_log_bandwidth", self.min_log_bandwidth, 0.0, 1.0, lo_open=True)
-        check_range("min_speed_kmh", self.min_speed_kmh, 0.0, None)
         check_range("max_speed_kmh", self.max_speed_kmh, self.min_speed_kmh, None, lo_open=True)
-        check_range("min_duration_s", self.min_duration_s, 0.0, None, lo_open=True)
         check_range("max_duration_s", self.max_duration_s, self.min_duration_s, None, lo_open=True)
-        check_range("min_distance_km", self.min_distance_km, 0.0, None, lo_open=True)
         check_range("max_distance_km", self.max_distance_km, self.min_distance_km, None, lo_open=True)
-        check_range("calibration_min_trips", self.calibration_min_trips, 1, None)
-        check_range("calibration_pairs", self.calibration_pairs, 1, 100_000)
-        check_range("fit_seed", self.fit_seed, 0, None)
 
     @property
     def n_tod_buckets(self) -> int:

@@ -17,27 +17,11 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from evfleet import io
 from evfleet.config import Scenario, load_scenario_text
 from evfleet.config.sweep import ECONOMICS_SUMMARY_KEYS
 from evfleet.errors import ConfigError, DataError
-from evfleet.io import (
-    BILL_FILE,
-    DATA_QUALITY_FILE,
-    EVENTS_FILE,
-    JOBS_FILE,
-    JOBS_ZONE_HOUR_FILE,
-    MANIFEST_FILE,
-    PICKUP_WAIT_FILE,
-    POWER_HIST_FILE,
-    SCENARIO_FILE,
-    SESSIONS_FILE,
-    STRANDINGS_FILE,
-    SUMMARY_FILE,
-    SUMMARY_KEYS,
-    TIMESERIES_FILE,
-    VEHICLES_DAILY_FILE,
-    summary_keys,
-)
+from evfleet.io import SUMMARY_KEYS, summary_keys
 from evfleet.units import SECONDS_PER_YEAR
 
 
@@ -228,8 +212,8 @@ class RunDir:
 
     def timeseries(self) -> Timeseries:
         """Read `timeseries.parquet` (required by the contract)."""
-        cols = _read_parquet(self.path / TIMESERIES_FILE)
-        p = self.path / TIMESERIES_FILE
+        cols = _read_parquet(self.path / io.TIMESERIES_FILE)
+        p = self.path / io.TIMESERIES_FILE
         station = {k: _float(cols, k, p) for k in sorted(cols, key=_station_order) if _is_station_col(k)}
         ts = Timeseries(
             time_s=_int(cols, "time_s", p),
@@ -245,7 +229,7 @@ class RunDir:
 
     def vehicles_daily(self) -> VehiclesDaily | None:
         """Read `vehicles_daily.parquet`, or None when the run did not write it."""
-        p = self.path / VEHICLES_DAILY_FILE
+        p = self.path / io.VEHICLES_DAILY_FILE
         if not p.is_file():
             return None
         cols = _read_parquet(p)
@@ -264,7 +248,7 @@ class RunDir:
 
     def power_hist(self) -> PowerHist | None:
         """Read `power_hist.parquet`, or None when the run did not write it."""
-        p = self.path / POWER_HIST_FILE
+        p = self.path / io.POWER_HIST_FILE
         if not p.is_file():
             return None
         cols = _read_parquet(p)
@@ -290,9 +274,9 @@ def table_problems(run: RunDir) -> list[str]:
     import pyarrow.parquet as pq
 
     expected = [
-        (TIMESERIES_FILE, True), (VEHICLES_DAILY_FILE, run.scenario.output.vehicle_daily), (JOBS_FILE, False),
-        (SESSIONS_FILE, False), (STRANDINGS_FILE, False), (POWER_HIST_FILE, False), (EVENTS_FILE, False),
-        (BILL_FILE, False), (JOBS_ZONE_HOUR_FILE, False), (PICKUP_WAIT_FILE, False),
+        (io.TIMESERIES_FILE, True), (io.VEHICLES_DAILY_FILE, run.scenario.output.vehicle_daily), (io.JOBS_FILE, False),
+        (io.SESSIONS_FILE, False), (io.STRANDINGS_FILE, False), (io.POWER_HIST_FILE, False), (io.EVENTS_FILE, False),
+        (io.BILL_FILE, False), (io.JOBS_ZONE_HOUR_FILE, False), (io.PICKUP_WAIT_FILE, False),
     ]
     problems = []
     for name, wanted in expected:
@@ -334,7 +318,7 @@ def is_learned_policy(policy: str) -> bool:
 
 def is_run_dir(path: str | Path) -> bool:
     """Whether `path` is a finished run directory (it has `summary.json`, written last)."""
-    return (Path(path) / SUMMARY_FILE).is_file()
+    return (Path(path) / io.SUMMARY_FILE).is_file()
 
 
 def read_run(path: str | Path) -> RunDir:
@@ -346,12 +330,12 @@ def read_run(path: str | Path) -> RunDir:
     root = Path(path)
     if not root.is_dir():
         raise DataError(f"run directory {str(root)!r} does not exist")
-    if not (root / SUMMARY_FILE).is_file():
+    if not (root / io.SUMMARY_FILE).is_file():
         raise DataError(
-            f"{root}: no {SUMMARY_FILE}; the run is not finished (summary.json is written last) "
+            f"{root}: no {io.SUMMARY_FILE}; the run is not finished (summary.json is written last) "
             "or this is not a run directory"
         )
-    scen_path = root / SCENARIO_FILE
+    scen_path = root / io.SCENARIO_FILE
     if not scen_path.is_file():
         raise DataError(f"{scen_path}: missing; a run directory must contain its resolved scenario")
     text = scen_path.read_text(encoding="utf-8")
@@ -359,9 +343,9 @@ def read_run(path: str | Path) -> RunDir:
         scenario = load_scenario_text(text, str(scen_path))
     except ConfigError as exc:
         raise DataError(f"{scen_path}: cannot be loaded as a scenario: {exc}") from None
-    manifest = parse_manifest(_read_json(root / MANIFEST_FILE), root / MANIFEST_FILE)
-    summary = parse_summary(_read_json(root / SUMMARY_FILE), root / SUMMARY_FILE)
-    dq_path = root / DATA_QUALITY_FILE
+    manifest = parse_manifest(_read_json(root / io.MANIFEST_FILE), root / io.MANIFEST_FILE)
+    summary = parse_summary(_read_json(root / io.SUMMARY_FILE), root / io.SUMMARY_FILE)
+    dq_path = root / io.DATA_QUALITY_FILE
     dq = _read_json(dq_path) if dq_path.is_file() else None
     return RunDir(
         path=root, scenario=scenario, scenario_text=text, manifest=manifest, summary=summary, data_quality=dq

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import datetime as dt
 import hashlib
+import operator
 from collections.abc import Mapping
 from typing import Any
 
@@ -79,6 +80,12 @@ def draw_depots(scenario: Scenario, replay: TripReplay, travel: TravelModel) -> 
     gen = stream(scenario.seed, "fleet")
     drawn = gen.choice(zones, size=n, p=counts / counts.sum())
     return np.asarray(travel.zone_index(drawn), dtype=np.int64)
+
+
+def _in_state(path: str, doc: str) -> Any:
+    """A read-only property for `self.state.<path>`, looked up at each access (a grown buffer replaces the state)."""
+    get = operator.attrgetter(path)
+    return property(lambda self: get(self.state), doc=doc)
 
 
 class Simulator:
@@ -297,55 +304,17 @@ class Simulator:
         )
 
     # ------------------------------------------------------------------ state groups
-    @property
-    def ctr(self) -> npt.NDArray[np.int64]:
-        """Integer counters (C_* of evfleet.sim.state)."""
-        return self.state.counters.ctr
-
-    @property
-    def acc(self) -> npt.NDArray[np.float64]:
-        """Float accumulators (A_*)."""
-        return self.state.counters.acc
-
-    @property
-    def hist(self) -> npt.NDArray[np.int64]:
-        """Seconds per fleet-power bin of HIST_BIN_KW."""
-        return self.state.counters.hist
-
-    @property
-    def ep(self) -> npt.NDArray[np.float64]:
-        """The kernel's run constants (EP_*)."""
-        return self.state.params.ep
-
-    @property
-    def headroom_hours(self) -> npt.NDArray[np.float64]:
-        """Grid headroom profile: hours of day."""
-        return self.state.params.headroom_hours
-
-    @property
-    def headroom_factors(self) -> npt.NDArray[np.float64]:
-        """Grid headroom profile: factor from each hour on."""
-        return self.state.params.headroom_factors
-
-    @property
-    def rng(self) -> npt.NDArray[np.uint64]:
-        """The traffic RNG state."""
-        return self.state.rng
-
-    @property
-    def ji(self) -> npt.NDArray[np.int64]:
-        """Job int rows (JI_*); the first jobs_loaded columns are loaded."""
-        return self.state.jobs.ji
-
-    @property
-    def jf(self) -> npt.NDArray[np.float64]:
-        """Job float rows (JF_*)."""
-        return self.state.jobs.jf
-
-    @property
-    def records(self) -> KS.Records:
-        """The record buffers (drained by the recorder)."""
-        return self.state.records
+    ctr: npt.NDArray[np.int64] = _in_state("counters.ctr", "Integer counters (C_* of evfleet.sim.state).")
+    acc: npt.NDArray[np.float64] = _in_state("counters.acc", "Float accumulators (A_*).")
+    hist: npt.NDArray[np.int64] = _in_state("counters.hist", "Seconds per fleet-power bin of HIST_BIN_KW.")
+    ep: npt.NDArray[np.float64] = _in_state("params.ep", "The kernel's run constants (EP_*).")
+    headroom_hours: npt.NDArray[np.float64] = _in_state("params.headroom_hours", "Grid headroom profile: hours of day.")
+    headroom_factors: npt.NDArray[np.float64] = _in_state(
+        "params.headroom_factors", "Grid headroom profile: factor from each hour on.")
+    rng: npt.NDArray[np.uint64] = _in_state("rng", "The traffic RNG state.")
+    ji: npt.NDArray[np.int64] = _in_state("jobs.ji", "Job int rows (JI_*); the first jobs_loaded columns are loaded.")
+    jf: npt.NDArray[np.float64] = _in_state("jobs.jf", "Job float rows (JF_*).")
+    records: KS.Records = _in_state("records", "The record buffers (drained by the recorder).")
 
     def replace_records(self, **buffers: npt.NDArray[np.float64]) -> None:
         """Swap record buffers (by `Records` field name) for others, e.g. larger ones; call after a drain."""
