@@ -220,11 +220,6 @@ def _on_duty_hours(run: RunDir) -> float:
     return float(((n - off) * dt).sum()) / SECONDS_PER_HOUR - off_shift_h
 
 
-def out_of_range(figs: list[OperatingFigure]) -> list[OperatingFigure]:
-    """The figures flagged OUT OF RANGE."""
-    return [f for f in figs if f.status == "OUT OF RANGE"]
-
-
 def format_table(figs: list[OperatingFigure]) -> str:
     """A plain-text table: figure, value, unit, reference range, status."""
     rows = [("figure", "value", "unit", "real fleets", "status")]
