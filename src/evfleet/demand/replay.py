@@ -18,7 +18,6 @@ Time mapping (documented contract):
 from __future__ import annotations
 
 import datetime as dt
-import json
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -62,22 +61,6 @@ class JobTable(NamedTuple):
     def take(self, idx: npt.NDArray[np.int64] | npt.NDArray[np.bool_] | slice) -> JobTable:
         """Rows `idx` of every column."""
         return JobTable._make(col[idx] for col in self)
-
-    @staticmethod
-    def concat(parts: list[JobTable]) -> JobTable:
-        """Concatenate tables column by column (an empty list gives an empty table)."""
-        if not parts:
-            return _empty_jobs()
-        if len(parts) == 1:
-            return parts[0]
-        return JobTable._make(np.concatenate(cols) for cols in zip(*parts, strict=True))
-
-
-def _empty_jobs() -> JobTable:
-    return JobTable(
-        np.zeros(0, np.int64), np.zeros(0, np.int32), np.zeros(0, np.int32), np.zeros(0), np.zeros(0),
-        np.zeros(0), np.zeros(0, np.int64),
-    )
 
 
 def _as_epoch_s(col: pa.ChunkedArray | pa.Array) -> npt.NDArray[np.int64]:
@@ -208,11 +191,6 @@ class TripReplay:
         """The trips of one cycled period as jobs released at their data offsets (rows as `window` numbers them)."""
         return self._gather(np.arange(self._offset_s.shape[0]), self._offset_s)
 
-    def data_time_s(self, t_s: npt.ArrayLike) -> npt.NDArray[np.int64]:
-        """Epoch seconds (naive local) of the data moment that sim time t_s replays."""
-        t = np.asarray(t_s, dtype=np.int64)
-        return self.period_start_epoch_s + t % self.period_s
-
     def describe(self) -> dict[str, Any]:
         """The mapping and counts, for manifests and reports."""
         start = dt.date(1970, 1, 1) + dt.timedelta(days=self.period_start_epoch_s // SECONDS_PER_DAY)
@@ -229,7 +207,3 @@ class TripReplay:
             "scale": self.cfg.scale,
             "expected_jobs_per_day": self.trips_per_period * self.cfg.share * self.cfg.scale / self.period_days,
         }
-
-    def describe_json(self) -> str:
-        """`describe()` as JSON text."""
-        return json.dumps(self.describe(), indent=2)

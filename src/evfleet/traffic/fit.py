@@ -279,36 +279,6 @@ def clean_trips(
     return t[keep], oi[keep], di[keep], dur[keep], dist[keep]
 
 
-def _bucket_shift(
-    values: npt.NDArray[np.float64],
-    group: npt.NDArray[np.int64],
-    bucket: npt.NDArray[np.int64],
-    usable: npt.NDArray[np.bool_],
-    n_groups: int,
-    n_buckets: int,
-    n_base: int,
-    min_count: int,
-) -> npt.NDArray[np.float64]:
-    """City-wide effect of each bucket: mean residual of `values` about each group's mean.
-
-    Buckets with fewer than `min_count` usable trips inherit the effect of the same time of day and
-    day type pooled over seasons (`n_base` = buckets per season), or 0 when that is thin too.
-    """
-    g = group[usable]
-    v = values[usable]
-    b = bucket[usable]
-    cnt = np.bincount(g, minlength=n_groups)
-    mean = np.bincount(g, weights=v, minlength=n_groups) / np.maximum(cnt, 1)
-    resid = v - mean[g]
-    bc = np.bincount(b, minlength=n_buckets).astype(np.float64)
-    bs = np.bincount(b, weights=resid, minlength=n_buckets)
-    base_c = bc.reshape(-1, n_base).sum(axis=0)
-    base_s = bs.reshape(-1, n_base).sum(axis=0)
-    base = np.where(base_c >= min_count, base_s / np.maximum(base_c, 1), 0.0)
-    own = bs / np.maximum(bc, 1)
-    return np.where(bc >= min_count, own, np.tile(base, n_buckets // n_base))
-
-
 def fit_travel_model(
     trips: Any,
     zone_ids: npt.ArrayLike,
@@ -442,11 +412,32 @@ def bucket_shifts(
 ) -> npt.NDArray[np.float64]:
     """Step 4 (the effect): city-wide log-duration and log-distance effect of each bucket, shape (2, nb)."""
     usable = observed[tr.pair]
-    nb, base, k = layout.n_buckets, layout.n_base, cfg.min_trips_per_bucket
-    return np.stack([
-        _bucket_shift(tr.x, tr.pair, tr.bucket, usable, n * n, nb, base, k),
-        _bucket_shift(tr.y, tr.pair, tr.bucket, usable, n * n, nb, base, k),
-    ])
+    return np.stack([_bucket_shift(v, tr, usable, n * n, layout, cfg.min_trips_per_bucket) for v in (tr.x, tr.y)])
+
+
+def _bucket_shift(
+    values: npt.NDArray[np.float64], tr: _FitTrips, usable: npt.NDArray[np.bool_], n_pairs: int, layout: BucketLayout,
+    min_count: int,
+) -> npt.NDArray[np.float64]:
+    """City-wide effect of each bucket: mean residual of `values` about each pair's mean (usable trips only).
+
+    Buckets with fewer than `min_count` usable trips inherit the effect of the same time of day and
+    day type pooled over seasons (`layout.n_base` buckets per season), or 0 when that is thin too.
+    """
+    n_buckets, n_base = layout.n_buckets, layout.n_base
+    g = tr.pair[usable]
+    v = values[usable]
+    b = tr.bucket[usable]
+    cnt = np.bincount(g, minlength=n_pairs)
+    mean = np.bincount(g, weights=v, minlength=n_pairs) / np.maximum(cnt, 1)
+    resid = v - mean[g]
+    bc = np.bincount(b, minlength=n_buckets).astype(np.float64)
+    bs = np.bincount(b, weights=resid, minlength=n_buckets)
+    base_c = bc.reshape(-1, n_base).sum(axis=0)
+    base_s = bs.reshape(-1, n_base).sum(axis=0)
+    base = np.where(base_c >= min_count, base_s / np.maximum(base_c, 1), 0.0)
+    own = bs / np.maximum(bc, 1)
+    return np.where(bc >= min_count, own, np.tile(base, n_buckets // n_base))
 
 
 @dataclass(frozen=True)
