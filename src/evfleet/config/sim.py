@@ -92,6 +92,53 @@ class LPConfig:
 
 
 @dataclass(frozen=True, kw_only=True)
+class ValleyLPConfig:
+    """The fleet valley-filling LP charging policy ("valley-lp", evfleet.policies.valley_lp; issue 12).
+
+    Attributes:
+        horizon_h: planning horizon in hourly steps, h (24: the plan always sees the next low-demand night).
+        soc_floor: the plan keeps every vehicle above this SoC (a soft floor; a vehicle expected to reach
+            it within `urgent_h` charges at once), fraction.
+        soc_high: sessions charge to this SoC; the plan never fills a vehicle above it, fraction.
+        peak_free_kw: fleet grid power the peak term does not price, kW.
+        peak_cost_vehicle_h_per_kw: cost of one kW of the plan's peak above `peak_free_kw`, in vehicle-hours
+            of the forecast revenue (every plan minimises its own peak).
+        peak_cap_kw: hard cap on planned fleet grid power, kW (None: the grid limit, if any).
+        floor_cost_vehicle_h_per_kwh: cost of each kWh planned below `soc_floor` in each hour, vehicle-hours.
+        refill_value_vehicle_h_per_kwh: value of each kWh of the horizon's driving replaced within the
+            horizon, vehicle-hours (small: the plan refills when it is free, never at a busy hour's price).
+        degradation_cost_vehicle_h: value of one kWh of battery capacity, vehicle-hours of revenue; prices
+            the planned depth below `soc_high` by the battery model's damage law d^(1/alpha) (0: off).
+        demand_margin: vehicles kept on the road on top of the forecast need (busy vehicles plus the rejected
+            requests' vehicle-hours), vehicles: idle vehicles must also be near the requests (paper-nyc, 28 days:
+            0 loses 5.6 % of the revenue of 80-20 to requests rejected at 21-2 h while the forecast counted
+            vehicles as free, 20 loses 3.3 %).
+        urgent_h: a vehicle whose energy is expected to reach the floor within this many hours (plus its drive
+            to the station) charges now whatever the plan's budget, h; the plan's floor binds this early too.
+        min_session_kwh: a vehicle not at a station starts a session only for at least this grid energy, kWh.
+        forecast_weight: weight of the newest week in the hour-of-week forecasts (EWMA), (0, 1].
+    """
+
+    horizon_h: int = bounded(24, 2, SECONDS_PER_WEEK // SECONDS_PER_HOUR)
+    soc_floor: float = bounded(0.3, 0.0, 1.0)
+    soc_high: float = 0.8
+    peak_free_kw: float = bounded(0.0, 0.0, None)
+    peak_cost_vehicle_h_per_kw: float = bounded(0.05, 0.0, None)
+    peak_cap_kw: float | None = bounded(None, 0.0, None, lo_open=True)
+    floor_cost_vehicle_h_per_kwh: float = bounded(2.0, 0.0, None)
+    refill_value_vehicle_h_per_kwh: float = bounded(0.01, 0.0, None)
+    degradation_cost_vehicle_h: float = bounded(0.0, 0.0, None)
+    demand_margin: float = bounded(20.0, 0.0, None)
+    urgent_h: float = bounded(1.0, 0.0, None)
+    min_session_kwh: float = bounded(10.0, 0.0, None)
+    forecast_weight: float = bounded(0.5, 0.0, 1.0, lo_open=True)
+
+    def __post_init__(self) -> None:
+        check_bounds(self)
+        check_range("soc_high", self.soc_high, self.soc_floor, 1.0, lo_open=True)
+
+
+@dataclass(frozen=True, kw_only=True)
 class PolicyConfig:
     """Charging policy and dispatcher selection.
 
@@ -116,6 +163,7 @@ class PolicyConfig:
             (any IDLE vehicle may take any job and strand on the way).
         reserve_kwh: extra energy a vehicle must keep after that, kWh (with range_check).
         lp: settings of the "rolling-lp" policy.
+        valley: settings of the "valley-lp" policy.
         range_quantile: None = the range check uses expected (mean) distances; q in (0, 1) = the q-quantile
             of the traffic model's drawn distance per leg (e.g. 0.95: all but 5 % of drives are covered).
         event_decisions: the threshold rules (eighty-twenty, threshold) also decide at vehicle events, not
@@ -143,6 +191,7 @@ class PolicyConfig:
     range_check: bool = True
     reserve_kwh: float = bounded(3.0, 0.0, None)
     lp: LPConfig = field(default_factory=LPConfig)
+    valley: ValleyLPConfig = field(default_factory=ValleyLPConfig)
     range_quantile: float | None = bounded(None, 0.0, 1.0, lo_open=True, hi_open=True)
     event_decisions: bool = False
     reposition: Literal["none", "demand-seeking", "return-to-stand"] = "none"

@@ -18,6 +18,7 @@ from evfleet.config.sim import PolicyConfig
 from evfleet.errors import ConfigError
 from evfleet.policies.baseline import EightyTwentyPolicy, ThresholdPolicy, UncontrolledPolicy
 from evfleet.policies.horizon_lp import RollingHorizonLPPolicy
+from evfleet.policies.valley_lp import ValleyLPPolicy
 from evfleet.sim.api import Policy
 
 #: A prefix factory: (text after "prefix:", the policy config, the scenario or None) -> Policy.
@@ -31,6 +32,7 @@ BUILTIN_POLICIES: dict[str, Callable[[PolicyConfig, Any], Policy]] = {
     "rolling-lp": RollingHorizonLPPolicy.from_config,
     "threshold": ThresholdPolicy.from_config,
     "uncontrolled": UncontrolledPolicy.from_config,
+    "valley-lp": ValleyLPPolicy.from_config,
 }
 
 
@@ -93,6 +95,6 @@ def make_policy(cfg: PolicyConfig, scenario: Any = None) -> Policy:
 
 __all__ = [
     "BUILTIN_POLICIES", "EightyTwentyPolicy", "PrefixFactory", "RollingHorizonLPPolicy", "ThresholdPolicy",
-    "UncontrolledPolicy",
+    "UncontrolledPolicy", "ValleyLPPolicy",
     "make_policy", "register_policy_prefix", "registered_prefixes",
 ]

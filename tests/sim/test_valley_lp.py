@@ -1,0 +1,133 @@
+"""The fleet valley-filling LP policy: plans and every tick within the limits (hypothesis), a hand-solved optimum."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from conftest import base_scenario
+from evfleet.config.sim import ValleyLPConfig
+from evfleet.fleet.status import VehicleStatus as VS
+from evfleet.policies import ValleyLPPolicy, make_policy
+from evfleet.policies.valley_lp import ValleyPlan
+from evfleet.sim.api import OrderKind, Orders, SimView
+from evfleet.sim.engine import Simulator
+
+TOL = 1e-6
+
+
+class CheckedValley(ValleyLPPolicy):
+    """The valley LP policy, asserting after every solve that its plan keeps the station, port and grid limits."""
+
+    def plan(self, view: SimView) -> ValleyPlan:
+        """The parent's plan, after checking it."""
+        p = super().plan(view)
+        ports_up = np.maximum(view.station_ports - view.station_ports_down, 0) * (1 - view.station_down)
+        site = float(np.minimum(view.station_limit_kw, ports_up * view.station_port_max_kw).sum())
+        assert (p.power_kw >= 0).all()
+        assert (p.power_kw <= site + TOL).all(), "fleet power above what the stations can pass"
+        assert (p.power_kw <= view.grid_limit_kw + TOL).all(), "fleet power above the grid limit"
+        assert p.power_kw.max() <= p.peak_kw + TOL
+        return p
+
+
+@settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(size=st.integers(1, 8), ports=st.integers(1, 3), port_kw=st.floats(10.0, 80.0), site_kw=st.floats(10.0, 150.0),
+       limit=st.one_of(st.none(), st.floats(10.0, 120.0)), soc=st.floats(0.1, 0.9), seed=st.integers(0, 2**16))
+def test_plans_and_every_tick_respect_ports_station_and_grid_limits(
+        make_sim: Callable[..., Simulator], size: int, ports: int, port_kw: float, site_kw: float,
+        limit: float | None, soc: float, seed: int) -> None:
+    """Every valley plan keeps station, port and grid limits, and so does the simulated power at every tick."""
+    over: dict[str, Any] = {
+        "fleet.size": size, "fleet.initial_soc": soc, "seed": seed, "clock.horizon_days": 0.5,
+        "stations": [{"name": "a", "zone": 5, "ports": ports, "port_max_kw": port_kw, "max_kw": site_kw},
+                     {"name": "b", "zone": 1, "ports": 1, "port_max_kw": 40.0, "max_kw": 40.0}],
+        "policy.valley": {"horizon_h": 6},
+    }
+    if limit is not None:
+        over["grid.limit_kw"] = limit
+    sc = base_scenario(**over)
+    sim = make_sim(sc)
+    pol = CheckedValley(sc.policy.valley)
+    pol.reset(sim.view, 0)
+    while not sim.done:
+        if sim.t_s % sim.decision_interval_s == 0:
+            o = pol.decide(sim.view)
+            assert (o.rate_kw[o.kind == OrderKind.CHARGE] >= 0).all()
+            sim.apply_orders(o)
+        sim.advance_until(sim.t_s + sim.tick_s)
+        assert (sim.S.power_kw <= sim.S.limit_kw + TOL).all()
+        assert sim.S.power_kw.sum() <= sim.grid_limit_kw + TOL
+    assert len(pol.solve_times_s) >= 1
+
+
+class TinyView:
+    """Two vehicles plugged in at one station, nothing driven yet: the fields the policy reads (test input)."""
+
+    n_vehicles = 2
+    n_stations = 1
+    t_s = 0
+    start_weekday = 0
+    capacity_nominal_kwh = 50.0
+    vehicle_max_charge_kw = 100.0
+    grid_limit_kw = float("inf")
+    grid_limit_now_kw = float("inf")
+    grid_power_kw = 0.0
+    jobs_completed = jobs_rejected = 0
+    revenue = 0.0
+
+    def __init__(self) -> None:
+        self.status = np.array([VS.CHARGING, VS.CHARGING], np.int64)
+        self.station = np.array([0, 0], np.int64)
+        self.zone = self.dest_zone = np.array([0, 0], np.int64)
+        self.busy_until_s = np.zeros(2)
+        self.odometer_km = np.zeros(2)
+        self.capacity_kwh = np.array([50.0, 50.0])
+        self.energy_kwh = np.array([19.0, 19.0])  # floor 0.3 = 15 kWh: 4 kWh above it
+        self.soh = np.ones(2)
+        self.charge_pending = np.zeros(2, np.bool_)
+        self.discharging = np.zeros(2, np.bool_)
+        self.station_efficiency = np.array([0.9])
+        self.station_port_max_kw = np.array([50.0])
+        self.station_zone = np.array([0], np.int64)
+        self.station_ports = np.array([2], np.int64)
+        self.station_ports_down = np.array([0], np.int64)
+        self.station_down = np.array([0], np.int64)
+        self.station_ports_busy = np.array([2], np.int64)
+        self.station_queue_len = np.array([0], np.int64)
+        self.station_limit_kw = np.array([10.0])
+
+    def expected_duration_s(self) -> np.ndarray[Any, Any]:
+        """No travel: the vehicles are at the station."""
+        return np.zeros((1, 1))
+
+    def nearest_station(self, zone: Any = None) -> np.ndarray[Any, Any]:
+        """The only station."""
+        return np.zeros(2, np.int64)
+
+
+def test_tiny_case_equals_the_hand_solved_optimum() -> None:
+    """Two plugged vehicles 4 kWh above the floor, driving 4 kWh/h, all needed: 8 kWh by hour 2, flat 4.44 kW."""
+    cfg = ValleyLPConfig(horizon_h=2)
+    pol = ValleyLPPolicy(cfg)
+    view: Any = TinyView()
+    pol.reset(view, 0)
+    p = pol.plan(view)
+    # nothing seen yet: 4 kWh per vehicle-hour, no vehicle free; e = 19 - 4 (t + 1) -> the floor needs 0 then 8 kWh
+    np.testing.assert_allclose(p.power_kw, [8.0 / 0.9 / 2] * 2, atol=1e-6)
+    assert p.peak_kw == pytest.approx(8.0 / 0.9 / 2, abs=1e-6)
+    o = pol._orders(view, p, Orders.keep(2))
+    assert (o.kind == OrderKind.CHARGE).all() and o.rate_kw.sum() <= 100.0 + TOL
+
+
+def test_registered_and_configured_by_name() -> None:
+    """'valley-lp' resolves to the valley LP policy with the scenario's policy.valley settings and its battery's law."""
+    sc = base_scenario(**{"policy.name": "valley-lp", "policy.valley": {"horizon_h": 8, "soc_floor": 0.25}})
+    pol = make_policy(sc.policy, sc)
+    assert isinstance(pol, ValleyLPPolicy) and pol.cfg.horizon_h == 8 and pol.cfg.soc_floor == 0.25
+    assert pol.inv_alpha[0] == pytest.approx(1.0 / 0.2171, rel=1e-3)
