@@ -112,15 +112,17 @@ class TinyView:
 
 
 def test_tiny_case_equals_the_hand_solved_optimum() -> None:
-    """Two plugged vehicles 4 kWh above the floor, driving 4 kWh/h, all needed: 8 kWh by hour 2, flat 4.44 kW."""
+    """Two plugged vehicles 4 kWh above the floor, 4 kWh/h each, floor 1 h early: 8 then 16 kWh, flat 8.89 kW."""
     cfg = ValleyLPConfig(horizon_h=2)
     pol = ValleyLPPolicy(cfg)
     view: Any = TinyView()
     pol.reset(view, 0)
     p = pol.plan(view)
-    # nothing seen yet: 4 kWh per vehicle-hour, no vehicle free; e = 19 - 4 (t + 1) -> the floor needs 0 then 8 kWh
-    np.testing.assert_allclose(p.power_kw, [8.0 / 0.9 / 2] * 2, atol=1e-6)
-    assert p.peak_kw == pytest.approx(8.0 / 0.9 / 2, abs=1e-6)
+    # nothing seen yet: 4 kWh per vehicle-hour, no vehicle free; the floor binds one decision (4 kWh) early, so
+    # e = 19 - 4 (t + 1) - 4 must stay >= 15: 8 kWh (battery) by the end of hour 1, 16 by the end of hour 2;
+    # the cheapest schedule is flat (the peak is priced): 8 / 0.9 kW in each hour, within the 10-kW station
+    np.testing.assert_allclose(p.power_kw, [8.0 / 0.9] * 2, atol=1e-6)
+    assert p.peak_kw == pytest.approx(8.0 / 0.9, abs=1e-6)
     o = pol._orders(view, p, Orders.keep(2))
     assert (o.kind == OrderKind.CHARGE).all() and o.rate_kw.sum() <= 100.0 + TOL
 

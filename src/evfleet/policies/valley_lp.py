@@ -43,9 +43,10 @@ deadline first), at the port maximum, each for at least `min_session_kwh`, while
 is free; in a busy hour while both budgets last, in a free hour (the forecast leaves a vehicle free) while
 the energy budget lasts and no more vehicles are off the road than the forecast leaves free, and then all
 sessions share the power budget over the ports (their time costs no service, so they stay plugged instead
-of making a second trip). Targets (`targets`): `soc_high` in a free hour; otherwise the floor plus the
-driving until the next free hour plus the drive to the station, so that busy hours buy only the energy
-that cannot wait for the valley.
+of making a second trip). Finally, if the sessions' rates add up to more than the power budget, all are
+scaled down together, so the fleet stays within it even when every session draws at once. Targets
+(`targets`): `soc_high` in a free hour; otherwise the floor plus the driving until the next free hour plus
+the drive to the station, so that busy hours buy only the energy that cannot wait for the valley.
 """
 
 from __future__ import annotations
@@ -243,7 +244,9 @@ class ValleyLPPolicy:
         avail = self._availability(view, trip)[act]
         cum = np.cumsum(c)
         e_t = e[:, None] - cum[None, :]  # (n, H): energy at the end of each step without charging
-        need_kwh = np.clip(cfg.soc_floor * q[:, None] - e_t, 0.0, None).sum(axis=0)
+        # the floor binds one decision plus the drive to the station early: a vehicle must be sent by then
+        lead = c[0] * (cfg.urgent_h + trip[act])
+        need_kwh = np.clip(cfg.soc_floor * q[:, None] - e_t + lead[:, None], 0.0, None).sum(axis=0)
         room_kwh = np.clip(cfg.soc_high * q[:, None] - e_t, 0.0, None).sum(axis=0)
         refill = min(float(n * cum[-1]), float(room_kwh[-1]))
 
@@ -397,10 +400,8 @@ class ValleyLPPolicy:
             s = station[v]
             if ports_free[s] < 1.0:
                 continue
-            if urgent[v]:
-                pass  # would reach the floor before it could next be sent: goes now, whatever the budget
-            elif free_hour:  # the budget, and no more vehicles off the road than the forecast leaves free
-                if used_kwh >= budget_kwh - 1e-9 or going.sum() >= plan.free[0]:
+            if free_hour:  # the budget, and no more vehicles off the road than the forecast leaves free
+                if not urgent[v] and (used_kwh >= budget_kwh - 1e-9 or going.sum() >= plan.free[0]):
                     break
             elif used_kwh >= budget_kwh - 1e-9 or used_kw + port_v[v] > budget_kw + 1e-9:
                 break
@@ -414,6 +415,9 @@ class ValleyLPPolicy:
             # ports they occupy (plugged vehicles stay: no second trip)
             on_port = min(float(going.sum()), float(ports_up.sum()))
             rate[going] = np.minimum(port_v[going], budget_kw / max(on_port, 1.0))
+        total = float(rate[going].sum())
+        if total > budget_kw > 0.0:  # the fleet stays within the power budget even when every session draws
+            rate[going] *= budget_kw / total
 
         go = going & ~pending & (rate > 0.0)
         orders.kind[go] = OrderKind.CHARGE
