@@ -171,6 +171,7 @@ class ReferenceEngine:
         self.range_km = sim.range_km
         self.station_km = [float(x) for x in sim.station_reserve_km]
         self.reserve_kwh = float(pol.reserve_kwh)
+        self.min_range_km = pol.min_range_km
         self.reposition = pol.reposition
         self.stands = [int(z) for z in sim.stand_zones]
         self.repos_max_s = float(pol.reposition_max_s)
@@ -821,6 +822,11 @@ class ReferenceEngine:
             if not ((ws <= h < we) if ws <= we else (h >= ws or h < we)):
                 return False
         soc = self.v[v].soc
+        if self.min_range_km is not None:
+            km = ((float(self.bs.energy_kwh[v]) - self.reserve_kwh) / self.bp.consumption_kwh_per_km
+                  - self.station_km[self.v[v].zone])
+            if km < self.min_range_km:
+                return True
         return soc < spec.low_soc or (spec.kind == 1 and soc < spec.level_soc)
 
     def event_charge(self, v: int, t: float) -> None:

@@ -91,3 +91,21 @@ def test_quantile_range_check_prevents_strandings_the_mean_allows(make_sim: Call
         strand[q] = sim.totals()["strandings"]
     assert strand[None] > 0
     assert strand[0.95] == 0
+
+
+def test_short_range_sends_a_vehicle_to_charge_above_low_soc(make_sim: Callable[..., Simulator]) -> None:
+    """With policy.min_range_km a vehicle leaves to charge at the drop-off where its range left falls short, above 20 %.
+
+    Without the bound the same fleet only leaves at drop-offs below 20 %.
+    """
+    above = {}
+    for km in (None, 150.0):
+        sc = base_scenario(**{"fleet.initial_soc": 0.5, "policy.event_decisions": True, "policy.min_range_km": km})
+        sim = _drive(make_sim(sc, keep_events=True), EightyTwentyPolicy(at_events=True), native=True)
+        ev = sim.recorder.event_rows()
+        drop = ev[ev[:, 2] == EventKind.DROPOFF]
+        leave = ev[ev[:, 2] == EventKind.TO_CHARGER]
+        at_drop = {(t, v) for t, v in drop[:, :2]}
+        above[km] = sum(1 for t, v, soc in leave[:, [0, 1, 4]] if (t, v) in at_drop and soc >= 0.2)
+    assert above[None] == 0
+    assert above[150.0] > 0

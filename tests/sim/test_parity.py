@@ -221,3 +221,13 @@ def test_parity_event_decisions_and_range_quantile(make_sim: Callable[..., Simul
     spec = policy.native_spec()
     sim, ref = run_both(make_sim, sc, policy, events=spec)
     assert_same(sim, ref)
+
+
+def test_parity_min_range_at_events(make_sim: Callable[..., Simulator]) -> None:
+    """Vehicles sent to charge at drop-offs for a short range (policy.min_range_km) act identically in both engines."""
+    sc = base_scenario(**{"fleet.initial_soc": 0.5, "policy.range_quantile": 0.95, "policy.event_decisions": True,
+                          "policy.min_range_km": 150.0, "policy.reposition": "demand-seeking",
+                          "clock.horizon_days": 2.0})
+    policy = EightyTwentyPolicy(at_events=True)
+    sim, ref = run_both(make_sim, sc, policy, events=policy.native_spec())
+    assert_same(sim, ref)

@@ -170,6 +170,11 @@ class PolicyConfig:
             only on the decision grid: at a drop-off and at the end of a repositioning move a vehicle below
             low_soc goes to charge at once (a driver sees the gauge at drop-off). False = the paper's hourly
             decisions only.
+        min_range_km: with event_decisions, a vehicle whose range left at a drop-off or the end of a move
+            (stored energy less reserve_kwh, as km, less the range check's drive from there to the nearest
+            station) is below this also goes to charge, whatever its SoC: a driver whose range is too short
+            for the next fare charges instead of waiting for work the range check will never give it.
+            None = the SoC threshold only.
         reposition: what an IDLE vehicle that finds no job does: "none" (waits where it is, the paper),
             "demand-seeking" (drives toward the zone within reposition_max_s whose expected requests in the
             next reposition_lookahead_s most exceed the idle supply there; expected requests per zone and
@@ -194,6 +199,7 @@ class PolicyConfig:
     valley: ValleyLPConfig = field(default_factory=ValleyLPConfig)
     range_quantile: float | None = bounded(None, 0.0, 1.0, lo_open=True, hi_open=True)
     event_decisions: bool = False
+    min_range_km: float | None = bounded(None, 0.0, None)
     reposition: Literal["none", "demand-seeking", "return-to-stand"] = "none"
     stands: tuple[int, ...] = ()
     reposition_max_s: float = bounded(900.0, 0.0, None, lo_open=True)
@@ -206,6 +212,8 @@ class PolicyConfig:
         check_range("high_soc", self.high_soc, self.low_soc, 1.0)
         if (self.window_start_h is None) != (self.window_end_h is None):
             raise ConfigError("window_start_h and window_end_h must be given together")
+        if self.min_range_km is not None and not self.event_decisions:
+            raise ConfigError("min_range_km applies at vehicle events: set event_decisions = true")
         for i, z in enumerate(self.stands):
             check_range(f"stands[{i}]", z, 0, None)
 

@@ -260,6 +260,7 @@ class Simulator:
         ep[KS.EP_REPOS_MAX_S] = sc.policy.reposition_max_s
         ep[KS.EP_LOOKAHEAD_H] = sc.policy.reposition_lookahead_s / SECONDS_PER_HOUR
         ep[KS.EP_RESERVE_KWH] = sc.policy.reserve_kwh
+        ep[KS.EP_MIN_RANGE_KM] = -np.inf if sc.policy.min_range_km is None else sc.policy.min_range_km
         ep[KS.EP_START] = self.start_s
         dt = sc.downtime
         if dt is not None and dt.vehicle_rules:

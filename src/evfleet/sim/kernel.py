@@ -83,7 +83,8 @@ range_km there plus `ops.station_km` of the target plus the reserve. A move is a
 the vehicle becomes IDLE there. The demand forecast counts, at each midnight after the start, the requests
 released during the day that ended. Event decisions: with a native policy whose POL_EVENTS is set, a
 vehicle that ends a trip or a move with no deferred charge order applies the policy's rule at once (below
-low_soc: to the nearest station at the policy's rate and target) instead of becoming IDLE.
+low_soc, or with policy.min_range_km its km left after the reserve and `ops.station_km` of its zone below
+that: to the nearest station at the policy's rate and target) instead of becoming IDLE.
 
 State: every kernel takes the run's `KernelState` (`evfleet.sim.state`), a NamedTuple of groups of plain
 arrays, so a call names what it passes and a row index names what it reads:
@@ -301,6 +302,7 @@ from evfleet.sim.state import (
     EP_RECOVERY,
     EP_REPOS,
     EP_REPOS_MAX_S,
+    EP_MIN_RANGE_KM,
     EP_RESERVE_KWH,
     EP_RETIRE,
     EP_SHARING,
@@ -1079,7 +1081,8 @@ def _leg_done(ks: KernelState, v: int, t: float) -> None:
         _become_idle(ks, v, t)  # into maintenance before any deferred charge order or event rule
     elif vb[VB_PENDING, v]:
         _depart_charger(ks, v, vi[VI_PSTATION, v], t)
-    elif pol[POL_ON] != 0.0 and pol[POL_EVENTS] != 0.0 and _rule_charges(pol, t, IDLE, vf[VF_SOC, v]):
+    elif pol[POL_ON] != 0.0 and pol[POL_EVENTS] != 0.0 and _rule_charges(pol, t, IDLE, vf[VF_SOC, v],
+                                                                         _short_of_range(ks, v)):
         vf[VF_RATE, v] = pol[POL_RATE]
         vf[VF_TARGET, v] = pol[POL_HIGH]
         vb[VB_HELD, v] = False
@@ -2046,9 +2049,18 @@ def _rule_wants(pol: F64, st: int, soc: float) -> bool:
 
 
 @_no_rc
-def _rule_charges(pol: F64, t: float, st: int, soc: float) -> bool:
-    """The native rule asked at a vehicle event at t (a vehicle about to become `st`)."""
-    return _in_window(pol, t) and _rule_wants(pol, st, soc)
+def _rule_charges(pol: F64, t: float, st: int, soc: float, short: bool) -> bool:
+    """The native rule asked at a vehicle event at t (a vehicle about to become `st`; short of range)."""
+    return _in_window(pol, t) and (short or _rule_wants(pol, st, soc))
+
+
+@_no_rc
+def _short_of_range(ks: KernelState, v: int) -> bool:
+    """policy.min_range_km: v's km left after the reserve and the drive to its nearest station is below it."""
+    ep = ks.params.ep
+    km = ((ks.bs.energy_kwh[v] - ep[EP_RESERVE_KWH]) / ks.bp.consumption_kwh_per_km
+          - ks.ops.station_km[ks.fleet.vi[VI_ZONE, v]])
+    return km < ep[EP_MIN_RANGE_KM]
 
 
 @_no_rc

@@ -59,7 +59,8 @@ EP_GRID_NOM = 15  # the nominal fleet-wide limit (EP_GRID_LIMIT is the one in fo
 EP_REPOS, EP_REPOS_MAX_S, EP_LOOKAHEAD_H, EP_RESERVE_KWH, EP_START = range(16, 21)
 # vehicle maintenance: any rule on (0/1), odometer interval km (0: none), its service duration s
 EP_VMAINT, EP_VMAINT_KM, EP_VMAINT_SERVICE_S = 21, 22, 23
-N_EP = 24
+EP_MIN_RANGE_KM = 24  # policy.min_range_km of the event rule (-inf: none)
+N_EP = 25
 
 # Native (compiled) threshold policies (pol, float64): the same rules as evfleet.policies.baseline.
 POL_ON, POL_KIND, POL_LOW, POL_HIGH, POL_RATE, POL_LEVEL, POL_WSTART, POL_WEND, POL_INTERVAL, POL_START = range(10)
