@@ -68,38 +68,65 @@ def allocate_kw(
     [30.0, 30.0, 50.0]
     """
     k = request_kw.shape[0]
-    m = station_limit_kw.shape[0]
     out = np.zeros(k)
+    allocate_into(request_kw, station_of, station_limit_kw, grid_limit_kw, rule, priority, k, out,
+                  np.zeros(station_limit_kw.shape[0]), np.zeros(k, np.int64))
+    return out
+
+
+@nb.njit(cache=True)
+def allocate_into(
+    request_kw: npt.NDArray[np.float64],
+    station_of: npt.NDArray[np.int64],
+    station_limit_kw: npt.NDArray[np.float64],
+    grid_limit_kw: float,
+    rule: int,
+    priority: npt.NDArray[np.int64],
+    k: int,
+    out: npt.NDArray[np.float64],
+    per_station: npt.NDArray[np.float64],
+    order: npt.NDArray[np.int64],
+) -> None:
+    """`allocate_kw` over the first k entries of the arrays, written into `out[:k]`; allocates nothing.
+
+    `per_station` (n_stations,) and `order` (>= k,) are scratch: the compiled engine calls this every tick.
+    """
+    m = station_limit_kw.shape[0]
     if rule == 0:
-        tot = np.zeros(m)
-        for i in range(k):
-            tot[station_of[i]] += request_kw[i]
-        scale = np.ones(m)
         for s in range(m):
-            if tot[s] > station_limit_kw[s]:
-                scale[s] = station_limit_kw[s] / tot[s]
+            per_station[s] = 0.0
+        for i in range(k):
+            per_station[station_of[i]] += request_kw[i]
         total = 0.0
         for i in range(k):
-            out[i] = request_kw[i] * scale[station_of[i]]
+            s = station_of[i]
+            out[i] = request_kw[i] * (station_limit_kw[s] / per_station[s] if per_station[s] > station_limit_kw[s]
+                                      else 1.0)
             total += out[i]
         if total > grid_limit_kw:
             g = grid_limit_kw / total
             for i in range(k):
                 out[i] *= g
-        return out
-    order = np.argsort(priority, kind="mergesort")
-    head = station_limit_kw.copy()
+        return
+    for j in range(k):  # stable insertion sort by priority (k is a few ports): ties keep their position
+        order[j] = j
+        p = j
+        while p > 0 and priority[order[p - 1]] > priority[j]:
+            order[p] = order[p - 1]
+            p -= 1
+        order[p] = j
+    for s in range(m):
+        per_station[s] = station_limit_kw[s]  # headroom
     grid = grid_limit_kw
     for j in range(k):
         i = order[j]
         s = station_of[i]
-        x = min(request_kw[i], head[s], grid)
+        x = min(request_kw[i], per_station[s], grid)
         if x < 0.0:
             x = 0.0
         out[i] = x
-        head[s] -= x
+        per_station[s] -= x
         grid -= x
-    return out
 
 
 @nb.njit(cache=True)

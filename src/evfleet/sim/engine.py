@@ -290,7 +290,7 @@ class Simulator:
             params=params,
             counters=KS.new_counters(self.start_s, n, 3 + int(np.ceil(pmax / HIST_BIN_KW))),
             records=KS.new_records(n, self.n_stations, self.record, self.record_events),
-            work=KS.new_work(n, self.tk.n_zones),
+            work=KS.new_work(n, self.tk.n_zones, self.n_stations),
             idle_zones=new_zone_index(self.tk.n_zones, n),
             ops=KS.Operations(
                 range_km=self.range_km, station_km=self.station_reserve_km, stands=self.stand_zones,

@@ -12,7 +12,7 @@ limits are nominal x the grid-headroom factor at t0. A decision time applies the
    each to the closest vehicle by expected travel time at t0, ties to the lower index, bounded by
    `max_pickup_s`; found through the zone index of IDLE vehicles, `evfleet.sim.dispatch`, with exactly
    a full scan's result) or batch (min-cost assignment); departures sample their leg now, in job order;
-2. allocate charging power to every plugged vehicle (`evfleet.charging.allocate_kw`; request =
+2. allocate charging power to every plugged vehicle (`evfleet.charging.power.allocate_into`; request =
    min(rate, port max, taper limit / efficiency), shared under the station and grid limits);
 3. process vehicle events in (time, vehicle index) order at their true times: a leg ends (pickup,
    drop-off, arrival at a station), a battery runs empty (stranding), charging reaches its target or
@@ -115,7 +115,7 @@ import numpy.typing as npt
 
 from evfleet.battery.kernel import apply_segment, charge_energy, drive_energy_kwh, idle, max_charge_kw, temperature_c
 from evfleet.battery.state import BatteryParams, BatteryState
-from evfleet.charging.power import allocate_kw, headroom_factor
+from evfleet.charging.power import allocate_into, headroom_factor
 from evfleet.charging.schedule import schedule_index
 from evfleet.charging.stations import (
     SF_DEFF,
@@ -239,6 +239,14 @@ from evfleet.sim.state import (
     A_TO_CHARGER_KM,
     A_TS_GRID_KWH,
     A_TS_PEAK_KW,
+    AF_EXPORT,
+    AF_IMPORT,
+    AF_PART,
+    AF_REQUEST,
+    AI_ORDER,
+    AI_PRIORITY,
+    AI_STATION,
+    AI_VEHICLE,
     C_ABOVE_TICKS,
     C_COMPLETED,
     C_FAILED,
@@ -296,13 +304,13 @@ from evfleet.sim.state import (
     EP_HISTBIN,
     EP_LOOKAHEAD_H,
     EP_MAXPICKUP,
+    EP_MIN_RANGE_KM,
     EP_PATIENCE,
     EP_REC_EVENTS,
     EP_RECORD,
     EP_RECOVERY,
     EP_REPOS,
     EP_REPOS_MAX_S,
-    EP_MIN_RANGE_KM,
     EP_RESERVE_KWH,
     EP_RETIRE,
     EP_SHARING,
@@ -1686,60 +1694,63 @@ def _try_reposition(ks: KernelState, v: int, t: float) -> None:
     _log(ks, t, v, EV_REPOSITION, z, vf[VF_SOC, v])
 
 
-@_rc
+@_no_rc
 def _allocate(ks: KernelState, t0: float, t1: float) -> None:
-    vi, _, vf = ks.fleet
+    """Share the tick's charging power (`allocate_into`, in the scratch rows of `ks.work`) and plan each plug."""
+    vi, vb, vf = ks.fleet
     sf = ks.stations.sf
     ep = ks.params.ep
     acc = ks.counters.acc
+    ai, af, per_station = ks.work.alloc_i, ks.work.alloc_f, ks.work.alloc_s
     n = vi.shape[1]
     m = sf.shape[1]
-    k = 0
-    for v in range(n):
-        if vi[VI_STATUS, v] == CHARGING:
-            k += 1
     for s in range(m):
         sf[SF_USED, s] = 0.0
         sf[SF_XUSED, s] = 0.0
         sf[SF_POWER, s] = 0.0
     acc[A_GRID_USED_KW] = 0.0
     acc[A_GRID_XUSED_KW] = 0.0
-    if k == 0:
-        return
-    idx = np.empty(k, np.int64)
-    req = np.empty(k)
-    sof = np.empty(k, np.int64)
-    pri = np.empty(k, np.int64)
     k = 0
+    n_exp = 0
     for v in range(n):
         if vi[VI_STATUS, v] == CHARGING:
-            idx[k] = v
-            req[k] = _request_kw(vi, ks.fleet.vb, vf, sf, ks.bp, v)
-            sof[k] = vi[VI_STATION, v]
-            pri[k] = vi[VI_PLUGSEQ, v]
+            ai[AI_VEHICLE, k] = v
+            af[AF_REQUEST, k] = _request_kw(vi, vb, vf, sf, ks.bp, v)
+            ai[AI_STATION, k] = vi[VI_STATION, v]
+            ai[AI_PRIORITY, k] = vi[VI_PLUGSEQ, v]
+            if af[AF_REQUEST, k] < 0.0:
+                n_exp += 1
             k += 1
-    n_exp = 0
-    for i in range(k):
-        if req[i] < 0.0:
-            n_exp += 1
+    if k == 0:
+        return
+    rule = int(ep[EP_SHARING])
     if n_exp == 0:
-        x = allocate_kw(req, sof, sf[SF_LIMIT], ep[EP_GRID_LIMIT], int(ep[EP_SHARING]), pri)
+        allocate_into(af[AF_REQUEST], ai[AI_STATION], sf[SF_LIMIT], ep[EP_GRID_LIMIT], rule, ai[AI_PRIORITY], k,
+                      af[AF_IMPORT], per_station, ai[AI_ORDER])
     else:  # vehicle-to-grid: imports and exports each share the same limits
-        x = allocate_kw(np.maximum(req, 0.0), sof, sf[SF_LIMIT], ep[EP_GRID_LIMIT], int(ep[EP_SHARING]), pri)
-        y = allocate_kw(np.maximum(-req, 0.0), sof, sf[SF_LIMIT], ep[EP_GRID_LIMIT], int(ep[EP_SHARING]), pri)
         for i in range(k):
-            if req[i] < 0.0:
-                x[i] = -y[i]
+            af[AF_PART, i] = max(af[AF_REQUEST, i], 0.0)
+        allocate_into(af[AF_PART], ai[AI_STATION], sf[SF_LIMIT], ep[EP_GRID_LIMIT], rule, ai[AI_PRIORITY], k,
+                      af[AF_IMPORT], per_station, ai[AI_ORDER])
+        for i in range(k):
+            af[AF_PART, i] = max(-af[AF_REQUEST, i], 0.0)
+        allocate_into(af[AF_PART], ai[AI_STATION], sf[SF_LIMIT], ep[EP_GRID_LIMIT], rule, ai[AI_PRIORITY], k,
+                      af[AF_EXPORT], per_station, ai[AI_ORDER])
+        for i in range(k):
+            if af[AF_REQUEST, i] < 0.0:
+                af[AF_IMPORT, i] = -af[AF_EXPORT, i]
     tot = 0.0
     for i in range(k):
-        v = idx[i]
-        vf[VF_POWER, v] = x[i]
-        if x[i] < 0.0:
-            sf[SF_XUSED, sof[i]] -= x[i]
-            acc[A_GRID_XUSED_KW] -= x[i]
+        v = ai[AI_VEHICLE, i]
+        x = af[AF_IMPORT, i]
+        s = ai[AI_STATION, i]
+        vf[VF_POWER, v] = x
+        if x < 0.0:
+            sf[SF_XUSED, s] -= x
+            acc[A_GRID_XUSED_KW] -= x
         else:
-            sf[SF_USED, sof[i]] += x[i]
-            tot += x[i]
+            sf[SF_USED, s] += x
+            tot += x
         _plan(ks, v, t0, t1)
         if vf[VF_EVENT, v] < t1:
             _push_event(ks, v)

@@ -184,6 +184,12 @@ RECORD_COUNTERS = (C_NEV, C_NSESS, C_NSTRAND, C_NTS, C_NDAILY)
 DK_BOUND_B, DK_PASS_T, DK_PASS_B, DK_OFFERED, DK_JOINS, DK_JOINED = range(6)
 #: dispatch_key holding nothing: no bounds, no pass, one join not offered (so no pass can be skipped).
 DISPATCH_KEY_NONE = (-1, -1, -1, -1, 1, -1)
+# Rows of Work.alloc_i (plugged vehicle, its station, its plug order, FIFO order) and Work.alloc_f (request,
+# import allocation, export allocation, the request's positive or negative part).
+AI_VEHICLE, AI_STATION, AI_PRIORITY, AI_ORDER = range(4)
+N_AI = 4
+AF_REQUEST, AF_IMPORT, AF_EXPORT, AF_PART = range(4)
+N_AF = 4
 
 
 class Work(NamedTuple):
@@ -196,6 +202,10 @@ class Work(NamedTuple):
     job id below it was offered to the available vehicles, at that pass or at its release), the vehicles
     that joined the available set since without being offered the waiting jobs, and the first of them.
     `drop_dispatch_cache` (orders may release held vehicles) leaves nothing to rely on.
+
+    The power allocation of every tick (`kernel._allocate`, which allocates nothing): `alloc_i` rows AI_*
+    (the plugged vehicles, their stations, their plug order, the FIFO order), `alloc_f` rows AF_* (their
+    requests, import and export allocations, one more row), `alloc_s` one value per station.
     """
 
     heap_t: F64
@@ -203,6 +213,9 @@ class Work(NamedTuple):
     scratch: F64
     dispatch_bound: F64
     dispatch_key: I64
+    alloc_i: I64
+    alloc_f: F64
+    alloc_s: F64
 
 
 class OrderArrays(NamedTuple):
@@ -296,11 +309,12 @@ def new_counters(start_s: int, n_vehicles: int, hist_bins: int) -> Counters:
     return Counters(ctr=ctr, acc=np.zeros(N_ACC, dtype=np.float64), hist=np.zeros(hist_bins, dtype=np.int64))
 
 
-def new_work(n_vehicles: int, n_zones: int) -> Work:
-    """Scratch arrays of a fleet of n vehicles in a city of n_zones zones."""
+def new_work(n_vehicles: int, n_zones: int, n_stations: int) -> Work:
+    """Scratch arrays of a fleet of n vehicles in a city of n_zones zones with n_stations stations."""
     n = n_vehicles
     return Work(heap_t=np.zeros(n + 1), heap_v=np.zeros(n + 1, dtype=np.int64), scratch=np.zeros(n),
-                dispatch_bound=np.full(n_zones, np.nan), dispatch_key=np.array(DISPATCH_KEY_NONE, dtype=np.int64))
+                dispatch_bound=np.full(n_zones, np.nan), dispatch_key=np.array(DISPATCH_KEY_NONE, dtype=np.int64),
+                alloc_i=np.zeros((N_AI, n), dtype=np.int64), alloc_f=np.zeros((N_AF, n)), alloc_s=np.zeros(n_stations))
 
 
 def new_order_arrays(n_vehicles: int) -> OrderArrays:
