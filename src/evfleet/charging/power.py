@@ -28,6 +28,9 @@ import numpy.typing as npt
 
 from evfleet.units import SECONDS_PER_DAY, SECONDS_PER_HOUR
 
+F64 = npt.NDArray[np.float64]
+I64 = npt.NDArray[np.int64]
+
 
 class SharingRule(IntEnum):
     """How power is shared when a station or the grid limit binds."""
@@ -40,14 +43,8 @@ SHARING_NAMES = {"proportional": SharingRule.PROPORTIONAL, "fifo": SharingRule.F
 
 
 @nb.njit(cache=True)
-def allocate_kw(
-    request_kw: npt.NDArray[np.float64],
-    station_of: npt.NDArray[np.int64],
-    station_limit_kw: npt.NDArray[np.float64],
-    grid_limit_kw: float,
-    rule: int,
-    priority: npt.NDArray[np.int64],
-) -> npt.NDArray[np.float64]:
+def allocate_kw(request_kw: F64, station_of: I64, station_limit_kw: F64, grid_limit_kw: float, rule: int,
+                priority: I64) -> F64:
     """Grid-side power of each plugged vehicle under station and grid limits.
 
     Args:
@@ -75,18 +72,8 @@ def allocate_kw(
 
 
 @nb.njit(cache=True)
-def allocate_into(
-    request_kw: npt.NDArray[np.float64],
-    station_of: npt.NDArray[np.int64],
-    station_limit_kw: npt.NDArray[np.float64],
-    grid_limit_kw: float,
-    rule: int,
-    priority: npt.NDArray[np.int64],
-    k: int,
-    out: npt.NDArray[np.float64],
-    per_station: npt.NDArray[np.float64],
-    order: npt.NDArray[np.int64],
-) -> None:
+def allocate_into(request_kw: F64, station_of: I64, station_limit_kw: F64, grid_limit_kw: float, rule: int,
+                  priority: I64, k: int, out: F64, per_station: F64, order: I64) -> None:
     """`allocate_kw` over the first k entries of the arrays, written into `out[:k]`; allocates nothing.
 
     `per_station` (n_stations,) and `order` (>= k,) are scratch: the compiled engine calls this every tick.

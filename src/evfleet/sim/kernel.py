@@ -446,7 +446,6 @@ _drop_stale_cache()
 I64 = npt.NDArray[np.int64]
 F64 = npt.NDArray[np.float64]
 B8 = npt.NDArray[np.bool_]
-U64 = npt.NDArray[np.uint64]
 
 # Vehicle statuses, job states, order kinds and event kinds as plain ints for the compiled code (numba
 # freezes module-level ints as constants); the enums are their one definition.
@@ -975,10 +974,20 @@ def _dequeue(si: I64, qu: I64, s: int, v: int) -> None:
 
 
 @_no_rc
+def _take_queue_head(ks: KernelState, s: int, t: float) -> int:
+    """The first vehicle queued at station s leaves the queue at t (battery advanced to t); returns it."""
+    si, _, _, qu = ks.stations
+    w = qu[s, 0]
+    _dequeue(si, qu, s, w)
+    _advance_vehicle(ks, w, t)
+    return w
+
+
+@_no_rc
 def _unplug(ks: KernelState, v: int, t: float, in_tick: bool, t_end: float) -> None:
     """End v's session at t (its battery already advanced to t); give the port to the queue head."""
     vi, _, vf = ks.fleet
-    si, sf, pv, qu = ks.stations
+    si, sf, pv, _ = ks.stations
     ctr, acc, _ = ks.counters
     s = vi[VI_STATION, v]
     p = vi[VI_PORT, v]
@@ -1007,10 +1016,7 @@ def _unplug(ks: KernelState, v: int, t: float, in_tick: bool, t_end: float) -> N
     vf[VF_POWER, v] = 0.0
     vi[VI_PORT, v] = -1
     if si[SI_QLEN, s] > 0 and p < si[SI_PORTS, s] - si[SI_PDOWN, s]:  # a failed port is not handed on
-        head = qu[s, 0]
-        _dequeue(si, qu, s, head)
-        _advance_vehicle(ks, head, t)
-        _plug(ks, head, s, p, t, in_tick, t_end)
+        _plug(ks, _take_queue_head(ks, s, t), s, p, t, in_tick, t_end)
 
 
 @_no_rc
@@ -1279,7 +1285,7 @@ def _apply_downtime(ks: KernelState, t: int) -> None:
     Queued vehicles go first, in queue order, then plugged ones in port order. At a station that is up,
     vehicles on failed ports (port outages) queue first, in port order, before the queue fills free ports.
     """
-    si, _, pv, qu = ks.stations
+    si, _, pv, _ = ks.stations
     ctr = ks.counters.ctr
     ft = float(t)
     any_up = _any_up(si)
@@ -1288,9 +1294,7 @@ def _apply_downtime(ks: KernelState, t: int) -> None:
             if not any_up:
                 continue
             while si[SI_QLEN, s] > 0:
-                w = qu[s, 0]
-                _dequeue(si, qu, s, w)
-                _advance_vehicle(ks, w, ft)
+                w = _take_queue_head(ks, s, ft)
                 ctr[C_REROUTES] += 1
                 _depart_charger(ks, w, s, ft)
             for p in range(si[SI_PORTS, s]):
@@ -1307,10 +1311,7 @@ def _apply_downtime(ks: KernelState, t: int) -> None:
                 p = _free_port(si, pv, s)
                 if p < 0:
                     break
-                w = qu[s, 0]
-                _dequeue(si, qu, s, w)
-                _advance_vehicle(ks, w, ft)
-                _plug(ks, w, s, p, ft, False, ft)
+                _plug(ks, _take_queue_head(ks, s, ft), s, p, ft, False, ft)
 
 
 @_no_rc
