@@ -97,6 +97,7 @@ class ValleyLPConfig:
 
     Attributes:
         horizon_h: planning horizon in hourly steps, h (24: the plan always sees the next low-demand night).
+        replan_every_h: solve the LP every this many decisions; in between, follow the last plan's hours.
         soc_floor: the plan keeps every vehicle above this SoC (a soft floor; a vehicle expected to reach
             it within `urgent_h` charges at once), fraction.
         soc_high: sessions charge to this SoC; the plan never fills a vehicle above it, fraction.
@@ -120,6 +121,7 @@ class ValleyLPConfig:
     """
 
     horizon_h: int = bounded(24, 2, SECONDS_PER_WEEK // SECONDS_PER_HOUR)
+    replan_every_h: int = 1
     soc_floor: float = bounded(0.3, 0.0, 1.0)
     soc_high: float = 0.8
     peak_free_kw: float = bounded(0.0, 0.0, None)
@@ -136,6 +138,7 @@ class ValleyLPConfig:
     def __post_init__(self) -> None:
         check_bounds(self)
         check_range("soc_high", self.soc_high, self.soc_floor, 1.0, lo_open=True)
+        check_range("replan_every_h", self.replan_every_h, 1, self.horizon_h - 1)
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -78,6 +78,11 @@ _ENERGY_TIE = 1e-4
 _MIN_RATE_KW = 2.0
 
 
+def _is(status: npt.NDArray[np.int64], kinds: tuple[int, int]) -> npt.NDArray[np.bool_]:
+    """Whether each status is one of two kinds (np.isin is ten times slower on 50 values)."""
+    return (status == kinds[0]) | (status == kinds[1])
+
+
 class ValleyPlan(NamedTuple):
     """A solved plan and the forecast it used, per hourly step.
 
@@ -152,8 +157,8 @@ class ValleyLPPolicy:
         t = view.t_s
         odo = float(view.odometer_km.sum())
         st = view.status
-        busy = float(np.isin(st, _BUSY).sum())
-        on_road = float(((view.station < 0) & ~np.isin(st, _OUT)).sum())
+        busy = float(_is(st, _BUSY).sum())
+        on_road = float(((view.station < 0) & ~_is(st, _OUT)).sum())
         if self._last is not None:
             t0, done0, rej0, rev0, odo0, busy0, road0 = self._last
             hours = max((t - t0) / SECONDS_PER_HOUR, 1e-9)
@@ -176,33 +181,39 @@ class ValleyLPPolicy:
         self._observe(view)
         self.peak_kw = max(self.peak_kw, float(view.grid_power_kw))
         orders = Orders.keep(view.n_vehicles)
-        if np.isin(view.status, _OUT).all():
+        if _is(view.status, _OUT).all():
             return orders
-        t1 = time.perf_counter()
-        self.plan_last = self.plan(view)
-        self.solve_times_s.append(time.perf_counter() - t1)
-        out = self._orders(view, self.plan_last, orders)
+        last = self.plan_last
+        k = -1 if last is None else int((view.t_s - last.t_s) // SECONDS_PER_HOUR)
+        if last is None or k >= self.cfg.replan_every_h or k >= last.power_kw.size - 1:
+            t1 = time.perf_counter()
+            self.plan_last = last = self.plan(view)
+            self.solve_times_s.append(time.perf_counter() - t1)
+            k = 0
+        now = last if k == 0 else ValleyPlan(view.t_s, last.power_kw[k:], last.peak_kw, last.free[k:],
+                                             last.drive_kwh[k:])
+        out = self._orders(view, now, orders)
         self.decide_times_s.append(time.perf_counter() - t0)
         return out
 
     def station_of(self, view: SimView) -> npt.NDArray[np.int64]:
         """The station each vehicle would charge at: the one it is at or heading to, else its nearest."""
         st = np.asarray(view.station, np.int64)
-        zone = np.where(np.isin(view.status, _BUSY), view.dest_zone, view.zone)
+        zone = np.where(_is(view.status, _BUSY), view.dest_zone, view.zone)
         return np.where(st >= 0, st, view.nearest_station(zone))
 
     def _trip_h(self, view: SimView, station: npt.NDArray[np.int64]) -> npt.NDArray[np.float64]:
         """Expected drive from where each vehicle is (or will drop off) to its station, h (0 when plugged)."""
-        zone = np.where(np.isin(view.status, _BUSY), view.dest_zone, view.zone)
+        zone = np.where(_is(view.status, _BUSY), view.dest_zone, view.zone)
         d = view.expected_duration_s()[zone, view.station_zone[station]] / SECONDS_PER_HOUR
         return np.where(view.station >= 0, 0.0, d)
 
     def _availability(self, view: SimView, trip_h: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
         """Fraction of the coming hour each vehicle can spend plugged in (after its job and its trip)."""
-        on_job = np.isin(view.status, _BUSY)
+        on_job = _is(view.status, _BUSY)
         left = np.where(on_job, np.maximum(view.busy_until_s - view.t_s, 0.0) / SECONDS_PER_HOUR, 0.0)
         a = np.clip(1.0 - left - trip_h, 0.0, 1.0)
-        return np.where(np.isin(view.status, _OUT), 0.0, a)
+        return np.where(_is(view.status, _OUT), 0.0, a)
 
     def _demand(self, view: SimView, hours: npt.NDArray[np.int64], n: int) -> tuple[
             npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64], float]:
@@ -227,7 +238,7 @@ class ValleyLPPolicy:
         """Solve the fleet LP of the next `horizon_h` hours (module docstring)."""
         cfg = self.cfg
         H = int(cfg.horizon_h)
-        act = ~np.isin(view.status, _OUT)
+        act = ~_is(view.status, _OUT)
         n = int(act.sum())
         hours = np.arange(H) + view.t_s // SECONDS_PER_HOUR + 24 * view.start_weekday
         value, need, c, unit = self._demand(view, hours, n)
@@ -366,7 +377,7 @@ class ValleyLPPolicy:
     def _orders(self, view: SimView, plan: ValleyPlan, orders: Orders) -> Orders:
         """The hour's budget as orders (see the module docstring)."""
         cfg = self.cfg
-        act = ~np.isin(view.status, _OUT)
+        act = ~_is(view.status, _OUT)
         plugged = act & (view.station >= 0) & ~view.discharging
         pending = act & view.charge_pending & ~plugged
         station = self.station_of(view)
