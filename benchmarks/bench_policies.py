@@ -2,14 +2,14 @@
 
 Usage:
     python benchmarks/bench_policies.py [--scenario paper-nyc] [--data-dir ../shared/data] [--days 7]
-                                        [--policies eighty-twenty rolling-lp ppo:paper-nyc-per-vehicle]
+                                        [--policies eighty-twenty valley-lp rolling-lp ppo:paper-nyc-per-vehicle]
 
 For each policy the same scenario runs --days days in this process (one prepared context, so loading and
 the travel model are not timed) and the script prints the run's wall time, its ratio to the 80-20 run
 (the baseline, measured first in the same process, on the compiled fast path), the extrapolation to
 5 years, and the decision time per call (wall and CPU, mean and p95) for policies that time themselves:
-`rolling-lp` (LP build + HiGHS solve) and PPO (torch network vs the batched numpy actor on the same
-observations). Use --days 1825 for a real 5-year wall time.
+`rolling-lp` and `valley-lp` (LP build + HiGHS solve; valley-lp also the whole decision) and PPO (torch
+network vs the batched numpy actor on the same observations). Use --days 1825 for a real 5-year wall time.
 """
 
 from __future__ import annotations
@@ -45,7 +45,8 @@ def main() -> None:
     ap.add_argument("--scenario", default="paper-nyc")
     ap.add_argument("--data-dir", default=None)
     ap.add_argument("--days", type=float, default=7.0)
-    ap.add_argument("--policies", nargs="+", default=["eighty-twenty", "rolling-lp", "ppo:paper-nyc-per-vehicle"])
+    ap.add_argument("--policies", nargs="+",
+                    default=["eighty-twenty", "valley-lp", "rolling-lp", "ppo:paper-nyc-per-vehicle"])
     a = ap.parse_args()
     base = load_builtin(a.scenario).with_overrides({"clock.horizon_days": a.days})
     t = time.perf_counter()
@@ -68,10 +69,15 @@ def main() -> None:
         print(line)
         st = getattr(pol, "solve_times_s", None)
         if st:
-            cpu_s = pol.solve_cpu_s  # type: ignore[attr-defined]
-            print(f"{'':32s} LP per decision: wall mean {1e3 * np.mean(st):.1f} ms, p95 "
-                  f"{1e3 * np.percentile(st, 95):.1f} ms; cpu mean {1e3 * np.mean(cpu_s):.1f} ms, p95 "
-                  f"{1e3 * np.percentile(cpu_s, 95):.1f} ms ({len(st)} solves)")
+            cpu_s = getattr(pol, "solve_cpu_s", None)
+            cpu_txt = (f"; cpu mean {1e3 * np.mean(cpu_s):.1f} ms, p95 {1e3 * np.percentile(cpu_s, 95):.1f} ms"
+                       if cpu_s else "")
+            print(f"{'':32s} LP per solve: wall mean {1e3 * np.mean(st):.1f} ms, p95 "
+                  f"{1e3 * np.percentile(st, 95):.1f} ms{cpu_txt} ({len(st)} solves)")
+        dt = getattr(pol, "decide_times_s", None)
+        if dt:  # the whole decision: forecast update, LP, orders
+            print(f"{'':32s} per decision: wall mean {1e3 * np.mean(dt):.1f} ms, p95 "
+                  f"{1e3 * np.percentile(dt, 95):.1f} ms, max {1e3 * np.max(dt):.1f} ms ({len(dt)} decisions)")
         if name.startswith("ppo:"):
             from evfleet.sim.engine import Simulator
 

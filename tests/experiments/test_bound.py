@@ -12,12 +12,12 @@ from evfleet.experiments.runner import prepare, run_scenario
 
 POLICIES = [{"policy.name": "eighty-twenty"}, {"policy.name": "uncontrolled"},
             {"policy.name": "threshold", "policy.low_soc": 0.3, "policy.high_soc": 0.7, "policy.rate_kw": 25.0},
-            {"policy.name": "rolling-lp"}]
+            {"policy.name": "rolling-lp"}, {"policy.name": "valley-lp"}]
 
 
 @pytest.fixture(scope="module")
 def demo_runs(tmp_path_factory: pytest.TempPathFactory) -> list[Path]:
-    """Three-day demo runs of four policies (80-20, uncontrolled, a threshold rule, the LP)."""
+    """Three-day demo runs of five policies (80-20, uncontrolled, a threshold rule, the two LPs)."""
     base = load_builtin("demo").with_overrides({"clock.horizon_days": 3.0})
     ctx = prepare(base)
     out = []
