@@ -15,6 +15,7 @@ import pytest
 from evfleet.config import Scenario, SyntheticCityConfig, scenario_from_dict
 from evfleet.data.synthetic import make_demo_trips
 from evfleet.demand import TripReplay
+from evfleet.fleet.status import VehicleStatus as VS
 from evfleet.sim.engine import Simulator
 from evfleet.traffic import KdeTravelModel, fit_travel_model
 
@@ -68,3 +69,48 @@ def make_sim(tiny_city: tuple[pa.Table, np.ndarray[Any, Any], KdeTravelModel]) -
         return Simulator(sc, TripReplay(trips, sc.demand, sc.seed), model, **kw)
 
     return build
+
+
+class TinyStationView:
+    """Two vehicles plugged in at one station with `energy_kwh` each, nothing driven yet: what the LP policies read."""
+
+    n_vehicles = 2
+    n_stations = 1
+    t_s = 0
+    start_weekday = 0
+    capacity_nominal_kwh = 50.0
+    vehicle_max_charge_kw = 100.0
+    grid_limit_kw = float("inf")
+    grid_limit_now_kw = float("inf")
+    grid_power_kw = 0.0
+    jobs_completed = jobs_rejected = 0
+    revenue = 0.0
+
+    def __init__(self, energy_kwh: float) -> None:
+        self.status = np.array([VS.CHARGING, VS.CHARGING], np.int64)
+        self.station = np.array([0, 0], np.int64)
+        self.zone = self.dest_zone = np.array([0, 0], np.int64)
+        self.busy_until_s = np.zeros(2)
+        self.odometer_km = np.zeros(2)
+        self.capacity_kwh = np.array([50.0, 50.0])
+        self.energy_kwh = np.full(2, energy_kwh)
+        self.soh = np.ones(2)
+        self.charge_pending = np.zeros(2, np.bool_)
+        self.discharging = np.zeros(2, np.bool_)
+        self.station_efficiency = np.array([0.9])
+        self.station_port_max_kw = np.array([50.0])
+        self.station_zone = np.array([0], np.int64)
+        self.station_ports = np.array([2], np.int64)
+        self.station_ports_down = np.array([0], np.int64)
+        self.station_down = np.array([0], np.int64)
+        self.station_ports_busy = np.array([2], np.int64)
+        self.station_queue_len = np.array([0], np.int64)
+        self.station_limit_kw = np.array([10.0])
+
+    def expected_duration_s(self) -> np.ndarray[Any, Any]:
+        """No travel: the vehicles are at the station."""
+        return np.zeros((1, 1))
+
+    def nearest_station(self, zone: Any = None) -> np.ndarray[Any, Any]:
+        """The only station."""
+        return np.zeros(2, np.int64)

@@ -10,7 +10,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from conftest import base_scenario
+from conftest import TinyStationView, base_scenario
 from evfleet.config.sim import LPConfig
 from evfleet.fleet.status import VehicleStatus as VS
 from evfleet.policies import RollingHorizonLPPolicy, make_policy
@@ -75,46 +75,12 @@ def test_plans_and_every_tick_respect_ports_station_and_grid_limits(
     assert n_solved >= 1
 
 
-class TinyView:
-    """Two vehicles plugged in at one station, nothing driven yet: the fields the LP reads (test input)."""
-
-    n_vehicles = 2
-    n_stations = 1
-    t_s = 0
-    start_weekday = 0
-    capacity_nominal_kwh = 50.0
-    vehicle_max_charge_kw = 100.0
-    grid_limit_kw = float("inf")
-
-    def __init__(self) -> None:
-        self.status = np.array([VS.CHARGING, VS.CHARGING], np.int64)
-        self.station = np.array([0, 0], np.int64)
-        self.zone = self.dest_zone = np.array([0, 0], np.int64)
-        self.busy_until_s = np.zeros(2)
-        self.capacity_kwh = np.array([50.0, 50.0])
-        self.energy_kwh = np.array([31.0, 31.0])  # 9 kWh below soc_high = 0.8
-        self.soh = np.ones(2)
-        self.station_efficiency = np.array([0.9])
-        self.station_port_max_kw = np.array([50.0])
-        self.station_zone = np.array([0], np.int64)
-        self.station_ports = np.array([2], np.int64)
-        self.station_limit_kw = np.array([10.0])
-
-    def expected_duration_s(self) -> np.ndarray[Any, Any]:
-        """No travel: the vehicles are at the station."""
-        return np.zeros((1, 1))
-
-    def nearest_station(self, zone: Any = None) -> np.ndarray[Any, Any]:
-        """The only station."""
-        return np.zeros(2, np.int64)
-
-
 def test_tiny_case_equals_the_hand_solved_optimum() -> None:
     """Two plugged vehicles 9 kWh short behind a 10-kW station, 2 h: 10 kWh per hour, 10 kWh grid each, peak 10."""
     lp = LPConfig(horizon_h=2, step_h=1, peak_free_kw=0.0, soc_reserve=0.2, degradation_cost_vehicle_h=1e7,
                   peak_cost_vehicle_h_per_kw=0.01)
     pol = RollingHorizonLPPolicy(lp)
-    view: Any = TinyView()
+    view: Any = TinyStationView(31.0)  # 9 kWh below soc_high = 0.8
     pol.reset(view, 0)
     p = pol.plan(view)
     # reaching soc_high needs 2 x 9 / 0.9 = 20 kWh from the grid; the station passes 10 kWh per hour
@@ -128,4 +94,4 @@ def test_registered_and_configured_by_name() -> None:
     sc = base_scenario(**{"policy.name": "rolling-lp", "policy.lp": {"horizon_h": 8}})
     pol = make_policy(sc.policy, sc)
     assert isinstance(pol, RollingHorizonLPPolicy) and pol.lp.horizon_h == 8
-    assert pol.inv_alpha[0] == pytest.approx(1.0 / 0.2171, rel=1e-3)
+    assert pol.law.inv_alpha[0] == pytest.approx(1.0 / 0.2171, rel=1e-3)

@@ -10,9 +10,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from conftest import base_scenario
+from conftest import TinyStationView, base_scenario
 from evfleet.config.sim import ValleyLPConfig
-from evfleet.fleet.status import VehicleStatus as VS
 from evfleet.policies import ValleyLPPolicy, make_policy
 from evfleet.policies.valley_lp import ValleyPlan
 from evfleet.sim.api import OrderKind, Orders, SimView
@@ -66,56 +65,11 @@ def test_plans_and_every_tick_respect_ports_station_and_grid_limits(
     assert len(pol.solve_times_s) >= 1
 
 
-class TinyView:
-    """Two vehicles plugged in at one station, nothing driven yet: the fields the policy reads (test input)."""
-
-    n_vehicles = 2
-    n_stations = 1
-    t_s = 0
-    start_weekday = 0
-    capacity_nominal_kwh = 50.0
-    vehicle_max_charge_kw = 100.0
-    grid_limit_kw = float("inf")
-    grid_limit_now_kw = float("inf")
-    grid_power_kw = 0.0
-    jobs_completed = jobs_rejected = 0
-    revenue = 0.0
-
-    def __init__(self) -> None:
-        self.status = np.array([VS.CHARGING, VS.CHARGING], np.int64)
-        self.station = np.array([0, 0], np.int64)
-        self.zone = self.dest_zone = np.array([0, 0], np.int64)
-        self.busy_until_s = np.zeros(2)
-        self.odometer_km = np.zeros(2)
-        self.capacity_kwh = np.array([50.0, 50.0])
-        self.energy_kwh = np.array([19.0, 19.0])  # floor 0.3 = 15 kWh: 4 kWh above it
-        self.soh = np.ones(2)
-        self.charge_pending = np.zeros(2, np.bool_)
-        self.discharging = np.zeros(2, np.bool_)
-        self.station_efficiency = np.array([0.9])
-        self.station_port_max_kw = np.array([50.0])
-        self.station_zone = np.array([0], np.int64)
-        self.station_ports = np.array([2], np.int64)
-        self.station_ports_down = np.array([0], np.int64)
-        self.station_down = np.array([0], np.int64)
-        self.station_ports_busy = np.array([2], np.int64)
-        self.station_queue_len = np.array([0], np.int64)
-        self.station_limit_kw = np.array([10.0])
-
-    def expected_duration_s(self) -> np.ndarray[Any, Any]:
-        """No travel: the vehicles are at the station."""
-        return np.zeros((1, 1))
-
-    def nearest_station(self, zone: Any = None) -> np.ndarray[Any, Any]:
-        """The only station."""
-        return np.zeros(2, np.int64)
-
-
 def test_tiny_case_equals_the_hand_solved_optimum() -> None:
     """Two plugged vehicles 4 kWh above the floor, 4 kWh/h each, floor 1 h early: 8 then 16 kWh, flat 8.89 kW."""
     cfg = ValleyLPConfig(horizon_h=2)
     pol = ValleyLPPolicy(cfg)
-    view: Any = TinyView()
+    view: Any = TinyStationView(19.0)  # floor 0.3 = 15 kWh: 4 kWh above it
     pol.reset(view, 0)
     p = pol.plan(view)
     # nothing seen yet: 4 kWh per vehicle-hour, no vehicle free; the floor binds one decision (4 kWh) early, so

@@ -115,26 +115,53 @@ class HourOfWeekForecast:
         return np.where(self.seen_week[h][:, None], self.week[h], out)
 
 
+class DamageLaw(NamedTuple):
+    """The battery model's cycle-damage law as the LP policies price it (DEFAULT_LAW: wan_rainflow, BYD e6).
+
+    Attributes:
+        inv_alpha: 1/alpha of the damage law per stage (3 values).
+        soh_above: SoH bounds of stages 1 and 2.
+        loss_per_cycle: kappa x l_eol / n_cref, fraction of nameplate lost per full reference cycle.
+        consumption_kwh_per_km: battery-side driving consumption, kWh/km.
+    """
+
+    inv_alpha: tuple[float, ...] = (4.606, 3.771, 3.830)
+    soh_above: tuple[float, ...] = (0.933, 0.866)
+    loss_per_cycle: float = 0.2 / 513.0
+    consumption_kwh_per_km: float = 0.171
+
+    @classmethod
+    def of(cls, scenario: Any) -> DamageLaw:
+        """The law of the scenario's battery model and vehicle."""
+        from evfleet.battery.state import make_params
+
+        p = make_params(scenario.battery, scenario.fleet.vehicle)
+        return cls(tuple(float(a) for a in p.inv_alpha), tuple(float(x) for x in p.soh_above),
+                   float(p.kappa * p.damage_per_cycle), float(p.consumption_kwh_per_km))
+
+    def depth_slopes(self, soh: float, soc_high: float, soc_low: float) -> tuple[npt.NDArray[np.float64],
+                                                                                   npt.NDArray[np.float64]]:
+        """`depth_slopes` of the window [soc_low, soc_high] in the damage stage of a battery at soh."""
+        stage = 0 if soh > self.soh_above[0] else 1 if soh > self.soh_above[1] else 2
+        return depth_slopes(soc_high, soc_low, self.inv_alpha[stage], self.loss_per_cycle)
+
+
+#: The law of the default battery (wan_rainflow) and vehicle (BYD e6).
+DEFAULT_LAW = DamageLaw()
+
+
 class RollingHorizonLPPolicy:
     """The rolling-horizon LP policy (module docstring); settings in `policy.lp` (`LPConfig`).
 
     Args:
         lp: the LP settings.
-        inv_alpha: 1/alpha of the battery's damage law per stage (3 values).
-        soh_above: SoH bounds of stages 1 and 2.
-        loss_per_cycle: kappa x l_eol / n_cref, fraction of nameplate lost per full reference cycle.
-        consumption_kwh_per_km: battery-side driving consumption, kWh/km.
+        law: the battery's damage law and the driving consumption.
         name: label in outputs.
     """
 
-    def __init__(self, lp: LPConfig, inv_alpha: tuple[float, ...] = (4.606, 3.771, 3.830),
-                 soh_above: tuple[float, ...] = (0.933, 0.866), loss_per_cycle: float = 0.2 / 513.0,
-                 consumption_kwh_per_km: float = 0.171, name: str = "rolling-lp") -> None:
+    def __init__(self, lp: LPConfig, law: DamageLaw = DEFAULT_LAW, name: str = "rolling-lp") -> None:
         self.lp = lp
-        self.inv_alpha = tuple(float(a) for a in inv_alpha)
-        self.soh_above = tuple(float(s) for s in soh_above)
-        self.loss_per_cycle = float(loss_per_cycle)
-        self.kwh_per_km = float(consumption_kwh_per_km)
+        self.law = law
         self.name = name
         self.solve_times_s: list[float] = []  # wall and CPU time of each LP build + solve, s
         self.solve_cpu_s: list[float] = []
@@ -142,12 +169,7 @@ class RollingHorizonLPPolicy:
     @classmethod
     def from_config(cls, cfg: PolicyConfig, scenario: Any = None) -> RollingHorizonLPPolicy:
         """Build from [policy] (its `lp` table) and the scenario's battery model and vehicle."""
-        if scenario is None:
-            return cls(cfg.lp)
-        from evfleet.battery.state import make_params
-
-        p = make_params(scenario.battery, scenario.fleet.vehicle)
-        return cls(cfg.lp, p.inv_alpha, p.soh_above, p.kappa * p.damage_per_cycle, p.consumption_kwh_per_km)
+        return cls(cfg.lp) if scenario is None else cls(cfg.lp, DamageLaw.of(scenario))
 
     def reset(self, view: SimView, seed: int) -> None:
         """Forget the forecast and the plan (deterministic: `seed` is not used)."""
@@ -174,7 +196,8 @@ class RollingHorizonLPPolicy:
             busy = float(np.isin(st, _BUSY).sum())
             on_road = float(((view.station < 0) & ~np.isin(st, _OUT)).sum())
             self.forecast.observe(self._hour_of_week(view, t0), [
-                (view.revenue - rev0) / hours, busy, (odo - odo0) * self.kwh_per_km / hours, max(on_road, 1.0)])
+                (view.revenue - rev0) / hours, busy, (odo - odo0) * self.law.consumption_kwh_per_km / hours,
+                max(on_road, 1.0)])
         self._last = (t, view.jobs_completed, view.revenue, odo)
 
     # ------------------------------------------------------------------------------------------ decide
@@ -239,8 +262,7 @@ class RollingHorizonLPPolicy:
         trip_h = 2.0 * view.expected_duration_s()[zone, view.station_zone[st]] / SECONDS_PER_HOUR
         travel = np.where(plugged, 0.0, trip_h * unit / max(lp.min_session_kwh, 1.0))
         soh = float(np.median(view.soh[act]))
-        stage = 0 if soh > self.soh_above[0] else 1 if soh > self.soh_above[1] else 2
-        widths, slopes = depth_slopes(lp.soc_high, lp.soc_reserve, self.inv_alpha[stage], self.loss_per_cycle)
+        widths, slopes = self.law.depth_slopes(soh, lp.soc_high, lp.soc_reserve)
         K = widths.size
         nh = n * H
         iu = nh

@@ -61,7 +61,7 @@ from scipy.optimize import linprog
 
 from evfleet.config.sim import PolicyConfig, ValleyLPConfig
 from evfleet.fleet.status import VehicleStatus
-from evfleet.policies.horizon_lp import HourOfWeekForecast, depth_slopes
+from evfleet.policies.horizon_lp import DEFAULT_LAW, DamageLaw, HourOfWeekForecast
 from evfleet.sim.api import OrderKind, Orders, SimView
 from evfleet.units import SECONDS_PER_HOUR
 
@@ -106,21 +106,13 @@ class ValleyLPPolicy:
 
     Args:
         cfg: the policy settings.
-        inv_alpha: 1/alpha of the battery's damage law per stage (3 values).
-        soh_above: SoH bounds of stages 1 and 2.
-        loss_per_cycle: kappa x l_eol / n_cref, fraction of nameplate lost per full reference cycle.
-        consumption_kwh_per_km: battery-side driving consumption, kWh/km.
+        law: the battery's damage law and the driving consumption.
         name: label in outputs.
     """
 
-    def __init__(self, cfg: ValleyLPConfig, inv_alpha: tuple[float, ...] = (4.606, 3.771, 3.830),
-                 soh_above: tuple[float, ...] = (0.933, 0.866), loss_per_cycle: float = 0.2 / 513.0,
-                 consumption_kwh_per_km: float = 0.171, name: str = "valley-lp") -> None:
+    def __init__(self, cfg: ValleyLPConfig, law: DamageLaw = DEFAULT_LAW, name: str = "valley-lp") -> None:
         self.cfg = cfg
-        self.inv_alpha = tuple(float(a) for a in inv_alpha)
-        self.soh_above = tuple(float(s) for s in soh_above)
-        self.loss_per_cycle = float(loss_per_cycle)
-        self.kwh_per_km = float(consumption_kwh_per_km)
+        self.law = law
         self.name = name
         self.solve_times_s: list[float] = []  # wall time of each plan (LP build + solve) and each decision, s
         self.decide_times_s: list[float] = []
@@ -128,12 +120,7 @@ class ValleyLPPolicy:
     @classmethod
     def from_config(cls, cfg: PolicyConfig, scenario: Any = None) -> ValleyLPPolicy:
         """Build from [policy] (its `valley` table) and the scenario's battery model and vehicle."""
-        if scenario is None:
-            return cls(cfg.valley)
-        from evfleet.battery.state import make_params
-
-        p = make_params(scenario.battery, scenario.fleet.vehicle)
-        return cls(cfg.valley, p.inv_alpha, p.soh_above, p.kappa * p.damage_per_cycle, p.consumption_kwh_per_km)
+        return cls(cfg.valley) if scenario is None else cls(cfg.valley, DamageLaw.of(scenario))
 
     def reset(self, view: SimView, seed: int) -> None:
         """Forget the forecast and the plan (deterministic: `seed` is not used)."""
@@ -164,7 +151,7 @@ class ValleyLPPolicy:
             hours = max((t - t0) / SECONDS_PER_HOUR, 1e-9)
             done = view.jobs_completed - done0
             busy_mean = 0.5 * (busy + busy0)
-            drive = (odo - odo0) * self.kwh_per_km
+            drive = (odo - odo0) * self.law.consumption_kwh_per_km
             self._busy_vh += busy_mean * hours
             self._drive_kwh += drive
             self._done += done
@@ -347,8 +334,7 @@ class ValleyLPPolicy:
         if cfg.degradation_cost_vehicle_h <= 0.0:
             return np.zeros(0), np.zeros(0)
         soh = float(np.median(view.soh[act]))
-        stage = 0 if soh > self.soh_above[0] else 1 if soh > self.soh_above[1] else 2
-        widths, slopes = depth_slopes(cfg.soc_high, cfg.soc_floor, self.inv_alpha[stage], self.loss_per_cycle)
+        widths, slopes = self.law.depth_slopes(soh, cfg.soc_high, cfg.soc_floor)
         widths, slopes = widths[:-1], slopes[:-1]  # below the floor the floor cost applies
         levels = cfg.soc_high - np.concatenate([[0.0], np.cumsum(widths)[:-1]])
         dslope = np.diff(slopes, prepend=0.0)
