@@ -86,4 +86,4 @@ def test_registered_and_configured_by_name() -> None:
     sc = base_scenario(**{"policy.name": "valley-lp", "policy.valley": {"horizon_h": 8, "soc_floor": 0.25}})
     pol = make_policy(sc.policy, sc)
     assert isinstance(pol, ValleyLPPolicy) and pol.cfg.horizon_h == 8 and pol.cfg.soc_floor == 0.25
-    assert pol.inv_alpha[0] == pytest.approx(1.0 / 0.2171, rel=1e-3)
+    assert pol.law.inv_alpha[0] == pytest.approx(1.0 / 0.2171, rel=1e-3)
