@@ -199,6 +199,24 @@ class BatteryState(NamedTuple):
     chunk: npt.NDArray[np.float64]
 
 
+#: BatteryParams fields that make_params copies unchanged from BatteryConfig: (field, config field).
+_FROM_BATTERY: tuple[tuple[str, str], ...] = (
+    ("n_cref", "n_cref"), ("kappa", "cycle_aging_scale"), ("c_lo_per_h", "c_clamp_lo_per_h"),
+    ("c_hi_per_h", "c_clamp_hi_per_h"), ("c_ref_per_h", "c_ref_per_h"), ("t_lo_c", "t_clamp_lo_c"),
+    ("t_hi_c", "t_clamp_hi_c"), ("t_ref_c", "t_ref_c"), ("calendar", "calendar"),
+    ("cal_k_ref_per_sqrt_yr", "calendar_k_ref_per_sqrt_yr"), ("cal_a_soc", "calendar_a_soc"),
+    ("cal_ea_over_r_k", "calendar_ea_over_r_k"), ("temp_mean_c", "temperature_c"),
+    ("temp_daily_amp_c", "temperature_daily_amplitude_c"), ("temp_daily_peak_h", "temperature_daily_peak_h"),
+    ("temp_seasonal_amp_c", "temperature_seasonal_amplitude_c"),
+    ("temp_seasonal_peak_day", "temperature_seasonal_peak_day"), ("lfp_temp_c", "temperature_c"),
+)
+#: ... and from VehicleConfig.
+_FROM_VEHICLE: tuple[tuple[str, str], ...] = (
+    ("capacity_nom_kwh", "capacity_kwh"), ("consumption_kwh_per_km", "consumption_kwh_per_km"),
+    ("max_charge_kw", "max_charge_kw"), ("taper_knee_soc", "taper_knee_soc"),
+)
+
+
 def make_params(battery: BatteryConfig, vehicle: VehicleConfig, start_day_of_year: float = 0.0) -> BatteryParams:
     """Resolve the kernel constants from the battery and vehicle configs and the stage-parameter file.
 
@@ -257,6 +275,8 @@ def make_params(battery: BatteryConfig, vehicle: VehicleConfig, start_day_of_yea
             stacklevel=2,
         )
     return BatteryParams(
+        **{f: getattr(battery, c) for f, c in _FROM_BATTERY},
+        **{f: getattr(vehicle, c) for f, c in _FROM_VEHICLE},
         model_id=int(model_id),
         kernel_var=int(KERNEL_VARS[battery.kernel_var]),
         soh_above=tuple(table.soh_above),
@@ -264,24 +284,7 @@ def make_params(battery: BatteryConfig, vehicle: VehicleConfig, start_day_of_yea
         inv_beta=tuple(1.0 / b for b in table.beta),
         psi=tuple(table.psi),
         damage_per_cycle=battery.l_eol / battery.n_cref,
-        n_cref=battery.n_cref,
-        kappa=battery.cycle_aging_scale,
-        c_lo_per_h=battery.c_clamp_lo_per_h,
-        c_hi_per_h=battery.c_clamp_hi_per_h,
-        c_ref_per_h=battery.c_ref_per_h,
         temp_mode=int(TEMP_MODES[battery.temp_mode]),
-        t_lo_c=battery.t_clamp_lo_c,
-        t_hi_c=battery.t_clamp_hi_c,
-        t_ref_c=battery.t_ref_c,
-        calendar=battery.calendar,
-        cal_k_ref_per_sqrt_yr=battery.calendar_k_ref_per_sqrt_yr,
-        cal_a_soc=battery.calendar_a_soc,
-        cal_ea_over_r_k=battery.calendar_ea_over_r_k,
-        temp_mean_c=battery.temperature_c,
-        temp_daily_amp_c=battery.temperature_daily_amplitude_c,
-        temp_daily_peak_h=battery.temperature_daily_peak_h,
-        temp_seasonal_amp_c=battery.temperature_seasonal_amplitude_c,
-        temp_seasonal_peak_day=battery.temperature_seasonal_peak_day,
         climate=climate is not None,
         climate_mean_c=climate.mean_c if climate else (0.0,) * 12,
         climate_range_c=climate.range_c if climate else (0.0,) * 12,
@@ -290,14 +293,9 @@ def make_params(battery: BatteryConfig, vehicle: VehicleConfig, start_day_of_yea
         lfp_chunk_h=lfp.chunk_max_h,
         lfp_chunk_efc=lfp.chunk_max_efc,
         lfp_rest_c_per_h=lfp.rest_c_rate_per_h,
-        lfp_temp_c=battery.temperature_c,
         lfp_exp_cal=math.exp(lfp.coef[1] / t_k),
         lfp_lam=lfp.coef[2] / t_k,
         lfp_exp_cyc=math.exp(lfp.coef[7] / t_k) + math.exp(-lfp.coef[8] / t_k),
-        capacity_nom_kwh=vehicle.capacity_kwh,
-        consumption_kwh_per_km=vehicle.consumption_kwh_per_km,
-        max_charge_kw=vehicle.max_charge_kw,
-        taper_knee_soc=vehicle.taper_knee_soc,
         taper_end_kw=min(vehicle.taper_end_c_rate_per_h * vehicle.capacity_kwh, vehicle.max_charge_kw),
     )
 
