@@ -8,13 +8,13 @@ import json
 import sys
 from typing import Any
 
+from evfleet.cli.options import add_group
 from evfleet.config.cities import CITY_NAMES
 
 
 def register(sub: Any) -> None:
     """Add the `data` subcommand group."""
-    p = sub.add_parser("data", help="import trip files, download official data, show zone tables")
-    dsub = p.add_subparsers(dest="data_command", metavar="ACTION", required=True)
+    dsub = add_group(sub, "data", "import trip files, download official data, show zone tables", "data_command")
 
     imp = dsub.add_parser(
         "import", help="read raw trip files into one canonical trip table (Parquet) with a quality report",
@@ -33,8 +33,9 @@ def register(sub: Any) -> None:
     )
     imp.set_defaults(func=_import)
 
-    dl = dsub.add_parser("download", help="fetch official trip data into the cache (shared-data layout)")
-    dlsub = dl.add_subparsers(dest="download_city", metavar="CITY", required=True)
+    dlsub = add_group(
+        dsub, "download", "fetch official trip data into the cache (shared-data layout)", "download_city", "CITY"
+    )
     nyc = dlsub.add_parser("nyc", help="a TLC monthly trip file and the taxi zone lookup")
     nyc.add_argument("--service", required=True, choices=["yellow", "green", "fhvhv"])
     nyc.add_argument("--month", required=True, metavar="YYYY-MM")

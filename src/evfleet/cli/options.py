@@ -9,6 +9,16 @@ from typing import Any
 from evfleet.errors import ConfigError
 
 
+def add_group(sub: Any, name: str, help_text: str, dest: str, metavar: str = "ACTION") -> Any:
+    """Add subcommand `name` that takes a required subcommand of its own (stored as `args.<dest>`).
+
+    Returns:
+        The group's subparsers, to add its subcommands to.
+    """
+    group = sub.add_parser(name, help=help_text)
+    return group.add_subparsers(dest=dest, metavar=metavar, required=True)
+
+
 def parse_value(text: str) -> Any:
     """A --set value as TOML (numbers, booleans, quoted strings, arrays); bare words are strings.
 

@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from evfleet.cli.options import add_group
 from evfleet.experiments.figures import FIGURE_NAMES
 
 
@@ -36,8 +37,7 @@ def register(sub: Any) -> None:
                                                    "the data goes beside it")
     plot.set_defaults(func=_plot)
 
-    rp = sub.add_parser("reproduce", help="reproduce a published evaluation end to end")
-    rsub = rp.add_subparsers(dest="experiment", metavar="EXPERIMENT", required=True)
+    rsub = add_group(sub, "reproduce", "reproduce a published evaluation end to end", "experiment", "EXPERIMENT")
     paper = rsub.add_parser(
         "paper",
         help="the seed paper's evaluation: NYC 80-20 vs learned, Chicago transfer, battery-model sensitivity",

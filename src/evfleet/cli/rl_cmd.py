@@ -7,11 +7,12 @@ import json
 import sys
 from typing import Any
 
+from evfleet.cli.options import add_group
+
 
 def register(sub: Any) -> None:
     """Add the `rl` subcommand group."""
-    p = sub.add_parser("rl", help="train and evaluate learned (PPO) charging policies")
-    rsub = p.add_subparsers(dest="rl_command", metavar="ACTION", required=True)
+    rsub = add_group(sub, "rl", "train and evaluate learned (PPO) charging policies", "rl_command")
 
     tr = rsub.add_parser(
         "train",

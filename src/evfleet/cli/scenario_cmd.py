@@ -6,11 +6,12 @@ import argparse
 import sys
 from typing import Any
 
+from evfleet.cli.options import add_group
+
 
 def register(sub: Any) -> None:
     """Add the `scenario` subcommand group."""
-    p = sub.add_parser("scenario", help="list, show or validate scenarios")
-    ssub = p.add_subparsers(dest="scenario_command", metavar="ACTION", required=True)
+    ssub = add_group(sub, "scenario", "list, show or validate scenarios", "scenario_command")
     ls = ssub.add_parser("list", help="list built-in scenarios")
     ls.set_defaults(func=_list)
     show = ssub.add_parser("show", help="print the resolved TOML of a scenario (built-in name or file)")

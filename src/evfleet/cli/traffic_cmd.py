@@ -9,13 +9,13 @@ import tomllib
 from pathlib import Path
 from typing import Any
 
+from evfleet.cli.options import add_group
 from evfleet.config.cities import CITY_NAMES
 
 
 def register(sub: Any) -> None:
     """Add the `traffic` subcommand group."""
-    p = sub.add_parser("traffic", help="fit, evaluate or inspect zone-to-zone travel models")
-    tsub = p.add_subparsers(dest="traffic_command", metavar="ACTION", required=True)
+    tsub = add_group(sub, "traffic", "fit, evaluate or inspect zone-to-zone travel models", "traffic_command")
 
     fit = tsub.add_parser("fit", help="fit a travel model from trip files (raw or canonical)")
     fit.add_argument("trips", nargs="+", help="trip file(s), read with evfleet.data.load_trips")
