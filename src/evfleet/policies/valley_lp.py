@@ -1,4 +1,4 @@
-"""Forecast-driven fleet valley-filling LP charging ("valley-lp"), solved with HiGHS through scipy; issue 12.
+"""Forecast-driven fleet valley-filling LP charging ("valley-lp"), solved with HiGHS (highspy, hot-started); issue 12.
 
 Why not `rolling-lp`: on paper-nyc (1 year, seed 0) it lost 42 % of the revenue of 80-20. Its vehicles
 started 57,000 sessions a year at a mean SoC of 0.66 (80-20: 24,000 at 0.11), queued 1.2 h per session
@@ -54,10 +54,10 @@ from __future__ import annotations
 import time
 from typing import Any, NamedTuple
 
+import highspy
 import numpy as np
 import numpy.typing as npt
 import scipy.sparse as sp
-from scipy.optimize import linprog
 
 from evfleet.config.sim import PolicyConfig, ValleyLPConfig
 from evfleet.fleet.status import VehicleStatus
@@ -82,6 +82,81 @@ def _is(status: npt.NDArray[np.int64], kinds: tuple[int, int]) -> npt.NDArray[np
     """Whether each status is one of two kinds (np.isin is ten times slower on 50 values)."""
     return (status == kinds[0]) | (status == kinds[1])
 
+
+
+def _lp_matrices(H: int, K: int, eta: float, k_off: float) -> tuple[sp.csr_matrix, sp.csr_matrix]:
+    """The plan's constraint matrices over [P, s, w, E, Pk, z, D] (`ValleyLPPolicy.plan`; one nonzero pattern per H, K).
+
+    Equalities: E_t - E_{t-1} - eta P_t = 0 (E is the energy stored since now). Inequalities, in this order:
+    offroad k P_t - s_t <= free_t; floor -E_t - w_t <= -R_t; peak P_t - Pk <= 0; refill -E_{H-1} - z <= -refill;
+    depth -E_t - D_k <= -shortfall_{k,t}.
+    """
+    t = np.arange(H)
+    iP, is_, iw, iE, ipk, iz, iD = 0, H, 2 * H, 3 * H, 4 * H, 4 * H + 1, 4 * H + 2
+    nvar = iD + K
+    a_eq = sp.csr_matrix((np.concatenate([np.ones(H), -np.ones(H - 1), np.full(H, -eta)]),
+                          (np.concatenate([t, t[1:], t]), np.concatenate([iE + t, iE + t[:-1], iP + t]))),
+                         shape=(H, nvar))
+    kt = np.arange(K * H)
+    rows = [t, t, H + t, H + t, 2 * H + t, 2 * H + t, np.array([3 * H, 3 * H]), 3 * H + 1 + kt, 3 * H + 1 + kt]
+    cols = [iP + t, is_ + t, iE + t, iw + t, iP + t, np.full(H, ipk), np.array([iE + H - 1, iz]), iE + kt % H,
+            iD + kt // H]
+    vals = [np.full(H, k_off), -np.ones(H), -np.ones(H), -np.ones(H), np.ones(H), -np.ones(H), np.array([-1.0, -1.0]),
+            -np.ones(K * H), -np.ones(K * H)]
+    a_ub = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                         shape=(3 * H + 1 + K * H, nvar))
+    return a_eq, a_ub
+
+
+class PlanLP:
+    """The plan LP as one HiGHS model kept from plan to plan (`ValleyLPPolicy.plan`).
+
+    Its nonzero pattern depends only on (H, K), so each plan changes costs, bounds, right-hand sides and the
+    few coefficients that carry eta and k, and HiGHS starts from the previous plan's basis (a hot start:
+    about 3x faster than building the model again with scipy's `linprog`).
+    """
+
+    def __init__(self, H: int, K: int) -> None:
+        self.shape = (H, K)
+        a_eq, a_ub = _lp_matrices(H, K, 1.0, 1.0)
+        a = sp.vstack([a_eq, a_ub]).tocsc()
+        self._t = np.arange(H, dtype=np.int32)
+        self._rows_ub = np.arange(H, a.shape[0], dtype=np.int32)
+        self._cols = np.arange(a.shape[1], dtype=np.int32)
+        lp = highspy.HighsLp()
+        lp.num_col_, lp.num_row_ = a.shape[1], a.shape[0]
+        lp.col_cost_ = np.zeros(a.shape[1])
+        lp.col_lower_ = np.zeros(a.shape[1])
+        lp.col_upper_ = np.full(a.shape[1], highspy.kHighsInf)
+        lp.row_lower_ = np.concatenate([np.zeros(H), np.full(a.shape[0] - H, -highspy.kHighsInf)])
+        lp.row_upper_ = np.zeros(a.shape[0])
+        lp.a_matrix_.format_ = highspy.MatrixFormat.kColwise
+        lp.a_matrix_.start_ = a.indptr
+        lp.a_matrix_.index_ = a.indices
+        lp.a_matrix_.value_ = a.data
+        self.h = highspy.Highs()
+        self.h.setOptionValue("output_flag", False)
+        self.h.passModel(lp)
+        self._coef = (np.nan, np.nan)
+
+    def solve(self, cost: npt.NDArray[np.float64], lo: npt.NDArray[np.float64], hi: npt.NDArray[np.float64],
+              b_ub: npt.NDArray[np.float64], eta: float, k_off: float) -> npt.NDArray[np.float64] | None:
+        """The optimal [P, s, w, E, Pk, z, D], or None when HiGHS finds no optimum."""
+        h, H = self.h, self.shape[0]
+        if self._coef != (eta, k_off):
+            for t in range(H):
+                h.changeCoeff(t, t, -eta)  # E_t - E_{t-1} - eta P_t = 0
+                h.changeCoeff(H + t, t, k_off)  # k P_t - s_t <= free_t
+            self._coef = (eta, k_off)
+        n = self._cols.size
+        h.changeColsCost(n, self._cols, cost)
+        h.changeColsBounds(n, self._cols, lo, np.minimum(hi, highspy.kHighsInf))
+        m = self._rows_ub.size  # changeRowsBounds is in highspy (1.7 to 1.15 at least) but not in its stub
+        h.changeRowsBounds(m, self._rows_ub, np.full(m, -highspy.kHighsInf), b_ub)  # type: ignore[attr-defined]
+        h.run()
+        if h.getModelStatus() != highspy.HighsModelStatus.kOptimal:
+            return None
+        return np.asarray(h.getSolution().col_value)
 
 class ValleyPlan(NamedTuple):
     """A solved plan and the forecast it used, per hourly step.
@@ -131,6 +206,7 @@ class ValleyLPPolicy:
         self._busy_vh = 0.0  # observed busy vehicle-hours and completed requests (vehicle-hours per request)
         self._done = 0
         self.plan_last: ValleyPlan | None = None
+        self._lp: PlanLP | None = None
         self.solve_times_s = []
         self.decide_times_s = []
 
@@ -260,63 +336,31 @@ class ValleyLPPolicy:
         trip_round = 2.0 * float(np.mean(trip[unplugged])) if unplugged.any() else 0.0
         k_off = (1.0 + trip_round / session_h) / p_bar  # vehicles off the road per kW
 
-        # variables: P (H), s (H), w (H), Pk, z, then depth shortfalls D (K) when priced
+        # variables: P (H), s (H), w (H), the stored energy E (H), Pk, z, then depth shortfalls D (K) when priced
         levels, d_slopes = self._depth_levels(view, act)
         K = levels.size
-        iP, is_, iw, ipk, iz, iD = 0, H, 2 * H, 3 * H, 3 * H + 1, 3 * H + 2
-        nvar = iD + K
-        cost = np.zeros(nvar)
+        iP, is_, iw, iE, ipk, iz, iD = 0, H, 2 * H, 3 * H, 4 * H, 4 * H + 1, 4 * H + 2
+        cost = np.zeros(iD + K)
         cost[iP:is_] = _ENERGY_TIE * unit * (1.0 + np.arange(H) / H)  # ties: charge early (the valley from its start)
         cost[is_:iw] = value
-        cost[iw:ipk] = cfg.floor_cost_vehicle_h_per_kwh * unit
+        cost[iw:iE] = cfg.floor_cost_vehicle_h_per_kwh * unit
         cost[ipk] = cfg.peak_cost_vehicle_h_per_kw * unit
         cost[iz] = cfg.refill_value_vehicle_h_per_kwh * unit
         cost[iD:] = d_slopes * unit
-        lo = np.zeros(nvar)
-        hi = np.full(nvar, np.inf)
+        lo = np.zeros(iD + K)
+        hi = np.full(iD + K, np.inf)
         hi[iP:is_] = p_max
+        hi[iE:ipk] = room_kwh  # room: E_t <= U_t
         lo[ipk] = min(cfg.peak_free_kw, cap)  # every plan minimises its own peak (no ratchet on the run's)
         hi[ipk] = max(cap, lo[ipk])
-
-        tri_t, tri_tau = np.tril_indices(H)
-        rows = [np.arange(H), np.arange(H)]  # offroad: k P_t - s_t <= free_t
-        cols = [iP + np.arange(H), is_ + np.arange(H)]
-        vals = [np.full(H, k_off), -np.ones(H)]
-        rhs = [free]
-        r0 = H
-        rows += [r0 + tri_t, r0 + np.arange(H)]  # floor: -eta sum P - w_t <= -R_t
-        cols += [iP + tri_tau, iw + np.arange(H)]
-        vals += [np.full(tri_t.size, -eta), -np.ones(H)]
-        rhs.append(-need_kwh)
-        r0 += H
-        rows.append(r0 + tri_t)  # room: eta sum P <= U_t
-        cols.append(iP + tri_tau)
-        vals.append(np.full(tri_t.size, eta))
-        rhs.append(room_kwh)
-        r0 += H
-        rows += [r0 + np.arange(H), r0 + np.arange(H)]  # peak: P_t - Pk <= 0
-        cols += [iP + np.arange(H), np.full(H, ipk)]
-        vals += [np.ones(H), -np.ones(H)]
-        rhs.append(np.zeros(H))
-        r0 += H
-        rows += [np.full(H, r0), np.array([r0])]  # refill: -eta sum P - z <= -refill
-        cols += [iP + np.arange(H), np.array([iz])]
-        vals += [np.full(H, -eta), np.array([-1.0])]
-        rhs.append(np.array([-refill]))
-        r0 += 1
-        if K:  # depth: -eta sum_{tau<=t} P - D_k <= -sum_v (level_k Q_v - e_v(t))^+
-            short = np.clip(levels[:, None, None] * q[None, :, None] - e_t[None, :, :], 0.0, None).sum(axis=1)
-            kk = np.repeat(np.arange(K), tri_t.size)
-            rows += [r0 + kk * H + np.tile(tri_t, K), r0 + np.repeat(np.arange(K), H) * H + np.tile(np.arange(H), K)]
-            cols += [iP + np.tile(tri_tau, K), iD + np.repeat(np.arange(K), H)]
-            vals += [np.full(kk.size, -eta), -np.ones(K * H)]
-            rhs.append(-short.ravel())
-            r0 += K * H
-        a_ub = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(r0, nvar))
-        res = linprog(cost, A_ub=a_ub, b_ub=np.concatenate(rhs), bounds=np.column_stack([lo, hi]), method="highs")
-        if res.status == 0 and res.x is not None:
-            power = np.clip(res.x[iP:is_], 0.0, p_max)
-            peak = float(res.x[ipk])
+        short = np.clip(levels[:, None, None] * q[None, :, None] - e_t[None, :, :], 0.0, None).sum(axis=1)
+        b_ub = np.concatenate([free, -need_kwh, np.zeros(H), [-refill], -short.ravel()])
+        if self._lp is None or self._lp.shape != (H, K):
+            self._lp = PlanLP(H, K)
+        x = self._lp.solve(cost, lo, hi, b_ub, eta, k_off)
+        if x is not None:
+            power = np.clip(x[iP:is_], 0.0, p_max)
+            peak = float(x[ipk])
         else:  # always feasible (slacks); otherwise charge only what the floor needs
             power = np.minimum(np.diff(need_kwh, prepend=0.0) / eta, p_max)
             peak = float(max(power.max(), lo[ipk]))
