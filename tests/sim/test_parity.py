@@ -231,3 +231,14 @@ def test_parity_min_range_at_events(make_sim: Callable[..., Simulator]) -> None:
     policy = EightyTwentyPolicy(at_events=True)
     sim, ref = run_both(make_sim, sc, policy, events=policy.native_spec())
     assert_same(sim, ref)
+
+
+def test_parity_fleet_cap(make_sim: Callable[..., Simulator]) -> None:
+    """The fleet's own cap (policy.fleet_cap_kw) is shared out like a site limit, identically in both engines."""
+    sc = base_scenario(**{"fleet.initial_soc": 0.25, "policy.fleet_cap_kw": 60.0, "clock.horizon_days": 0.5})
+    sim, ref = run_both(make_sim, sc, UncontrolledPolicy(0.7, 0.3))
+    assert_same(sim, ref)
+    assert sim.grid_limit_kw == 60.0 and sim.totals()["max_grid_excess_kw"] <= 1e-9
+    assert sim.totals()["grid_peak_kw"] == pytest.approx(60.0)  # the cap binds
+    capped_by_site = make_sim(base_scenario(**{"policy.fleet_cap_kw": 60.0, "grid.limit_kw": 40.0}))
+    assert capped_by_site.grid_limit_kw == 40.0  # the lower of the site limit and the fleet cap holds

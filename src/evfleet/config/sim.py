@@ -165,6 +165,9 @@ class PolicyConfig:
             station, plus `reserve_kwh` (an operator's range check); False = the paper's literal rule
             (any IDLE vehicle may take any job and strand on the way).
         reserve_kwh: extra energy a vehicle must keep after that, kWh (with range_check).
+        fleet_cap_kw: the fleet's own cap on its total charging power, kW, held by the engine's power
+            sharing like a site limit (`grid.limit_kw`; the lower of the two holds); an operator's peak
+            management that any policy can use. None = no cap of its own.
         lp: settings of the "rolling-lp" policy.
         valley: settings of the "valley-lp" policy.
         range_quantile: None = the range check uses expected (mean) distances; q in (0, 1) = the q-quantile
@@ -198,6 +201,7 @@ class PolicyConfig:
     max_pickup_s: float = bounded(3600.0, 0.0, None, lo_open=True)
     range_check: bool = True
     reserve_kwh: float = bounded(3.0, 0.0, None)
+    fleet_cap_kw: float | None = bounded(None, 0.0, None, lo_open=True)
     lp: LPConfig = field(default_factory=LPConfig)
     valley: ValleyLPConfig = field(default_factory=ValleyLPConfig)
     range_quantile: float | None = bounded(None, 0.0, 1.0, lo_open=True, hi_open=True)

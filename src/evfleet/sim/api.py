@@ -473,7 +473,8 @@ class SimView:
         station_ports_busy: occupied ports, int64.
         station_queue_len: vehicles waiting, int64.
         station_power_kw: grid power drawn now, kW.
-        grid_limit_kw: nominal fleet-wide limit, kW (inf if none).
+        grid_limit_kw: nominal fleet-wide limit, kW (inf if none): the site limit `grid.limit_kw` or the fleet's
+            own cap `policy.fleet_cap_kw`, the lower.
         grid_limit_now_kw: fleet-wide limit in force now (the nominal one capped by a demand-response event), kW.
         delta_kw: the grid-stress threshold of the indicators (grid limit, else `rl.reward_delta_kw`), kW.
         grid_power_kw: fleet grid power now, kW.

@@ -142,8 +142,10 @@ class Simulator:
         self._build_stations()
         self._set_range_check()
         grid = scenario.grid
-        self.grid_limit_kw = np.inf if grid.limit_kw is None else float(grid.limit_kw)
-        self.delta_kw = self.grid_limit_kw if grid.limit_kw is not None else float(scenario.rl.reward_delta_kw)
+        site_kw = np.inf if grid.limit_kw is None else float(grid.limit_kw)
+        self.delta_kw = site_kw if grid.limit_kw is not None else float(scenario.rl.reward_delta_kw)
+        cap_kw = scenario.policy.fleet_cap_kw  # the fleet's own cap: shared out like the site's limit
+        self.grid_limit_kw = site_kw if cap_kw is None else min(site_kw, float(cap_kw))
         # demand response and downtime (evfleet.sim.grid_events); empty lists when the scenario has none
         ge = resolve_grid_events(scenario, self.S.max_kw.copy(), float(min(self.grid_limit_kw, self.S.max_kw.sum())),
                                  self.seed, self.start_s, self.end_s)
