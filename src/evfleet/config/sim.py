@@ -165,9 +165,10 @@ class PolicyConfig:
             station, plus `reserve_kwh` (an operator's range check); False = the paper's literal rule
             (any IDLE vehicle may take any job and strand on the way).
         reserve_kwh: extra energy a vehicle must keep after that, kWh (with range_check).
-        fleet_cap_kw: the fleet's own cap on its total charging power, kW, held by the engine's power
-            sharing like a site limit (`grid.limit_kw`; the lower of the two holds); an operator's peak
-            management that any policy can use. None = no cap of its own.
+        fleet_cap_kw: the fleet's own cap on its total charging power, kW, held by the engine like a site
+            limit (`grid.limit_kw`; the lower of the two holds) and shared out by `grid.sharing` ("fifo":
+            the sessions that started first keep their full power); an operator's peak management that any
+            policy can use. None = no cap of its own.
         lp: settings of the "rolling-lp" policy.
         valley: settings of the "valley-lp" policy.
         range_quantile: None = the range check uses expected (mean) distances; q in (0, 1) = the q-quantile
