@@ -13,7 +13,7 @@ lower estimate of a run with retirement, where the others would take some of the
 
 Writes OUT/frontier.csv (one row per run), OUT/points.csv and OUT/points.md (one row per point) and
 OUT/frontier.png (median SoH at year 5 against lifetime revenue with retirement; colour = p95 grid power;
-the threshold points' Pareto front as a line; one panel per city).
+the threshold points' Pareto front ringed and named; one panel per city).
 """
 
 from __future__ import annotations
@@ -157,17 +157,18 @@ def figure_png(pts: Sequence[dict[str, Any]]) -> bytes:
         cp = [p for p in pts if p["city"] == city]
         th = [p for p in cp if p["policy"] == "threshold"]
         others = [p for p in cp if p["policy"] != "threshold"]
-        if th:
-            sc_ = ax.scatter([p["revenue_retired"] / 1e6 for p in th], [p["soh_median_end"] for p in th],
-                             c=[p["grid_p95_kw"] for p in th], cmap="viridis", norm=norm, s=40, marker="o",
-                             label="tuned threshold points")
-            fr = sorted((p for p in th if p.get("frontier")), key=lambda p: p["revenue_retired"])
-            ax.plot([p["revenue_retired"] / 1e6 for p in fr], [p["soh_median_end"] for p in fr], "k--", lw=0.8,
-                    label="threshold frontier")
+        if th:  # the Pareto points of the threshold family (4 objectives) ringed and named, the rest plain
+            for front, size, edge, lab in ((False, 18, "none", "tuned threshold points"),
+                                           (True, 46, "k", "threshold frontier (not dominated)")):
+                sel = [p for p in th if bool(p.get("frontier")) == front]
+                if sel:
+                    sc_ = ax.scatter([p["revenue_retired"] / 1e6 for p in sel], [p["soh_median_end"] for p in sel],
+                                     c=[p["grid_p95_kw"] for p in sel], cmap="viridis", norm=norm, s=size,
+                                     marker="o", edgecolors=edge, label=lab)
         for p, m in zip(others, "s^DvP*X", strict=False):
             sc_ = ax.scatter([p["revenue_retired"] / 1e6], [p["soh_median_end"]], c=[p["grid_p95_kw"]],
                              cmap="viridis", norm=norm, s=110, marker=m, edgecolors="k", label=p["label"])
-        for p in cp:
+        for p in (p for p in cp if p["policy"] != "threshold" or p.get("frontier")):
             ax.annotate(f"{p['label']}\npeak {p['grid_peak_kw']:.0f} kW", (p["revenue_retired"] / 1e6,
                         p["soh_median_end"]), fontsize=6, xytext=(4, 4), textcoords="offset points")
         ax.margins(0.15)
