@@ -26,6 +26,14 @@ def test_points_average_seeds_and_mark_only_non_dominated_thresholds() -> None:
     assert "| c | a (frontier) | 2 |" in markdown(list(pts.values()))
 
 
+def test_a_seed_run_twice_counts_once() -> None:
+    """The same reference run found in two searches (same city, label and seed) is one run of the point."""
+    rows = [_row("80-20", "eighty-twenty", 0, 11.0, 0.7, 700.0), _row("80-20", "eighty-twenty", 0, 11.0, 0.7, 700.0),
+            _row("80-20", "eighty-twenty", 1, 13.0, 0.7, 700.0)]
+    (pt,) = points(rows)
+    assert pt["n_seeds"] == 2 and pt["seeds"] == "0 1" and pt["revenue_total"] == pytest.approx(12.0)
+
+
 def test_figure_is_a_png() -> None:
     """The Pareto picture renders (matplotlib installed)."""
     pytest.importorskip("matplotlib")

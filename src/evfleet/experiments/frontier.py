@@ -93,10 +93,12 @@ def collect(paths: Sequence[str | Path], bound: bool = False) -> list[dict[str, 
 
 
 def points(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
-    """Rows averaged over seeds per (city, label); `n_seeds` and `seeds` say which runs went in."""
+    """Rows averaged over seeds per (city, label), the first run of each seed; `n_seeds` and `seeds` say which."""
     groups: dict[tuple[str, str], list[dict[str, Any]]] = defaultdict(list)
-    for r in rows:
-        groups[(r["city"], r["label"])].append(r)
+    for r in rows:  # one run per seed: searches over the same base each hold the 80-20 reference runs
+        g = groups[(r["city"], r["label"])]
+        if all(o["seed"] != r["seed"] for o in g):
+            g.append(r)
     out = []
     for (city, label), rs in groups.items():
         seeds = " ".join(str(r["seed"]) for r in sorted(rs, key=lambda r: r["seed"]))
