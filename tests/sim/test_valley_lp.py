@@ -87,3 +87,14 @@ def test_registered_and_configured_by_name() -> None:
     pol = make_policy(sc.policy, sc)
     assert isinstance(pol, ValleyLPPolicy) and pol.cfg.horizon_h == 8 and pol.cfg.soc_floor == 0.25
     assert pol.law.inv_alpha[0] == pytest.approx(1.0 / 0.2171, rel=1e-3)
+
+
+def test_a_hot_started_plan_equals_a_fresh_solve() -> None:
+    """The kept HiGHS model, changed in place for a new state, plans what a new model plans for that state."""
+    cfg = ValleyLPConfig(horizon_h=4)
+    kept, fresh = ValleyLPPolicy(cfg), ValleyLPPolicy(cfg)
+    kept.reset(TinyStationView(19.0), 0)
+    kept.plan(TinyStationView(19.0))  # the kept model's first plan, then a state it has not seen
+    view: Any = TinyStationView(16.5)
+    fresh.reset(view, 0)
+    np.testing.assert_allclose(kept.plan(view).power_kw, fresh.plan(view).power_kw, atol=1e-6)

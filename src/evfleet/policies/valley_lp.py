@@ -83,9 +83,8 @@ def _is(status: npt.NDArray[np.int64], kinds: tuple[int, int]) -> npt.NDArray[np
     return (status == kinds[0]) | (status == kinds[1])
 
 
-
-def _lp_matrices(H: int, K: int, eta: float, k_off: float) -> tuple[sp.csr_matrix, sp.csr_matrix]:
-    """The plan's constraint matrices over [P, s, w, E, Pk, z, D] (`ValleyLPPolicy.plan`; one nonzero pattern per H, K).
+def _lp_matrices(H: int, K: int) -> tuple[sp.csr_matrix, sp.csr_matrix]:
+    """The plan's constraint pattern over [P, s, w, E, Pk, z, D] (`ValleyLPPolicy.plan`), with eta = k = 1.
 
     Equalities: E_t - E_{t-1} - eta P_t = 0 (E is the energy stored since now). Inequalities, in this order:
     offroad k P_t - s_t <= free_t; floor -E_t - w_t <= -R_t; peak P_t - Pk <= 0; refill -E_{H-1} - z <= -refill;
@@ -94,14 +93,14 @@ def _lp_matrices(H: int, K: int, eta: float, k_off: float) -> tuple[sp.csr_matri
     t = np.arange(H)
     iP, is_, iw, iE, ipk, iz, iD = 0, H, 2 * H, 3 * H, 4 * H, 4 * H + 1, 4 * H + 2
     nvar = iD + K
-    a_eq = sp.csr_matrix((np.concatenate([np.ones(H), -np.ones(H - 1), np.full(H, -eta)]),
+    a_eq = sp.csr_matrix((np.concatenate([np.ones(H), -np.ones(H - 1), -np.ones(H)]),
                           (np.concatenate([t, t[1:], t]), np.concatenate([iE + t, iE + t[:-1], iP + t]))),
                          shape=(H, nvar))
     kt = np.arange(K * H)
     rows = [t, t, H + t, H + t, 2 * H + t, 2 * H + t, np.array([3 * H, 3 * H]), 3 * H + 1 + kt, 3 * H + 1 + kt]
     cols = [iP + t, is_ + t, iE + t, iw + t, iP + t, np.full(H, ipk), np.array([iE + H - 1, iz]), iE + kt % H,
             iD + kt // H]
-    vals = [np.full(H, k_off), -np.ones(H), -np.ones(H), -np.ones(H), np.ones(H), -np.ones(H), np.array([-1.0, -1.0]),
+    vals = [np.ones(H), -np.ones(H), -np.ones(H), -np.ones(H), np.ones(H), -np.ones(H), np.array([-1.0, -1.0]),
             -np.ones(K * H), -np.ones(K * H)]
     a_ub = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
                          shape=(3 * H + 1 + K * H, nvar))
@@ -118,9 +117,7 @@ class PlanLP:
 
     def __init__(self, H: int, K: int) -> None:
         self.shape = (H, K)
-        a_eq, a_ub = _lp_matrices(H, K, 1.0, 1.0)
-        a = sp.vstack([a_eq, a_ub]).tocsc()
-        self._t = np.arange(H, dtype=np.int32)
+        a = sp.vstack(_lp_matrices(H, K)).tocsc()
         self._rows_ub = np.arange(H, a.shape[0], dtype=np.int32)
         self._cols = np.arange(a.shape[1], dtype=np.int32)
         lp = highspy.HighsLp()
@@ -157,6 +154,7 @@ class PlanLP:
         if h.getModelStatus() != highspy.HighsModelStatus.kOptimal:
             return None
         return np.asarray(h.getSolution().col_value)
+
 
 class ValleyPlan(NamedTuple):
     """A solved plan and the forecast it used, per hourly step.
