@@ -83,6 +83,16 @@ def _is(status: npt.NDArray[np.int64], kinds: tuple[int, int]) -> npt.NDArray[np
     return (status == kinds[0]) | (status == kinds[1])
 
 
+def _columns(H: int) -> tuple[int, int, int, int, int, int, int]:
+    """First column of each variable block of the plan LP: P, s, w, E (H each), Pk, z, then D."""
+    return 0, H, 2 * H, 3 * H, 4 * H, 4 * H + 1, 4 * H + 2
+
+
+def _ports_up(view: SimView) -> npt.NDArray[np.int64]:
+    """Working ports per station (none at a station that is down)."""
+    return np.maximum(view.station_ports - view.station_ports_down, 0) * (1 - view.station_down)
+
+
 def _lp_matrices(H: int, K: int) -> tuple[sp.csr_matrix, sp.csr_matrix]:
     """The plan's constraint pattern over [P, s, w, E, Pk, z, D] (`ValleyLPPolicy.plan`), with eta = k = 1.
 
@@ -91,7 +101,7 @@ def _lp_matrices(H: int, K: int) -> tuple[sp.csr_matrix, sp.csr_matrix]:
     depth -E_t - D_k <= -shortfall_{k,t}.
     """
     t = np.arange(H)
-    iP, is_, iw, iE, ipk, iz, iD = 0, H, 2 * H, 3 * H, 4 * H, 4 * H + 1, 4 * H + 2
+    iP, is_, iw, iE, ipk, iz, iD = _columns(H)
     nvar = iD + K
     a_eq = sp.csr_matrix((np.concatenate([np.ones(H), -np.ones(H - 1), -np.ones(H)]),
                           (np.concatenate([t, t[1:], t]), np.concatenate([iE + t, iE + t[:-1], iP + t]))),
@@ -322,7 +332,7 @@ class ValleyLPPolicy:
         room_kwh = np.clip(cfg.soc_high * q[:, None] - e_t, 0.0, None).sum(axis=0)
         refill = min(float(n * cum[-1]), float(room_kwh[-1]))
 
-        ports_up = np.maximum(view.station_ports - view.station_ports_down, 0) * (1 - view.station_down)
+        ports_up = _ports_up(view)
         site_kw = float(np.minimum(view.station_limit_kw, ports_up * view.station_port_max_kw).sum())
         cap = min(site_kw, float(view.grid_limit_now_kw) if np.isfinite(view.grid_limit_now_kw) else np.inf,
                   cfg.peak_cap_kw if cfg.peak_cap_kw is not None else np.inf)
@@ -337,7 +347,7 @@ class ValleyLPPolicy:
         # variables: P (H), s (H), w (H), the stored energy E (H), Pk, z, then depth shortfalls D (K) when priced
         levels, d_slopes = self._depth_levels(view, act)
         K = levels.size
-        iP, is_, iw, iE, ipk, iz, iD = 0, H, 2 * H, 3 * H, 4 * H, 4 * H + 1, 4 * H + 2
+        iP, is_, iw, iE, ipk, iz, iD = _columns(H)
         cost = np.zeros(iD + K)
         cost[iP:is_] = _ENERGY_TIE * unit * (1.0 + np.arange(H) / H)  # ties: charge early (the valley from its start)
         cost[is_:iw] = value
@@ -423,7 +433,7 @@ class ValleyLPPolicy:
 
         budget_kwh = float(plan.power_kw[0])
         budget_kw = max(plan.peak_kw, budget_kwh)
-        ports_up = (np.maximum(view.station_ports - view.station_ports_down, 0) * (1 - view.station_down)).astype(float)
+        ports_up = _ports_up(view).astype(float)
         ports_free = ports_up - view.station_ports_busy - view.station_queue_len
         going = (plugged & (room > 0.5)) | pending | critical
         np.subtract.at(ports_free, station[going & ~plugged], 1.0)
