@@ -139,7 +139,8 @@ class ReferenceEngine:
         sc = sim.scenario
         self.patience = float(sc.demand.patience_s)
         self.recovery_s = float(sc.fleet.recovery_s)
-        self.grid_nominal = sim.grid_limit_kw
+        self.grid_configured = sim.grid_limit_kw  # site limit and policy.fleet_cap_kw, the lower
+        self.grid_nominal = sim.grid_limit_kw  # under an order's fleet cap (Orders.fleet_cap_kw)
         self.grid_limit = sim.grid_limit_kw
         # demand-response caps and outages (the engine's resolved intervals, random failures included)
         self.caps = list(sim.grid_caps)
@@ -1068,8 +1069,12 @@ class ReferenceEngine:
 
     # ------------------------------------------------------------------ public
     def apply_orders(self, orders: Orders) -> None:
-        """Apply orders in vehicle index order."""
+        """Apply the order's fleet cap, then the vehicles' orders in vehicle index order."""
         t = float(self.t)
+        if not math.isnan(orders.fleet_cap_kw):
+            self.grid_nominal = min(self.grid_configured, float(orders.fleet_cap_kw))
+            self.grid_limit = min([self.grid_nominal] + [iv.cap_kw for iv in self.caps
+                                                         if iv.station < 0 and iv.start_s <= self.t < iv.end_s])
         for v in range(len(self.v)):
             k = int(orders.kind[v])
             veh = self.v[v]

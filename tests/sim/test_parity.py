@@ -242,3 +242,24 @@ def test_parity_fleet_cap(make_sim: Callable[..., Simulator]) -> None:
     assert sim.totals()["grid_peak_kw"] == pytest.approx(60.0)  # the cap binds
     capped_by_site = make_sim(base_scenario(**{"policy.fleet_cap_kw": 60.0, "grid.limit_kw": 40.0}))
     assert capped_by_site.grid_limit_kw == 40.0  # the lower of the site limit and the fleet cap holds
+
+
+def test_parity_order_fleet_cap(make_sim: Callable[..., Simulator]) -> None:
+    """A fleet cap set by the orders (Orders.fleet_cap_kw) holds from that decision on, identically in both engines."""
+    caps = [45.0, 120.0, float("nan"), float("inf"), 20.0]  # NaN: unchanged; above policy.fleet_cap_kw: 100 holds
+    in_force = [45.0, 100.0, 100.0, 100.0, 20.0]
+
+    def cap_of(sim: Simulator, orders: Orders) -> Orders:
+        orders.fleet_cap_kw = caps[(sim.t_s // sim.decision_interval_s) % len(caps)]
+        return orders
+
+    for sharing in ("fifo", "proportional"):
+        sc = base_scenario(**{"fleet.initial_soc": 0.25, "clock.horizon_days": 0.5, "grid.sharing": sharing,
+                              "policy.fleet_cap_kw": 100.0, "output.timeseries_interval_s": 3600})
+        sim, ref = run_both(make_sim, sc, UncontrolledPolicy(0.7, 0.3), extra=cap_of)
+        assert_same(sim, ref)
+        ts = sim.recorder.timeseries()
+        hour = (ts["time_s"] - 1) // 3600  # a row ends at time_s
+        limit = np.asarray(in_force)[hour % len(caps)]
+        assert (ts["grid_kw_peak"] <= limit + 1e-9).all(), "an hour drew more than its order's cap"
+        assert (ts["grid_kw_peak"] >= limit - 1e-9).sum() >= 3, "the caps never bound: the test shows nothing"

@@ -92,6 +92,42 @@ class LPConfig:
 
 
 @dataclass(frozen=True, kw_only=True)
+class CapLPConfig:
+    """The forecast-driven fleet power cap ("cap-lp", evfleet.policies.cap_lp; issue 12).
+
+    The threshold rule (`policy.low_soc`, `high_soc`, `rate_kw`) decides who charges; an LP over the next
+    `horizon_h` hours decides the fleet's own cap on its charging power (`Orders.fleet_cap_kw`), shared out
+    by `grid.sharing` ("fifo" keeps sessions that started first at full power). Costs are in vehicle-hours
+    of the forecast revenue per vehicle-hour, so one setting fits cities with other fares.
+
+    Attributes:
+        horizon_h: planning horizon in hourly steps, h.
+        base_cost_vehicle_h_per_kw: cost of one kW of the plan's base level (the power it may draw in every
+            hour), vehicle-hours.
+        above_hours: hours of the horizon the plan may run above its base at the cost of the base: each kWh
+            drawn above it costs base_cost / above_hours, so the base is the plan's (1 - above_hours /
+            horizon_h) quantile of power (1.2 of 24: its p95), h.
+        peak_cost_vehicle_h_per_kw: cost of one kW of the plan's peak, vehicle-hours.
+        wait_cost: weight of the waiting cost: each kWh of requested charging not yet delivered at the end
+            of an hour keeps 1 / rate_kw vehicles off the road for that hour, worth the forecast revenue per
+            vehicle-hour of the hour, times this.
+        min_cap_kw: the cap never goes below this, kW (one session at full power always runs).
+        forecast_weight: weight of the newest week in the hour-of-week forecasts (EWMA), (0, 1].
+    """
+
+    horizon_h: int = bounded(24, 2, SECONDS_PER_WEEK // SECONDS_PER_HOUR)
+    base_cost_vehicle_h_per_kw: float = bounded(0.5, 0.0, None)
+    above_hours: float = bounded(1.2, 0.0, None, lo_open=True)
+    peak_cost_vehicle_h_per_kw: float = bounded(0.05, 0.0, None)
+    wait_cost: float = bounded(1.0, 0.0, None)
+    min_cap_kw: float = bounded(50.0, 0.0, None)
+    forecast_weight: float = bounded(0.5, 0.0, 1.0, lo_open=True)
+
+    def __post_init__(self) -> None:
+        check_bounds(self)
+
+
+@dataclass(frozen=True, kw_only=True)
 class ValleyLPConfig:
     """The fleet valley-filling LP charging policy ("valley-lp", evfleet.policies.valley_lp; issue 12).
 
@@ -171,6 +207,7 @@ class PolicyConfig:
             policy can use. None = no cap of its own.
         lp: settings of the "rolling-lp" policy.
         valley: settings of the "valley-lp" policy.
+        cap: settings of the "cap-lp" policy.
         range_quantile: None = the range check uses expected (mean) distances; q in (0, 1) = the q-quantile
             of the traffic model's drawn distance per leg (e.g. 0.95: all but 5 % of drives are covered).
         event_decisions: the threshold rules (eighty-twenty, threshold) also decide at vehicle events, not
@@ -205,6 +242,7 @@ class PolicyConfig:
     fleet_cap_kw: float | None = bounded(None, 0.0, None, lo_open=True)
     lp: LPConfig = field(default_factory=LPConfig)
     valley: ValleyLPConfig = field(default_factory=ValleyLPConfig)
+    cap: CapLPConfig = field(default_factory=CapLPConfig)
     range_quantile: float | None = bounded(None, 0.0, 1.0, lo_open=True, hi_open=True)
     event_decisions: bool = False
     min_range_km: float | None = bounded(None, 0.0, None)

@@ -17,6 +17,7 @@ from typing import Any
 from evfleet.config.sim import PolicyConfig
 from evfleet.errors import ConfigError
 from evfleet.policies.baseline import EightyTwentyPolicy, ThresholdPolicy, UncontrolledPolicy
+from evfleet.policies.cap_lp import CapLPPolicy
 from evfleet.policies.horizon_lp import RollingHorizonLPPolicy
 from evfleet.policies.valley_lp import ValleyLPPolicy
 from evfleet.sim.api import Policy
@@ -28,6 +29,7 @@ _PREFIXES: dict[str, PrefixFactory] = {}
 
 #: Built-in names -> factory(policy config, scenario or None).
 BUILTIN_POLICIES: dict[str, Callable[[PolicyConfig, Any], Policy]] = {
+    "cap-lp": CapLPPolicy.from_config,
     "eighty-twenty": EightyTwentyPolicy.from_config,
     "rolling-lp": RollingHorizonLPPolicy.from_config,
     "threshold": ThresholdPolicy.from_config,

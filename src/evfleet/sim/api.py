@@ -97,6 +97,9 @@ class Orders:
         station: station index for CHARGE (-1: already assigned station, else nearest), int64.
         rate_kw: requested grid-side charging power for CHARGE, kW (`inf`: the maximum possible).
         target_soc: stop charging at this SoC for CHARGE (NaN: until told), fraction.
+        fleet_cap_kw: the fleet's own cap on its total charging power from now until an order sets another,
+            kW (NaN: unchanged; inf: none). The lowest of it, `policy.fleet_cap_kw` and the site limit holds,
+            shared out by `grid.sharing` like them (a policy that manages the fleet's peak).
     """
 
     kind: npt.NDArray[np.int8]
@@ -104,6 +107,7 @@ class Orders:
     station: npt.NDArray[np.int64]
     rate_kw: npt.NDArray[np.float64]
     target_soc: npt.NDArray[np.float64]
+    fleet_cap_kw: float = np.nan
 
     @property
     def n_vehicles(self) -> int:
@@ -169,6 +173,8 @@ class Orders:
             if not isinstance(a, np.ndarray) or a.shape != (n_vehicles,):
                 shape = getattr(a, "shape", None)
                 raise SimulationError(f"orders.{name} must be an array of shape ({n_vehicles},), got {shape}")
+        if not (self.fleet_cap_kw >= 0.0 or np.isnan(self.fleet_cap_kw)):
+            raise SimulationError(f"orders.fleet_cap_kw = {self.fleet_cap_kw!r} must be >= 0 kW (NaN: unchanged)")
         if _all_valid(
             np.asarray(self.kind, np.int64), np.asarray(self.job, np.int64), np.asarray(self.station, np.int64),
             np.asarray(self.rate_kw, np.float64), np.asarray(self.target_soc, np.float64), n_stations,

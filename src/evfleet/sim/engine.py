@@ -436,6 +436,9 @@ class Simulator:
         n = self.n_vehicles
         orders.validate(n, len(self.scenario.stations))
         self.ctr[KS.C_LAST_DECISION] = self.ctr[KS.C_T]
+        if not np.isnan(orders.fleet_cap_kw):  # before the vehicle orders: a session plugged now shares it
+            self.ep[KS.EP_GRID_NOM] = min(self.grid_limit_kw, float(orders.fleet_cap_kw))
+            self.ep[KS.EP_GRID_LIMIT] = self._fleet_limit_in_force()
         kind = np.asarray(orders.kind, dtype=np.int8)
         if not kind.any():
             return
@@ -688,10 +691,14 @@ class Simulator:
         for c in (KS.C_NEV, KS.C_NSESS, KS.C_NSTRAND, KS.C_NTS, KS.C_NDAILY):
             self.ctr[c] = 0
         if self.grid_caps:  # the fleet-wide limit in force is a constant of the kernel, not saved state
-            t = self.t_s
-            self.ep[KS.EP_GRID_LIMIT] = min([self.grid_limit_kw] + [iv.cap_kw for iv in self.grid_caps
-                                                                     if iv.station < 0 and iv.start_s <= t < iv.end_s])
+            self.ep[KS.EP_GRID_LIMIT] = self._fleet_limit_in_force()
         K.index_idle(self.state)
+
+    def _fleet_limit_in_force(self) -> float:
+        """The nominal fleet-wide limit (EP_GRID_NOM) under the fleet demand-response caps in force now, kW."""
+        t = self.t_s
+        return min([float(self.ep[KS.EP_GRID_NOM])] + [iv.cap_kw for iv in self.grid_caps
+                                                       if iv.station < 0 and iv.start_s <= t < iv.end_s])
 
     # ------------------------------------------------------------------ SimView source
     def view_arrays(self) -> dict[str, npt.NDArray[np.generic]]:
