@@ -14,7 +14,7 @@ from conftest import TinyStationView, base_scenario
 from evfleet.config.sim import LPConfig
 from evfleet.fleet.status import VehicleStatus as VS
 from evfleet.policies import RollingHorizonLPPolicy, make_policy
-from evfleet.policies.horizon_lp import Plan
+from evfleet.policies.horizon_lp import Plan, station_of
 from evfleet.sim.api import SimView
 from evfleet.sim.engine import Simulator
 
@@ -28,7 +28,7 @@ class CheckedLP(RollingHorizonLPPolicy):
         """The parent's plan, after checking it."""
         p = super().plan(view)
         x = p.x_kwh  # per hour: kWh = mean kW
-        st = self.station_of(view)
+        st = station_of(view)
         eta = view.station_efficiency[st]
         port = np.minimum(view.station_port_max_kw[st], view.vehicle_max_charge_kw / eta)
         assert (x >= 0).all()

@@ -51,6 +51,29 @@ _WEEK_H = 168
 _DEPTH_STEP = 0.1
 
 
+def hour_of_week(view: SimView, t_s: int) -> int:
+    """Hours from the Monday 00:00 before sim day 0 to sim time `t_s` (s), for the hour-of-week forecasts.
+
+    Not reduced mod 168: `HourOfWeekForecast` takes it modulo the week (hours ahead of `t_s` add to it).
+    """
+    return int(t_s // SECONDS_PER_HOUR + 24 * view.start_weekday)
+
+
+def is_either(status: npt.NDArray[np.int64], kinds: tuple[int, int]) -> npt.NDArray[np.bool_]:
+    """Whether each status is one of two kinds (np.isin is ten times slower on 50 values)."""
+    return (status == kinds[0]) | (status == kinds[1])
+
+
+def station_of(view: SimView) -> npt.NDArray[np.int64]:
+    """The station each vehicle would charge at: the one it is at or heading to, else its nearest.
+
+    Nearest to where the vehicle is, or to its drop-off zone while on a job.
+    """
+    st = np.asarray(view.station, np.int64)
+    zone = np.where(is_either(view.status, _BUSY), view.dest_zone, view.zone)
+    return np.where(st >= 0, st, view.nearest_station(zone))
+
+
 def depth_slopes(soc_high: float, soc_reserve: float, inv_alpha: float,
                  loss_per_cycle: float) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
     """Segment widths and slopes of the capacity lost by a full cycle of depth d below `soc_high`.
@@ -182,9 +205,6 @@ class RollingHorizonLPPolicy:
 
     # ------------------------------------------------------------------------------------------ forecast
 
-    def _hour_of_week(self, view: SimView, t_s: int) -> int:
-        return (t_s // SECONDS_PER_HOUR + 24 * view.start_weekday) % _WEEK_H
-
     def _observe(self, view: SimView) -> None:
         """Record what happened since the previous decision (one slot per hour)."""
         t = view.t_s
@@ -195,7 +215,7 @@ class RollingHorizonLPPolicy:
             hours = max((t - t0) / SECONDS_PER_HOUR, 1e-9)
             busy = float(np.isin(st, _BUSY).sum())
             on_road = float(((view.station < 0) & ~np.isin(st, _OUT)).sum())
-            self.forecast.observe(self._hour_of_week(view, t0), [
+            self.forecast.observe(hour_of_week(view, t0), [
                 (view.revenue - rev0) / hours, busy, (odo - odo0) * self.law.consumption_kwh_per_km / hours,
                 max(on_road, 1.0)])
         self._last = (t, view.jobs_completed, view.revenue, odo)
@@ -217,12 +237,6 @@ class RollingHorizonLPPolicy:
         k = int((view.t_s - self._plan.t_s) // SECONDS_PER_HOUR)
         return self._orders(view, self._plan.x_kwh[:, k:], orders)
 
-    def station_of(self, view: SimView) -> npt.NDArray[np.int64]:
-        """The station each vehicle would charge at: the one it is at or heading to, else its nearest."""
-        st = np.asarray(view.station, np.int64)
-        zone = np.where(np.isin(view.status, _BUSY), view.dest_zone, view.zone)
-        return np.where(st >= 0, st, view.nearest_station(zone))
-
     def plan(self, view: SimView) -> Plan:
         """Solve the LP of the next `horizon_h` hours (module docstring) for the vehicles in service."""
         lp = self.lp
@@ -231,7 +245,7 @@ class RollingHorizonLPPolicy:
         act = np.flatnonzero(~np.isin(view.status, _OUT))
         n = act.size
         status = view.status[act]
-        hours = np.arange(H * L) + view.t_s // SECONDS_PER_HOUR + 24 * view.start_weekday
+        hours = np.arange(H * L) + hour_of_week(view, view.t_s)
         if self.forecast.n:
             fc = self.forecast.predict(hours).reshape(H, L, -1).mean(axis=1)
             rev_h, busy, drive_kwh, on_road = fc[:, 0], fc[:, 1], fc[:, 2], fc[:, 3]
@@ -246,7 +260,7 @@ class RollingHorizonLPPolicy:
         c = L * drive_kwh / np.maximum(on_road, 1.0)  # kWh per on-road vehicle and step
         need = np.minimum(lp.demand_margin * busy, n)
 
-        st = self.station_of(view)[act]
+        st = station_of(view)[act]
         eta = view.station_efficiency[st]
         q = view.capacity_kwh[act]
         e0 = view.energy_kwh[act]
@@ -338,7 +352,7 @@ class RollingHorizonLPPolicy:
         """The current hour of a plan as orders (see the module docstring)."""
         act = ~np.isin(view.status, _OUT)
         plugged = (view.station >= 0) & act
-        station = self.station_of(view)
+        station = station_of(view)
         charging = x > _MIN_KWH
         block_kwh = (x * np.cumprod(charging, axis=1)).sum(axis=1)  # consecutive planned hours from now
         eta = view.station_efficiency[station]

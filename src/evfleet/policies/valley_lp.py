@@ -61,7 +61,14 @@ import scipy.sparse as sp
 
 from evfleet.config.sim import PolicyConfig, ValleyLPConfig
 from evfleet.fleet.status import VehicleStatus
-from evfleet.policies.horizon_lp import DEFAULT_LAW, DamageLaw, HourOfWeekForecast
+from evfleet.policies.horizon_lp import (
+    DEFAULT_LAW,
+    DamageLaw,
+    HourOfWeekForecast,
+    hour_of_week,
+    is_either,
+    station_of,
+)
 from evfleet.sim.api import OrderKind, Orders, SimView
 from evfleet.units import SECONDS_PER_HOUR
 
@@ -76,11 +83,6 @@ _C_DEFAULT = 4.0
 _ENERGY_TIE = 1e-4
 #: The smallest rate an order asks for, kW.
 _MIN_RATE_KW = 2.0
-
-
-def _is(status: npt.NDArray[np.int64], kinds: tuple[int, int]) -> npt.NDArray[np.bool_]:
-    """Whether each status is one of two kinds (np.isin is ten times slower on 50 values)."""
-    return (status == kinds[0]) | (status == kinds[1])
 
 
 def _columns(H: int) -> tuple[int, int, int, int, int, int, int]:
@@ -220,16 +222,13 @@ class ValleyLPPolicy:
 
     # ------------------------------------------------------------------------------------------ forecast
 
-    def _hour_of_week(self, view: SimView, t_s: int) -> int:
-        return int((t_s // SECONDS_PER_HOUR + 24 * view.start_weekday) % _WEEK_H)
-
     def _observe(self, view: SimView) -> None:
         """Record what happened since the previous decision (one slot per hour of the week)."""
         t = view.t_s
         odo = float(view.odometer_km.sum())
         st = view.status
-        busy = float(_is(st, _BUSY).sum())
-        on_road = float(((view.station < 0) & ~_is(st, _OUT)).sum())
+        busy = float(is_either(st, _BUSY).sum())
+        on_road = float(((view.station < 0) & ~is_either(st, _OUT)).sum())
         if self._last is not None:
             t0, done0, rej0, rev0, odo0, busy0, road0 = self._last
             hours = max((t - t0) / SECONDS_PER_HOUR, 1e-9)
@@ -239,7 +238,7 @@ class ValleyLPPolicy:
             self._busy_vh += busy_mean * hours
             self._drive_kwh += drive
             self._done += done
-            self.forecast.observe(self._hour_of_week(view, t0), [
+            self.forecast.observe(hour_of_week(view, t0), [
                 (view.revenue - rev0) / hours, busy_mean, drive / hours, max(0.5 * (on_road + road0), 1.0),
                 (view.jobs_rejected - rej0) / hours, done / hours])
         self._last = (t, view.jobs_completed, view.jobs_rejected, view.revenue, odo, busy, on_road)
@@ -252,7 +251,7 @@ class ValleyLPPolicy:
         self._observe(view)
         self.peak_kw = max(self.peak_kw, float(view.grid_power_kw))
         orders = Orders.keep(view.n_vehicles)
-        if _is(view.status, _OUT).all():
+        if is_either(view.status, _OUT).all():
             return orders
         last = self.plan_last
         k = -1 if last is None else int((view.t_s - last.t_s) // SECONDS_PER_HOUR)
@@ -267,24 +266,18 @@ class ValleyLPPolicy:
         self.decide_times_s.append(time.perf_counter() - t0)
         return out
 
-    def station_of(self, view: SimView) -> npt.NDArray[np.int64]:
-        """The station each vehicle would charge at: the one it is at or heading to, else its nearest."""
-        st = np.asarray(view.station, np.int64)
-        zone = np.where(_is(view.status, _BUSY), view.dest_zone, view.zone)
-        return np.where(st >= 0, st, view.nearest_station(zone))
-
     def _trip_h(self, view: SimView, station: npt.NDArray[np.int64]) -> npt.NDArray[np.float64]:
         """Expected drive from where each vehicle is (or will drop off) to its station, h (0 when plugged)."""
-        zone = np.where(_is(view.status, _BUSY), view.dest_zone, view.zone)
+        zone = np.where(is_either(view.status, _BUSY), view.dest_zone, view.zone)
         d = view.expected_duration_s()[zone, view.station_zone[station]] / SECONDS_PER_HOUR
         return np.where(view.station >= 0, 0.0, d)
 
     def _availability(self, view: SimView, trip_h: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
         """Fraction of the coming hour each vehicle can spend plugged in (after its job and its trip)."""
-        on_job = _is(view.status, _BUSY)
+        on_job = is_either(view.status, _BUSY)
         left = np.where(on_job, np.maximum(view.busy_until_s - view.t_s, 0.0) / SECONDS_PER_HOUR, 0.0)
         a = np.clip(1.0 - left - trip_h, 0.0, 1.0)
-        return np.where(_is(view.status, _OUT), 0.0, a)
+        return np.where(is_either(view.status, _OUT), 0.0, a)
 
     def _demand(self, view: SimView, hours: npt.NDArray[np.int64], n: int) -> tuple[
             npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64], float]:
@@ -309,13 +302,13 @@ class ValleyLPPolicy:
         """Solve the fleet LP of the next `horizon_h` hours (module docstring)."""
         cfg = self.cfg
         H = int(cfg.horizon_h)
-        act = ~_is(view.status, _OUT)
+        act = ~is_either(view.status, _OUT)
         n = int(act.sum())
-        hours = np.arange(H) + view.t_s // SECONDS_PER_HOUR + 24 * view.start_weekday
+        hours = np.arange(H) + hour_of_week(view, view.t_s)
         value, need, c, unit = self._demand(view, hours, n)
         free = np.clip(n - need, 0.0, n)
 
-        station = self.station_of(view)
+        station = station_of(view)
         st = station[act]
         eta_v = view.station_efficiency[st]
         eta = float(np.mean(eta_v))
@@ -409,16 +402,16 @@ class ValleyLPPolicy:
         later = np.flatnonzero(plan.free[1:] >= 1.0)
         t_f = int(later[0]) + 1 if later.size else plan.free.size - 1
         drive = float(plan.drive_kwh[: t_f + 1].sum())
-        trip_kwh = self._trip_h(view, self.station_of(view)) * float(plan.drive_kwh[0])
+        trip_kwh = self._trip_h(view, station_of(view)) * float(plan.drive_kwh[0])
         return np.minimum(cfg.soc_floor + (drive + trip_kwh) / q, cfg.soc_high)
 
     def _orders(self, view: SimView, plan: ValleyPlan, orders: Orders) -> Orders:
         """The hour's budget as orders (see the module docstring)."""
         cfg = self.cfg
-        act = ~_is(view.status, _OUT)
+        act = ~is_either(view.status, _OUT)
         plugged = act & (view.station >= 0) & ~view.discharging
         pending = act & view.charge_pending & ~plugged
-        station = self.station_of(view)
+        station = station_of(view)
         eta_v = view.station_efficiency[station]
         port_v = np.minimum(view.station_port_max_kw[station], view.vehicle_max_charge_kw / eta_v)
         target = self.targets(view, plan)
