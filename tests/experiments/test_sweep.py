@@ -17,7 +17,7 @@ from hypothesis import strategies as st
 from evfleet.config import Scenario, load_builtin
 from evfleet.config.sweep import SweepConfig, apply_overrides, load_sweep, sweep_from_dict
 from evfleet.errors import ConfigError
-from evfleet.experiments.executor import LocalPoolExecutor, SerialExecutor, make_executor
+from evfleet.experiments.executor import LocalPoolExecutor, SerialExecutor, given_or_local, make_executor
 from evfleet.experiments.pareto import pareto_mask
 from evfleet.experiments.runstore import RunTask, clear_context_cache, context_key, execute_run
 from evfleet.experiments.sweep import run_sweep
@@ -227,6 +227,21 @@ def test_make_executor_choices() -> None:
     assert isinstance(pool, LocalPoolExecutor) and pool.n_workers == 3
     with pytest.raises(ConfigError, match="workers = -2"):
         LocalPoolExecutor(-2)
+
+
+def test_given_or_local_closes_only_the_pool_it_made(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A given executor comes back as it is, left open; None gives a new local pool that the block closes."""
+    closed: list[bool] = []  # the `cancel` of each close
+    monkeypatch.setattr(LocalPoolExecutor, "close", lambda self, *, cancel=False: closed.append(cancel))
+    given = LocalPoolExecutor(1)
+    with given_or_local(given) as ex:
+        assert ex is given
+    assert closed == []
+    with given_or_local(None) as ex:
+        assert isinstance(ex, LocalPoolExecutor) and ex is not given and ex.n_workers >= 1
+    with pytest.raises(KeyboardInterrupt), given_or_local(None):
+        raise KeyboardInterrupt  # an interrupted sweep or search: running tasks are cancelled
+    assert closed == [False, True]
 
 
 # ------------------------------------------------------------------------------------------ sweep driver (toy)

@@ -26,6 +26,7 @@ from collections import deque
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
+from contextlib import AbstractContextManager, nullcontext
 from dataclasses import dataclass
 from types import TracebackType
 from typing import Any, Generic, TypeVar
@@ -399,6 +400,15 @@ def check_ray_address(address: str, timeout_s: float = RAY_CONNECT_TIMEOUT_S) ->
         ) from None
 
 
+def given_or_local(executor: Executor | None) -> AbstractContextManager[Executor]:
+    """`executor` for a `with` block, left open (its owner closes it); None: a new local pool on all cores.
+
+    The block closes a pool it was given this way when it ends, and cancels the pool's running tasks when it
+    raises (`Executor.__exit__`), as an interrupted sweep or search wants.
+    """
+    return nullcontext(executor) if executor is not None else LocalPoolExecutor()
+
+
 def make_executor(workers: int | None = None, ray_address: str | None = None) -> Executor:
     """The executor the command line asks for.
 
@@ -418,5 +428,6 @@ def make_executor(workers: int | None = None, ray_address: str | None = None) ->
 
 __all__ = [
     "PARENT_CHECK_S", "RAY_CONNECT_TIMEOUT_S", "Completed", "Executor", "LocalPoolExecutor", "RayExecutor",
-    "SerialExecutor", "available_cpus", "check_ray_address", "die_with_parent", "import_ray", "make_executor",
+    "SerialExecutor", "available_cpus", "check_ray_address", "die_with_parent", "given_or_local", "import_ray",
+    "make_executor",
 ]

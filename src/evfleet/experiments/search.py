@@ -38,7 +38,7 @@ from evfleet import __version__
 from evfleet.config import Scenario
 from evfleet.config.sweep import SearchConfig, apply_overrides
 from evfleet.errors import ConfigError, DependencyNotInstalled
-from evfleet.experiments.executor import Executor, LocalPoolExecutor
+from evfleet.experiments.executor import Executor, given_or_local
 from evfleet.experiments.pareto import dominated_by, pareto_mask
 from evfleet.experiments.rundir import policy_label
 from evfleet.experiments.runstore import (
@@ -199,22 +199,16 @@ def run_search(
     files = {"search.toml": source_text, "base.toml": base.to_toml()}
     with claimed_folder(out_dir, SEARCH_FILE, "search", resume, search_definition(config, base), files) as (out, store):
         study = _open_study(optuna, config, out)
-        ex = executor if executor is not None else LocalPoolExecutor()
-        known: dict[str, tuple[RunOutcome, Path]] = {}  # scenario hash -> outcome and run dir
-        for h, d in store.complete_runs().items():
-            known[h] = (store.reuse(d, -1, d.name, h), d)
-        ref_runs = _reference_runs(config, base)
-        meta = _search_meta(config, base, [name for name, _ in ref_runs], ex)
-        write_json(out / SEARCH_FILE, meta, sort_keys=False)
-        interrupted = True
-        try:
+        with given_or_local(executor) as ex:
+            known: dict[str, tuple[RunOutcome, Path]] = {}  # scenario hash -> outcome and run dir
+            for h, d in store.complete_runs().items():
+                known[h] = (store.reuse(d, -1, d.name, h), d)
+            ref_runs = _reference_runs(config, base)
+            meta = _search_meta(config, base, [name for name, _ in ref_runs], ex)
+            write_json(out / SEARCH_FILE, meta, sort_keys=False)
             loop = _SearchLoop(study, config, base, store, ex, known, str(data_dir) if data_dir is not None
                                else config.data_dir, simulate)
             loop.run(ref_runs, progress)
-            interrupted = False
-        finally:
-            if executor is None:
-                ex.close(cancel=interrupted)
         return _finish(study, config, known, ref_runs, out, meta, time.perf_counter() - t_start)
 
 

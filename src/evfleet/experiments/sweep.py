@@ -28,7 +28,7 @@ from typing import Any
 
 from evfleet import __version__
 from evfleet.config.sweep import SweepConfig, SweepRun
-from evfleet.experiments.executor import Executor, LocalPoolExecutor
+from evfleet.experiments.executor import Executor, given_or_local
 from evfleet.experiments.runstore import (
     RUNS_DIR,
     Progress,
@@ -152,24 +152,22 @@ def run_sweep(
     with claimed_folder(out_dir, SWEEP_FILE, "sweep", resume, sweep_definition(config, runs), files) as (out, store):
         ddir = str(data_dir) if data_dir is not None else config.data_dir
         outcomes, run_dirs, todo = _plan(runs, store, resume, ddir, simulate)
-        ex = executor if executor is not None else LocalPoolExecutor()
-        meta = _sweep_meta(config, runs, ex, resume, len(outcomes))
-        write_json(out / SWEEP_FILE, meta, sort_keys=False)
         table, csv = out / f"{TABLE_STEM}.parquet", out / f"{TABLE_STEM}.csv"
 
         def flush() -> None:
             write_rows(sweep_rows(runs, outcomes, out, run_dirs), table, csv, {"evfleet_version": __version__})
 
-        interrupted = True
-        try:
-            _drive(runs, todo, ex, store, outcomes, flush, Progress(len(runs), len(outcomes), config.name, progress),
-                   table_every_s)
-            interrupted = False
-        finally:
-            if executor is None:
-                ex.close(cancel=interrupted)
-            flush()
-            _finish_meta(out, meta, outcomes, interrupted)
+        with given_or_local(executor) as ex:
+            meta = _sweep_meta(config, runs, ex, resume, len(outcomes))
+            write_json(out / SWEEP_FILE, meta, sort_keys=False)
+            interrupted = True
+            try:
+                _drive(runs, todo, ex, store, outcomes, flush,
+                       Progress(len(runs), len(outcomes), config.name, progress), table_every_s)
+                interrupted = False
+            finally:
+                flush()
+                _finish_meta(out, meta, outcomes, interrupted)
     return SweepResult(out, runs, outcomes, table, csv, time.perf_counter() - t_start, len(todo))
 
 
