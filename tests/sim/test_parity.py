@@ -259,7 +259,7 @@ def test_parity_order_fleet_cap(make_sim: Callable[..., Simulator]) -> None:
         sim, ref = run_both(make_sim, sc, UncontrolledPolicy(0.7, 0.3), extra=cap_of)
         assert_same(sim, ref)
         ts = sim.recorder.timeseries()
-        hour = (ts["time_s"] - 1) // 3600  # a row ends at time_s
+        hour = ts["time_s"] // 3600  # a row starts at time_s
         limit = np.asarray(in_force)[hour % len(caps)]
         assert (ts["grid_kw_peak"] <= limit + 1e-9).all(), "an hour drew more than its order's cap"
         assert (ts["grid_kw_peak"] >= limit - 1e-9).sum() >= 3, "the caps never bound: the test shows nothing"

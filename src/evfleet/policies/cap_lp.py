@@ -44,7 +44,7 @@ import scipy.sparse as sp
 from evfleet.config.sim import CapLPConfig, PolicyConfig
 from evfleet.fleet.status import VehicleStatus
 from evfleet.policies.baseline import ThresholdPolicy
-from evfleet.policies.horizon_lp import HourOfWeekForecast
+from evfleet.policies.horizon_lp import HourOfWeekForecast, hour_of_week, is_either, station_of
 from evfleet.sim.api import OrderKind, Orders, SimView
 from evfleet.units import SECONDS_PER_HOUR
 
@@ -163,12 +163,9 @@ class CapLPPolicy(ThresholdPolicy):
         self.plan_last: CapPlan | None = None
         self.solve_times_s = []
 
-    def _hour_of_week(self, view: SimView, t_s: int) -> int:
-        return int((t_s // SECONDS_PER_HOUR + 24 * view.start_weekday) % _WEEK_H)
-
     def _need_kwh(self, view: SimView, target_soc: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
         """Grid energy each vehicle needs to reach target_soc at its station (nearest if none), kWh."""
-        st = np.where(view.station >= 0, view.station, view.nearest_station())
+        st = station_of(view)
         return np.maximum(target_soc - view.soc, 0.0) * view.capacity_kwh / view.station_efficiency[st]
 
     def decide(self, view: SimView) -> Orders:
@@ -190,13 +187,12 @@ class CapLPPolicy(ThresholdPolicy):
     def _observe(self, view: SimView, requested_kwh: float) -> None:
         """Record this hour's requested energy and the last hour's revenue per vehicle in service."""
         t = view.t_s
-        how = self._hour_of_week(view, t)
-        self.requested.observe(how, [requested_kwh])
-        active = max(float((~((view.status == _OUT[0]) | (view.status == _OUT[1]))).sum()), 1.0)
+        self.requested.observe(hour_of_week(view, t), [requested_kwh])
+        active = max(float((~is_either(view.status, _OUT)).sum()), 1.0)
         if self._last is not None:
             t0, rev0, active0 = self._last
             hours = max((t - t0) / SECONDS_PER_HOUR, 1e-9)
-            self.revenue.observe(self._hour_of_week(view, t0),
+            self.revenue.observe(hour_of_week(view, t0),
                                  [(view.revenue - rev0) / hours / (0.5 * (active + active0))])
         self._last = (t, view.revenue, active)
 
@@ -204,7 +200,7 @@ class CapLPPolicy(ThresholdPolicy):
         """Solve the LP of the next `horizon_h` hours from the energy still requested now (module docstring)."""
         cfg = self.cfg
         H = int(cfg.horizon_h)
-        hours = np.arange(H) + view.t_s // SECONDS_PER_HOUR + 24 * view.start_weekday
+        hours = np.arange(H) + hour_of_week(view, view.t_s)
         d = self.requested.predict(hours)[:, 0]
         d[0] = backlog_kwh
         if self.revenue.n == 0:
