@@ -2,14 +2,15 @@
 
 Usage:
     python benchmarks/bench_policies.py [--scenario paper-nyc] [--data-dir ../shared/data] [--days 7]
-                                        [--policies eighty-twenty valley-lp rolling-lp ppo:paper-nyc-per-vehicle]
+                                        [--policies eighty-twenty cap-lp valley-lp rolling-lp ppo:paper-nyc-per-vehicle]
 
 For each policy the same scenario runs --days days in this process (one prepared context, so loading and
 the travel model are not timed) and the script prints the run's wall time, its ratio to the 80-20 run
 (the baseline, measured first in the same process, on the compiled fast path), the extrapolation to
 5 years, and the decision time per call (wall and CPU, mean and p95) for policies that time themselves:
-`rolling-lp` and `valley-lp` (LP build + HiGHS solve; valley-lp also the whole decision) and PPO (torch
-network vs the batched numpy actor on the same observations). Use --days 1825 for a real 5-year wall time.
+`cap-lp`, `rolling-lp` and `valley-lp` (LP build + HiGHS solve; cap-lp and valley-lp also the whole decision)
+and PPO (torch network vs the batched numpy actor on the same observations). Use --days 1825 for a real
+5-year wall time.
 """
 
 from __future__ import annotations
@@ -46,7 +47,7 @@ def main() -> None:
     ap.add_argument("--data-dir", default=None)
     ap.add_argument("--days", type=float, default=7.0)
     ap.add_argument("--policies", nargs="+",
-                    default=["eighty-twenty", "valley-lp", "rolling-lp", "ppo:paper-nyc-per-vehicle"])
+                    default=["eighty-twenty", "cap-lp", "valley-lp", "rolling-lp", "ppo:paper-nyc-per-vehicle"])
     a = ap.parse_args()
     base = load_builtin(a.scenario).with_overrides({"clock.horizon_days": a.days})
     t = time.perf_counter()

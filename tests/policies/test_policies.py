@@ -72,7 +72,7 @@ def test_module_class_and_prefix() -> None:
 
 def test_unknown_policy_error_lists_choices() -> None:
     """An unknown name raises ConfigError listing the built-in names and the module:Class form."""
-    choices = "'eighty-twenty', 'rolling-lp', 'threshold', 'uncontrolled', 'valley-lp', 'module:Class'"
+    choices = "'cap-lp', 'eighty-twenty', 'rolling-lp', 'threshold', 'uncontrolled', 'valley-lp', 'module:Class'"
     with pytest.raises(ConfigError, match=choices):
         make_policy(PolicyConfig(name="eighty-thirty"))
     with pytest.raises(ConfigError, match="cannot import module 'no_such_mod_xyz'"):

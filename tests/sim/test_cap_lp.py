@@ -36,7 +36,7 @@ def test_two_hours_equal_the_hand_solved_optimum(wait: float, energy: list[float
 
 
 def test_forecast_demand_is_met_by_the_end_and_the_base_is_the_plan_quantile() -> None:
-    """4 hours, 30 kWh asked in each but a burst of 90 in hour 2: the base serves the 30s, only the burst is above it."""
+    """4 hours, 30 kWh asked in each but 90 in hour 2: the base serves the 30s, only the burst runs above it."""
     lp = CapLP(4)
     # a kW of base costs 1 and saves 0.5 in each hour above it: worth it below 30 (4 hours above), not above 30
     # (only the burst); waiting costs 10 per kWh-hour, so every hour draws what it is asked for
@@ -58,9 +58,10 @@ def test_more_than_the_horizon_can_deliver_lifts_the_cap() -> None:
 def test_every_tick_stays_under_the_cap_it_ordered(
         make_sim: Callable[..., Simulator], size: int, ports: int, port_kw: float, site_kw: float,
         limit: float | None, soc: float, seed: int, sharing: str) -> None:
-    """At every tick the fleet draws at most the cap of the last decision, and every station and the grid keep theirs."""
+    """At every tick the fleet draws at most the cap of the last decision; every station and the grid keep theirs."""
     over: dict[str, Any] = {
-        "fleet.size": size, "fleet.initial_soc": soc, "seed": seed, "clock.horizon_days": 0.5, "grid.sharing": sharing,
+        "fleet.size": size, "fleet.initial_soc": soc, "seed": seed, "clock.horizon_days": 0.5,
+        "grid.sharing": sharing,
         "stations": [{"name": "a", "zone": 5, "ports": ports, "port_max_kw": port_kw, "max_kw": site_kw},
                      {"name": "b", "zone": 1, "ports": 1, "port_max_kw": 40.0, "max_kw": 40.0}],
         "policy.low_soc": 0.4, "policy.high_soc": 0.9, "policy.cap": {"horizon_h": 6, "min_cap_kw": 5.0},

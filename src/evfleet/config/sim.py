@@ -116,10 +116,10 @@ class CapLPConfig:
     """
 
     horizon_h: int = bounded(24, 2, SECONDS_PER_WEEK // SECONDS_PER_HOUR)
-    base_cost_vehicle_h_per_kw: float = bounded(0.5, 0.0, None)
+    base_cost_vehicle_h_per_kw: float = bounded(0.3, 0.0, None)
     above_hours: float = bounded(1.2, 0.0, None, lo_open=True)
     peak_cost_vehicle_h_per_kw: float = bounded(0.05, 0.0, None)
-    wait_cost: float = bounded(1.0, 0.0, None)
+    wait_cost: float = bounded(3.0, 0.0, None)
     min_cap_kw: float = bounded(50.0, 0.0, None)
     forecast_weight: float = bounded(0.5, 0.0, 1.0, lo_open=True)
 

@@ -62,10 +62,10 @@ def run_row(run_dir: Path, bound: bool = False) -> dict[str, Any]:
     s = json.loads((run_dir / "summary.json").read_text())
     p = sc.policy
     label = policy_label(p.name)
-    if p.name == "threshold":
+    if p.name in ("threshold", "cap-lp"):
         w = "" if p.window_start_h is None else f" {p.window_start_h:g}-{p.window_end_h:g}h"
         rate = "max" if p.rate_kw is None else f"{p.rate_kw:.0f}kW"
-        label = f"threshold {p.low_soc:.2f}/{p.high_soc:.2f} {rate}{w}"
+        label = f"{p.name} {p.low_soc:.2f}/{p.high_soc:.2f} {rate}{w}"
     if p.fleet_cap_kw is not None:
         label += f" cap {p.fleet_cap_kw:.0f}kW {sc.grid.sharing}"
     thr = sc.battery.retire_below_soh or RETIRE_SOH

@@ -96,7 +96,7 @@ def make_policy(cfg: PolicyConfig, scenario: Any = None) -> Policy:
 
 
 __all__ = [
-    "BUILTIN_POLICIES", "CapLPPolicy", "EightyTwentyPolicy", "PrefixFactory", "RollingHorizonLPPolicy", "ThresholdPolicy",
-    "UncontrolledPolicy", "ValleyLPPolicy",
+    "BUILTIN_POLICIES", "CapLPPolicy", "EightyTwentyPolicy", "PrefixFactory", "RollingHorizonLPPolicy",
+    "ThresholdPolicy", "UncontrolledPolicy", "ValleyLPPolicy",
     "make_policy", "register_policy_prefix", "registered_prefixes",
 ]

@@ -44,7 +44,13 @@ import scipy.sparse as sp
 from evfleet.config.sim import CapLPConfig, PolicyConfig
 from evfleet.fleet.status import VehicleStatus
 from evfleet.policies.baseline import ThresholdPolicy
-from evfleet.policies.horizon_lp import HourOfWeekForecast, hour_of_week, is_either, station_of
+from evfleet.policies.highs import highs_model, highs_solution
+from evfleet.policies.horizon_lp import (
+    HourOfWeekForecast,
+    hour_of_week,
+    is_either,
+    station_of,
+)
 from evfleet.sim.api import OrderKind, Orders, SimView
 from evfleet.units import SECONDS_PER_HOUR
 
@@ -96,21 +102,8 @@ class CapLP:
     def __init__(self, H: int) -> None:
         self.H = H
         a = _cap_matrix(H)
-        n, m = a.shape[1], a.shape[0]
-        lp = highspy.HighsLp()
-        lp.num_col_, lp.num_row_ = n, m
-        lp.col_cost_ = np.zeros(n)
-        lp.col_lower_ = np.zeros(n)
-        lp.col_upper_ = np.full(n, highspy.kHighsInf)
-        lp.row_lower_ = np.concatenate([np.zeros(H), np.full(2 * H, -highspy.kHighsInf)])
-        lp.row_upper_ = np.zeros(m)
-        lp.a_matrix_.format_ = highspy.MatrixFormat.kColwise
-        lp.a_matrix_.start_ = a.indptr
-        lp.a_matrix_.index_ = a.indices
-        lp.a_matrix_.value_ = a.data
-        self.h = highspy.Highs()
-        self.h.setOptionValue("output_flag", False)
-        self.h.passModel(lp)
+        n = a.shape[1]
+        self.h = highs_model(a, H)
         self._cols = np.arange(n, dtype=np.int32)
         self._rows = np.arange(H, dtype=np.int32)
 
@@ -126,10 +119,7 @@ class CapLP:
         h.changeColsCost(n, self._cols, cost)
         h.changeColsBounds(n, self._cols, np.zeros(n), hi)
         h.changeRowsBounds(H, self._rows, demand_kwh, demand_kwh)  # type: ignore[attr-defined]
-        h.run()
-        if h.getModelStatus() != highspy.HighsModelStatus.kOptimal:
-            return None
-        return np.asarray(h.getSolution().col_value)
+        return highs_solution(h)
 
 
 class CapLPPolicy(ThresholdPolicy):
@@ -146,7 +136,8 @@ class CapLPPolicy(ThresholdPolicy):
                  cfg: CapLPConfig | None = None, name: str = "cap-lp") -> None:
         super().__init__(low_soc, high_soc, rate_kw, window_start_h, window_end_h, name)
         self.cfg = CapLPConfig() if cfg is None else cfg
-        self.solve_times_s: list[float] = []
+        self.solve_times_s: list[float] = []  # wall time of each LP solve and each whole decision, s
+        self.decide_times_s: list[float] = []
 
     @classmethod
     def from_config(cls, cfg: PolicyConfig, scenario: Any = None) -> CapLPPolicy:
@@ -162,6 +153,7 @@ class CapLPPolicy(ThresholdPolicy):
         self._lp = CapLP(int(self.cfg.horizon_h))
         self.plan_last: CapPlan | None = None
         self.solve_times_s = []
+        self.decide_times_s = []
 
     def _need_kwh(self, view: SimView, target_soc: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
         """Grid energy each vehicle needs to reach target_soc at its station (nearest if none), kWh."""
@@ -170,6 +162,7 @@ class CapLPPolicy(ThresholdPolicy):
 
     def decide(self, view: SimView) -> Orders:
         """The threshold rule's orders, with the fleet cap of the first hour of a new plan."""
+        t_start = time.perf_counter()
         orders = super().decide(view)
         new = orders.kind == OrderKind.CHARGE
         target = np.where(np.isnan(view.charge_target_soc), self.high_soc, view.charge_target_soc)
@@ -182,6 +175,7 @@ class CapLPPolicy(ThresholdPolicy):
         self.plan_last = plan
         # no plan (more requested than the horizon can deliver): no cap of the policy's own
         orders.fleet_cap_kw = np.inf if plan is None else max(plan.cap_kw, self.cfg.min_cap_kw)
+        self.decide_times_s.append(time.perf_counter() - t_start)
         return orders
 
     def _observe(self, view: SimView, requested_kwh: float) -> None:
@@ -192,8 +186,7 @@ class CapLPPolicy(ThresholdPolicy):
         if self._last is not None:
             t0, rev0, active0 = self._last
             hours = max((t - t0) / SECONDS_PER_HOUR, 1e-9)
-            self.revenue.observe(hour_of_week(view, t0),
-                                 [(view.revenue - rev0) / hours / (0.5 * (active + active0))])
+            self.revenue.observe(hour_of_week(view, t0), [(view.revenue - rev0) / hours / (0.5 * (active + active0))])
         self._last = (t, view.revenue, active)
 
     def plan(self, view: SimView, backlog_kwh: float) -> CapPlan | None:

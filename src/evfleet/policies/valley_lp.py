@@ -61,6 +61,7 @@ import scipy.sparse as sp
 
 from evfleet.config.sim import PolicyConfig, ValleyLPConfig
 from evfleet.fleet.status import VehicleStatus
+from evfleet.policies.highs import highs_model, highs_solution
 from evfleet.policies.horizon_lp import (
     DEFAULT_LAW,
     DamageLaw,
@@ -132,20 +133,7 @@ class PlanLP:
         a = sp.vstack(_lp_matrices(H, K)).tocsc()
         self._rows_ub = np.arange(H, a.shape[0], dtype=np.int32)
         self._cols = np.arange(a.shape[1], dtype=np.int32)
-        lp = highspy.HighsLp()
-        lp.num_col_, lp.num_row_ = a.shape[1], a.shape[0]
-        lp.col_cost_ = np.zeros(a.shape[1])
-        lp.col_lower_ = np.zeros(a.shape[1])
-        lp.col_upper_ = np.full(a.shape[1], highspy.kHighsInf)
-        lp.row_lower_ = np.concatenate([np.zeros(H), np.full(a.shape[0] - H, -highspy.kHighsInf)])
-        lp.row_upper_ = np.zeros(a.shape[0])
-        lp.a_matrix_.format_ = highspy.MatrixFormat.kColwise
-        lp.a_matrix_.start_ = a.indptr
-        lp.a_matrix_.index_ = a.indices
-        lp.a_matrix_.value_ = a.data
-        self.h = highspy.Highs()
-        self.h.setOptionValue("output_flag", False)
-        self.h.passModel(lp)
+        self.h = highs_model(a, H)
         self._coef = (np.nan, np.nan)
 
     def solve(self, cost: npt.NDArray[np.float64], lo: npt.NDArray[np.float64], hi: npt.NDArray[np.float64],
@@ -162,10 +150,7 @@ class PlanLP:
         h.changeColsBounds(n, self._cols, lo, np.minimum(hi, highspy.kHighsInf))
         m = self._rows_ub.size  # changeRowsBounds is in highspy (1.7 to 1.15 at least) but not in its stub
         h.changeRowsBounds(m, self._rows_ub, np.full(m, -highspy.kHighsInf), b_ub)  # type: ignore[attr-defined]
-        h.run()
-        if h.getModelStatus() != highspy.HighsModelStatus.kOptimal:
-            return None
-        return np.asarray(h.getSolution().col_value)
+        return highs_solution(h)
 
 
 class ValleyPlan(NamedTuple):
