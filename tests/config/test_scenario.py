@@ -81,3 +81,13 @@ def test_reference_documents_every_field() -> None:
     for path in ("stations[i].port_max_kw", "fleet.vehicle.capacity_kwh", "clock.tick_s", "demand.share"):
         row = next(line for line in text.splitlines() if line.startswith(f"| `{path}`"))
         assert row.rstrip(" |").split("|")[-1].strip(), path
+
+
+def test_a_daily_cap_profile_has_one_positive_value_per_hour() -> None:
+    """policy.fleet_cap_profile_kw takes 24 values above 0 kW (or none); the error names the count or the hour."""
+    base = load_builtin("demo")
+    assert base.with_overrides({"policy.fleet_cap_profile_kw": [300.0] * 24}).policy.fleet_cap_profile_kw[5] == 300.0
+    with pytest.raises(ConfigError, match="has 23 values: give one per hour of the day"):
+        base.with_overrides({"policy.fleet_cap_profile_kw": [300.0] * 23})
+    with pytest.raises(ConfigError, match=r"fleet_cap_profile_kw\[4\] = 0.0 is out of range"):
+        base.with_overrides({"policy.fleet_cap_profile_kw": [300.0] * 4 + [0.0] + [300.0] * 19})

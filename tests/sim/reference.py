@@ -142,6 +142,7 @@ class ReferenceEngine:
         self.grid_configured = sim.grid_limit_kw  # site limit and policy.fleet_cap_kw, the lower
         self.grid_nominal = sim.grid_limit_kw  # under an order's fleet cap (Orders.fleet_cap_kw)
         self.grid_limit = sim.grid_limit_kw
+        self.cap_profile = list(sc.policy.fleet_cap_profile_kw)  # kW by hour of the day ([] = none)
         # demand-response caps and outages (the engine's resolved intervals, random failures included)
         self.caps = list(sim.grid_caps)
         self.outages = list(sim.outages)
@@ -749,8 +750,13 @@ class ReferenceEngine:
             st.down = (any(iv.station == s and iv.start_s <= t < iv.end_s for iv in self.outages)
                        or st.pdown >= len(st.ports))
             st.limit_kw = 0.0 if st.down else min(st.max_kw * f, cap)
-        self.grid_limit = min([self.grid_nominal] + [iv.cap_kw for iv in self.caps
-                                                     if iv.station < 0 and iv.start_s <= t < iv.end_s])
+        self.grid_limit = self.fleet_limit(t)
+
+    def fleet_limit(self, t: int) -> float:
+        """The fleet-wide limit at t: nominal, fleet demand-response caps in force, the daily cap profile's hour."""
+        hour = [self.cap_profile[(t % 86_400) // 3600]] if self.cap_profile else []
+        return min([self.grid_nominal, *hour] + [iv.cap_kw for iv in self.caps
+                                                 if iv.station < 0 and iv.start_s <= t < iv.end_s])
 
     def nearest_up(self, s: int, zone: int, b: int) -> int:
         """Station s if it is up, else the nearest station that is up (expected time, ties lower index), else s."""
@@ -1073,8 +1079,7 @@ class ReferenceEngine:
         t = float(self.t)
         if not math.isnan(orders.fleet_cap_kw):
             self.grid_nominal = min(self.grid_configured, float(orders.fleet_cap_kw))
-            self.grid_limit = min([self.grid_nominal] + [iv.cap_kw for iv in self.caps
-                                                         if iv.station < 0 and iv.start_s <= self.t < iv.end_s])
+            self.grid_limit = self.fleet_limit(self.t)
         for v in range(len(self.v)):
             k = int(orders.kind[v])
             veh = self.v[v]

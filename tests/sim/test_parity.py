@@ -263,3 +263,26 @@ def test_parity_order_fleet_cap(make_sim: Callable[..., Simulator]) -> None:
         limit = np.asarray(in_force)[hour % len(caps)]
         assert (ts["grid_kw_peak"] <= limit + 1e-9).all(), "an hour drew more than its order's cap"
         assert (ts["grid_kw_peak"] >= limit - 1e-9).sum() >= 3, "the caps never bound: the test shows nothing"
+
+
+def test_parity_fleet_cap_profile(make_sim: Callable[..., Simulator]) -> None:
+    """A daily fleet cap profile holds hour by hour, under the order caps and fleet_cap_kw, identically in both engines."""
+    profile = [40.0] * 3 + [90.0] * 2 + [25.0] * 4 + [200.0] * 15
+    sc = base_scenario(**{"fleet.initial_soc": 0.25, "clock.horizon_days": 0.5, "grid.sharing": "fifo",
+                          "policy.fleet_cap_kw": 100.0, "policy.fleet_cap_profile_kw": profile,
+                          "output.timeseries_interval_s": 3600})
+
+    def cap_of(sim: Simulator, orders: Orders) -> Orders:
+        orders.fleet_cap_kw = 60.0 if (sim.t_s // 3600) % 4 == 3 else float("nan")
+        return orders
+
+    sim, ref = run_both(make_sim, sc, UncontrolledPolicy(0.7, 0.3), extra=cap_of)
+    assert_same(sim, ref)
+    ts = sim.recorder.timeseries()
+    hour = ts["time_s"] // 3600
+    order_cap = np.full(hour.size, 100.0)
+    for i, h in enumerate(hour):  # the order cap of hour 3 holds until hour 7 sets it again, and so on
+        order_cap[i] = 60.0 if h >= 3 else 100.0
+    limit = np.minimum(np.asarray(profile)[hour % 24], order_cap)
+    assert (ts["grid_kw_peak"] <= limit + 1e-9).all(), "an hour drew more than its profile or order cap"
+    assert (ts["grid_kw_peak"] >= limit - 1e-9).sum() >= 3, "the caps never bound: the test shows nothing"

@@ -205,6 +205,9 @@ class PolicyConfig:
             limit (`grid.limit_kw`; the lower of the two holds) and shared out by `grid.sharing` ("fifo":
             the sessions that started first keep their full power); an operator's peak management that any
             policy can use. None = no cap of its own.
+        fleet_cap_profile_kw: the fleet's own cap by hour of the day (24 values, kW; hour 0 starts at
+            midnight), held like fleet_cap_kw and with it (the lowest of the two and the site limit holds):
+            an operator's daily capacity plan, e.g. 312 kW but 450 kW from 15 to 19 h. () = none.
         lp: settings of the "rolling-lp" policy.
         valley: settings of the "valley-lp" policy.
         cap: settings of the "cap-lp" policy.
@@ -240,6 +243,7 @@ class PolicyConfig:
     range_check: bool = True
     reserve_kwh: float = bounded(3.0, 0.0, None)
     fleet_cap_kw: float | None = bounded(None, 0.0, None, lo_open=True)
+    fleet_cap_profile_kw: tuple[float, ...] = ()
     lp: LPConfig = field(default_factory=LPConfig)
     valley: ValleyLPConfig = field(default_factory=ValleyLPConfig)
     cap: CapLPConfig = field(default_factory=CapLPConfig)
@@ -262,6 +266,11 @@ class PolicyConfig:
             raise ConfigError("min_range_km applies at vehicle events: set event_decisions = true")
         for i, z in enumerate(self.stands):
             check_range(f"stands[{i}]", z, 0, None)
+        if self.fleet_cap_profile_kw and len(self.fleet_cap_profile_kw) != HOURS_PER_DAY:
+            raise ConfigError(f"fleet_cap_profile_kw has {len(self.fleet_cap_profile_kw)} values: give one per hour "
+                              f"of the day ({HOURS_PER_DAY}), or none")
+        for h, kw in enumerate(self.fleet_cap_profile_kw):
+            check_range(f"fleet_cap_profile_kw[{h}]", kw, 0.0, None, lo_open=True)
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -68,6 +68,8 @@ def run_row(run_dir: Path, bound: bool = False) -> dict[str, Any]:
         label = f"{p.name} {p.low_soc:.2f}/{p.high_soc:.2f} {rate}{w}"
     if p.fleet_cap_kw is not None:
         label += f" cap {p.fleet_cap_kw:.0f}kW {sc.grid.sharing}"
+    if p.fleet_cap_profile_kw:
+        label += f" daily cap {min(p.fleet_cap_profile_kw):.0f}-{max(p.fleet_cap_profile_kw):.0f}kW {sc.grid.sharing}"
     thr = sc.battery.retire_below_soh or RETIRE_SOH
     row: dict[str, Any] = {"city": sc.name, "policy": p.name, "label": label, "seed": sc.seed,
                            "years": round(sc.clock.horizon_days / DAYS_PER_YEAR, 2), "run_dir": str(run_dir)}

@@ -690,15 +690,18 @@ class Simulator:
                 np.copyto(arr, arrays[name])
         for c in (KS.C_NEV, KS.C_NSESS, KS.C_NSTRAND, KS.C_NTS, KS.C_NDAILY):
             self.ctr[c] = 0
-        if self.grid_caps:  # the fleet-wide limit in force is a constant of the kernel, not saved state
+        if self.grid_caps or self.scenario.policy.fleet_cap_profile_kw:  # a kernel constant, not saved state
             self.ep[KS.EP_GRID_LIMIT] = self._fleet_limit_in_force()
         K.index_idle(self.state)
 
     def _fleet_limit_in_force(self) -> float:
-        """The nominal fleet-wide limit (EP_GRID_NOM) under the fleet demand-response caps in force now, kW."""
+        """The nominal fleet-wide limit (EP_GRID_NOM) under the fleet demand-response caps and the daily cap
+        profile in force now, kW."""
         t = self.t_s
-        return min([float(self.ep[KS.EP_GRID_NOM])] + [iv.cap_kw for iv in self.grid_caps
-                                                       if iv.station < 0 and iv.start_s <= t < iv.end_s])
+        profile = self.scenario.policy.fleet_cap_profile_kw
+        now = [profile[(t % SECONDS_PER_DAY) // SECONDS_PER_HOUR]] if profile else []
+        return min([float(self.ep[KS.EP_GRID_NOM]), *now] + [iv.cap_kw for iv in self.grid_caps
+                                                             if iv.station < 0 and iv.start_s <= t < iv.end_s])
 
     # ------------------------------------------------------------------ SimView source
     def view_arrays(self) -> dict[str, npt.NDArray[np.generic]]:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import NamedTuple
 
 import numpy as np
@@ -41,6 +42,28 @@ class GridEvents(NamedTuple):
     port_outages: list[PortOutage]
     schedule: GridSchedule
     vehicle_downtime: VehicleDowntime
+
+
+def daily_profile_caps(profile_kw: Sequence[float], start_s: int, end_s: int) -> list[Interval]:
+    """Fleet caps (station -1) of an hour-of-day profile over [start_s, end_s), one per run of equal hours a day.
+
+    >>> [tuple(iv) for iv in daily_profile_caps([10.0] * 15 + [20.0] * 4 + [10.0] * 5, 0, 86_400)]
+    [(-1, 0, 54000, 10.0), (-1, 54000, 68400, 20.0), (-1, 68400, 86400, 10.0)]
+    """
+    runs: list[tuple[int, int, float]] = []  # (first hour, end hour, kW) of each run of equal values
+    for h, kw in enumerate(profile_kw):
+        if runs and runs[-1][2] == kw:
+            runs[-1] = (runs[-1][0], h + 1, float(kw))
+        else:
+            runs.append((h, h + 1, float(kw)))
+    out = []
+    for day in range(start_s // SECONDS_PER_DAY, -(-end_s // SECONDS_PER_DAY)):
+        t0 = day * SECONDS_PER_DAY
+        for h0, h1, kw in runs:
+            a, b = max(start_s, t0 + h0 * SECONDS_PER_HOUR), min(end_s, t0 + h1 * SECONDS_PER_HOUR)
+            if a < b:
+                out.append(Interval(-1, a, b, kw))
+    return out
 
 
 def resolve_grid_events(scenario: Scenario, station_max_kw: npt.NDArray[np.float64], grid_limit_kw: float,
@@ -85,4 +108,6 @@ def resolve_grid_events(scenario: Scenario, station_max_kw: npt.NDArray[np.float
     )
     if scenario.shifts is not None:  # off-shift stays use the maintenance mechanism (evfleet.fleet.shifts)
         vd = merge_downtime(vd, shift_downtime_schedule(scenario.shifts, scenario.fleet.size, start_s, end_s, tick))
-    return GridEvents(caps, notices, outages, ports, grid_schedule(caps, outages, len(names), ports), vd)
+    # the fleet's daily cap profile (policy.fleet_cap_profile_kw) is enforced, but is no demand-response event
+    profile = daily_profile_caps(scenario.policy.fleet_cap_profile_kw, start_s, end_s)
+    return GridEvents(caps, notices, outages, ports, grid_schedule(caps + profile, outages, len(names), ports), vd)
