@@ -266,7 +266,7 @@ def test_parity_order_fleet_cap(make_sim: Callable[..., Simulator]) -> None:
 
 
 def test_parity_fleet_cap_profile(make_sim: Callable[..., Simulator]) -> None:
-    """A daily fleet cap profile holds hour by hour, under the order caps and fleet_cap_kw, identically in both engines."""
+    """A daily fleet cap profile holds hour by hour, with order caps and fleet_cap_kw, identically in both engines."""
     profile = [40.0] * 3 + [90.0] * 2 + [25.0] * 4 + [200.0] * 15
     sc = base_scenario(**{"fleet.initial_soc": 0.25, "clock.horizon_days": 0.5, "grid.sharing": "fifo",
                           "policy.fleet_cap_kw": 100.0, "policy.fleet_cap_profile_kw": profile,

@@ -695,8 +695,10 @@ class Simulator:
         K.index_idle(self.state)
 
     def _fleet_limit_in_force(self) -> float:
-        """The nominal fleet-wide limit (EP_GRID_NOM) under the fleet demand-response caps and the daily cap
-        profile in force now, kW."""
+        """The nominal fleet-wide limit (EP_GRID_NOM) under the fleet caps in force now, kW.
+
+        Those are the fleet demand-response caps and the hour's value of `policy.fleet_cap_profile_kw`.
+        """
         t = self.t_s
         profile = self.scenario.policy.fleet_cap_profile_kw
         now = [profile[(t % SECONDS_PER_DAY) // SECONDS_PER_HOUR]] if profile else []
