@@ -2,9 +2,12 @@
 
 Why: on paper-nyc over 5 years (seeds 0-2) the threshold rule 0.29 / 0.78 at 50 kW under a fixed FIFO
 fleet cap of 312 kW loses 1.15 % of the revenue of 80-20, and the same rule with the cap raised to 450 kW
-in the afternoon (15-19 h) loses 0.95 % at the same p95: the hours in which waiting for a charger costs
-fares are few, and a fixed profile picked by hand found them. This policy finds them from the run's own
-past, per city and as the batteries age.
+in the afternoon (15-19 h, `policy.fleet_cap_profile_kw`) loses 0.95 % at the same p95: a cap costs
+revenue only in the few hours in which waiting for a charger costs fares. This policy tries to find those
+hours from the run's own past instead of by hand. Measured (README, "Charging-policy frontier"): it meets
+the grid and battery targets on paper-nyc at -1.17 %, so at the same p95 its cap costs a little more
+revenue than the fixed cap or the hand-made profile; on paper-chicago its p95 stays above 80-20's, because
+it delivers every kWh the rule asks for within its horizon.
 
 **Who charges** is the threshold rule (`ThresholdPolicy`: below `low_soc` to the nearest station, to
 `high_soc` at `rate_kw`). **How much power the fleet may draw** is the first hour of a plan over the next
@@ -12,12 +15,12 @@ H hours, set as the fleet's own cap (`Orders.fleet_cap_kw`) and shared out by `g
 sessions that started first keep their full power, later ones wait).
 
 **The plan (an LP per decision, hourly steps h < H).** d_h is the charging energy the rule is expected to
-request in hour h (hour-of-week EWMA of the energy of its new orders, grid side), b_{-1} the energy the
-vehicles at or heading to a station, or with a deferred order, still need now (d_0 = 0: this hour's
-orders are in it). e_h is the energy the fleet draws in hour h (its mean power, kW)::
+request in hour h >= 1 (hour-of-week EWMA of the energy of its new orders, grid side); d_0 is the energy
+the vehicles at or heading to a station, or with a deferred order, still need now, this hour's new orders
+included. e_h is the energy the fleet draws in hour h (its mean power, kW)::
 
     minimise  sum_h w_h b_h + c_base Q + (c_base / above_hours) sum_h u_h + c_peak P + tie sum_h e_h
-    s.t.      e_h + b_h - b_{h-1} = d_h             (b_h: requested energy not yet delivered)
+    s.t.      e_h + b_h - b_{h-1} = d_h,  b_{-1} = 0   (b_h: requested energy not yet delivered)
               e_h - u_h <= Q,  e_h <= P,  0 <= e_h <= the grid limit and the ports' power,  b_{H-1} = 0
 
 w_h = wait_cost x value_h / rate_kw: a kWh not delivered at the end of hour h keeps 1 / rate_kw vehicles
