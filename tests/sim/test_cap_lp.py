@@ -10,10 +10,10 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from conftest import base_scenario
+from conftest import TinyStationView, base_scenario
 from evfleet.config.sim import CapLPConfig
 from evfleet.policies import CapLPPolicy, make_policy
-from evfleet.policies.cap_lp import CapLP
+from evfleet.policies.cap_lp import CapLP, CapPlan
 from evfleet.sim.engine import Simulator
 
 TOL = 1e-6
@@ -88,6 +88,17 @@ def test_every_tick_stays_under_the_cap_it_ordered(
         assert (sim.S.power_kw <= sim.S.limit_kw + TOL).all()
         assert sim.S.power_kw.sum() <= min(cap, sim.grid_limit_kw) + TOL
     assert len(pol.solve_times_s) >= 1
+
+
+def test_the_cap_is_rounded_up_to_whole_sessions() -> None:
+    """A plan's 268-kW cap becomes 300 kW at 50-kW sessions (six whole ones); 250 stays; off, 268 stays 268."""
+    view: Any = TinyStationView(19.0)
+    plan = CapPlan(0, np.array([268.0]), np.zeros(1), 250.0, 268.0, np.array([268.0]))
+    on = CapLPPolicy(0.3, 0.8, 50.0)
+    assert on.cap_of(plan, view) == 300.0
+    assert on.cap_of(plan._replace(energy_kwh=np.array([250.0])), view) == 250.0
+    off = CapLPPolicy(0.3, 0.8, 50.0, cfg=CapLPConfig(whole_sessions=False))
+    assert off.cap_of(plan, view) == 268.0
 
 
 def test_registered_and_configured_by_name() -> None:

@@ -112,15 +112,18 @@ class CapLPConfig:
             of an hour keeps 1 / rate_kw vehicles off the road for that hour, worth the forecast revenue per
             vehicle-hour of the hour, times this.
         min_cap_kw: the cap never goes below this, kW (one session at full power always runs).
+        whole_sessions: round the cap up to a whole number of sessions at `policy.rate_kw` (else the
+            largest port's power): under FIFO sharing a part of a session's power makes one session crawl.
         forecast_weight: weight of the newest week in the hour-of-week forecasts (EWMA), (0, 1].
     """
 
     horizon_h: int = bounded(24, 2, SECONDS_PER_WEEK // SECONDS_PER_HOUR)
-    base_cost_vehicle_h_per_kw: float = bounded(0.3, 0.0, None)
+    base_cost_vehicle_h_per_kw: float = bounded(0.4, 0.0, None)
     above_hours: float = bounded(1.2, 0.0, None, lo_open=True)
     peak_cost_vehicle_h_per_kw: float = bounded(0.05, 0.0, None)
     wait_cost: float = bounded(3.0, 0.0, None)
     min_cap_kw: float = bounded(50.0, 0.0, None)
+    whole_sessions: bool = True
     forecast_weight: float = bounded(0.5, 0.0, 1.0, lo_open=True)
 
     def __post_init__(self) -> None:

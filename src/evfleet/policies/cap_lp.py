@@ -31,7 +31,9 @@ in about `above_hours` of its H hours (Q is its quantile of power: 1.2 of 24 is 
 
 **The cap** for the coming hour is max(e_0, Q, `min_cap_kw`): the planned energy of the hour, but never
 below the base the plan paid for (a lone session runs at full power instead of being spread over the
-hour).
+hour). With `whole_sessions` it is rounded up to a whole number of sessions at `rate_kw`: under FIFO
+sharing the power above the last whole session goes to one session that crawls and holds its port
+(paper-nyc, 1 year: 7.278 M at p95 300 kW rounded, against 7.263 M at p95 310 kW not).
 """
 
 from __future__ import annotations
@@ -177,9 +179,21 @@ class CapLPPolicy(ThresholdPolicy):
         self.solve_times_s.append(time.perf_counter() - t0)
         self.plan_last = plan
         # no plan (more requested than the horizon can deliver): no cap of the policy's own
-        orders.fleet_cap_kw = np.inf if plan is None else max(plan.cap_kw, self.cfg.min_cap_kw)
+        orders.fleet_cap_kw = np.inf if plan is None else self.cap_of(plan, view)
         self.decide_times_s.append(time.perf_counter() - t_start)
         return orders
+
+    def cap_of(self, plan: CapPlan, view: SimView) -> float:
+        """The plan's cap, at least `min_cap_kw`; with `whole_sessions`, rounded up to a whole number of sessions."""
+        cap = max(plan.cap_kw, self.cfg.min_cap_kw)
+        if not self.cfg.whole_sessions:
+            return cap
+        rate = self._session_kw(view)
+        return float(np.ceil(cap / rate - 1e-9) * rate)
+
+    def _session_kw(self, view: SimView) -> float:
+        """The grid power of one session: `rate_kw`, else the largest port's."""
+        return self.rate_kw if np.isfinite(self.rate_kw) else float(np.max(view.station_port_max_kw))
 
     def _observe(self, view: SimView, requested_kwh: float) -> None:
         """Record this hour's requested energy and the last hour's revenue per vehicle in service."""
@@ -205,7 +219,7 @@ class CapLPPolicy(ThresholdPolicy):
             value = self.revenue.predict(hours)[:, 0]
             mean = float(self.revenue.predict(np.arange(_WEEK_H))[:, 0].mean())
             value = value / mean if mean > 0 else np.ones(H)
-        rate = self.rate_kw if np.isfinite(self.rate_kw) else float(np.max(view.station_port_max_kw))
+        rate = self._session_kw(view)
         ports = np.maximum(view.station_ports - view.station_ports_down, 0) * (1 - view.station_down)
         e_max = min(float(view.grid_limit_kw), float((ports * view.station_port_max_kw).sum()))
         x = self._lp.solve(d, cfg.wait_cost * value / rate, e_max, cfg.base_cost_vehicle_h_per_kw,
