@@ -54,6 +54,7 @@ from evfleet.policies.horizon_lp import (
     HourOfWeekForecast,
     hour_of_week,
     is_either,
+    ports_up,
     station_of,
 )
 from evfleet.sim.api import OrderKind, Orders, SimView
@@ -220,8 +221,7 @@ class CapLPPolicy(ThresholdPolicy):
             mean = float(self.revenue.predict(np.arange(_WEEK_H))[:, 0].mean())
             value = value / mean if mean > 0 else np.ones(H)
         rate = self._session_kw(view)
-        ports = np.maximum(view.station_ports - view.station_ports_down, 0) * (1 - view.station_down)
-        e_max = min(float(view.grid_limit_kw), float((ports * view.station_port_max_kw).sum()))
+        e_max = min(float(view.grid_limit_kw), float((ports_up(view) * view.station_port_max_kw).sum()))
         x = self._lp.solve(d, cfg.wait_cost * value / rate, e_max, cfg.base_cost_vehicle_h_per_kw,
                            cfg.base_cost_vehicle_h_per_kw / cfg.above_hours, cfg.peak_cost_vehicle_h_per_kw)
         if x is None:

@@ -74,6 +74,11 @@ def station_of(view: SimView) -> npt.NDArray[np.int64]:
     return np.where(st >= 0, st, view.nearest_station(zone))
 
 
+def ports_up(view: SimView) -> npt.NDArray[np.int64]:
+    """Working ports per station (none at a station that is down)."""
+    return np.maximum(view.station_ports - view.station_ports_down, 0) * (1 - view.station_down)
+
+
 def depth_slopes(soc_high: float, soc_reserve: float, inv_alpha: float,
                  loss_per_cycle: float) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
     """Segment widths and slopes of the capacity lost by a full cycle of depth d below `soc_high`.

@@ -68,6 +68,7 @@ from evfleet.policies.horizon_lp import (
     HourOfWeekForecast,
     hour_of_week,
     is_either,
+    ports_up,
     station_of,
 )
 from evfleet.sim.api import OrderKind, Orders, SimView
@@ -89,11 +90,6 @@ _MIN_RATE_KW = 2.0
 def _columns(H: int) -> tuple[int, int, int, int, int, int, int]:
     """First column of each variable block of the plan LP: P, s, w, E (H each), Pk, z, then D."""
     return 0, H, 2 * H, 3 * H, 4 * H, 4 * H + 1, 4 * H + 2
-
-
-def _ports_up(view: SimView) -> npt.NDArray[np.int64]:
-    """Working ports per station (none at a station that is down)."""
-    return np.maximum(view.station_ports - view.station_ports_down, 0) * (1 - view.station_down)
 
 
 def _lp_matrices(H: int, K: int) -> tuple[sp.csr_matrix, sp.csr_matrix]:
@@ -310,8 +306,8 @@ class ValleyLPPolicy:
         room_kwh = np.clip(cfg.soc_high * q[:, None] - e_t, 0.0, None).sum(axis=0)
         refill = min(float(n * cum[-1]), float(room_kwh[-1]))
 
-        ports_up = _ports_up(view)
-        site_kw = float(np.minimum(view.station_limit_kw, ports_up * view.station_port_max_kw).sum())
+        up = ports_up(view)
+        site_kw = float(np.minimum(view.station_limit_kw, up * view.station_port_max_kw).sum())
         cap = min(site_kw, float(view.grid_limit_now_kw) if np.isfinite(view.grid_limit_now_kw) else np.inf,
                   cfg.peak_cap_kw if cfg.peak_cap_kw is not None else np.inf)
         p_max = np.full(H, cap)
@@ -411,8 +407,8 @@ class ValleyLPPolicy:
 
         budget_kwh = float(plan.power_kw[0])
         budget_kw = max(plan.peak_kw, budget_kwh)
-        ports_up = _ports_up(view).astype(float)
-        ports_free = ports_up - view.station_ports_busy - view.station_queue_len
+        up = ports_up(view).astype(float)
+        ports_free = up - view.station_ports_busy - view.station_queue_len
         going = (plugged & (room > 0.5)) | pending | critical
         np.subtract.at(ports_free, station[going & ~plugged], 1.0)
         rate = np.where(going, port_v, 0.0)
@@ -440,7 +436,7 @@ class ValleyLPPolicy:
         if free_hour and going.any():
             # a free hour: time at the station costs no service, so the sessions share the budget over the
             # ports they occupy (plugged vehicles stay: no second trip)
-            on_port = min(float(going.sum()), float(ports_up.sum()))
+            on_port = min(float(going.sum()), float(up.sum()))
             rate[going] = np.minimum(port_v[going], budget_kw / max(on_port, 1.0))
         total = float(rate[going].sum())
         if total > budget_kw > 0.0:  # the fleet stays within the power budget even when every session draws

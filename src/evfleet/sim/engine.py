@@ -18,6 +18,7 @@ import numpy.typing as npt
 
 from evfleet.battery.state import BatteryState, make_params, new_state
 from evfleet.charging.power import SHARING_NAMES
+from evfleet.charging.schedule import schedule_index
 from evfleet.charging.stations import StationArrays, StationBlocks, make_stations, station_views
 from evfleet.config.scenario import Scenario
 from evfleet.demand.jobs import JobState
@@ -690,20 +691,20 @@ class Simulator:
                 np.copyto(arr, arrays[name])
         for c in (KS.C_NEV, KS.C_NSESS, KS.C_NSTRAND, KS.C_NTS, KS.C_NDAILY):
             self.ctr[c] = 0
-        if self.grid_caps or self.scenario.policy.fleet_cap_profile_kw:  # a kernel constant, not saved state
+        if self._grid_schedule.t_s.size:  # the limit in force is a kernel constant, not saved state
             self.ep[KS.EP_GRID_LIMIT] = self._fleet_limit_in_force()
         K.index_idle(self.state)
 
     def _fleet_limit_in_force(self) -> float:
-        """The nominal fleet-wide limit (EP_GRID_NOM) under the fleet caps in force now, kW.
+        """The nominal fleet-wide limit (EP_GRID_NOM) under the grid schedule's fleet cap now, kW.
 
-        Those are the fleet demand-response caps and the hour's value of `policy.fleet_cap_profile_kw`.
+        The kernel's own rule at each tick boundary (`_prepare_boundary`): the schedule merges the fleet
+        demand-response caps and the daily cap profile.
         """
-        t = self.t_s
-        profile = self.scenario.policy.fleet_cap_profile_kw
-        now = [profile[(t % SECONDS_PER_DAY) // SECONDS_PER_HOUR]] if profile else []
-        return min([float(self.ep[KS.EP_GRID_NOM]), *now] + [iv.cap_kw for iv in self.grid_caps
-                                                             if iv.station < 0 and iv.start_s <= t < iv.end_s])
+        g = self._grid_schedule
+        i = schedule_index(g.t_s, float(self.t_s))
+        nominal = float(self.ep[KS.EP_GRID_NOM])
+        return nominal if i < 0 else min(nominal, float(g.fleet_cap_kw[i]))
 
     # ------------------------------------------------------------------ SimView source
     def view_arrays(self) -> dict[str, npt.NDArray[np.generic]]:
