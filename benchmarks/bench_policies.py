@@ -33,7 +33,7 @@ def _ppo_decision_times(policy: object, view: object, repeat: int = 200) -> str:
     obs = policy.encoder.encode(view)  # type: ignore[attr-defined]
     out = []
     for name, fn in (("torch", lambda: deterministic_action(policy.model.policy, obs)),  # type: ignore[attr-defined]
-                     ("numpy batched", lambda: policy.actor(obs))):  # type: ignore[attr-defined]
+                     ("compiled batched", lambda: policy.act(obs))):  # type: ignore[attr-defined]
         t = time.perf_counter()
         for _ in range(repeat):
             fn()

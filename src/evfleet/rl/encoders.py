@@ -21,23 +21,23 @@ from evfleet.config.rl import RLConfig
 from evfleet.errors import ConfigError, SimulationError
 from evfleet.fleet.status import VehicleStatus
 from evfleet.sim.api import OrderKind, Orders, SimView
+from evfleet.sim.learned import (
+    BUSY_CAP_H,
+    ENCODED_AS,
+    GRID_CAP,
+    N_ENCODED_STATUS,
+    STATION_CAP_H,
+    WAITING_CAP,
+)
 from evfleet.units import SECONDS_PER_DAY, SECONDS_PER_HOUR, SECONDS_PER_WEEK
 
 #: Statuses the encoders one-hot: the paper's eight, so observation shapes (and shipped models) stay fixed
-#: when the engine gains a status; a later status is encoded as the one it acts like (`_ENCODED_AS`).
-ENCODED_STATUSES = tuple(VehicleStatus)[: VehicleStatus.RETIRED + 1]
+#: when the engine gains a status; a later status is encoded as the one it acts like (`ENCODED_AS`).
+ENCODED_STATUSES = tuple(VehicleStatus)[:N_ENCODED_STATUS]
 N_STATUS = len(ENCODED_STATUSES)
-_ENCODED_AS = np.arange(len(VehicleStatus))
-_ENCODED_AS[VehicleStatus.REPOSITIONING] = VehicleStatus.IDLE  # driving empty to wait elsewhere
-_ENCODED_AS[VehicleStatus.MAINTENANCE] = VehicleStatus.RECOVERY  # out of service for a while, then back
 
 #: Charge decision threshold on the rescaled action (paper: 0.5).
 CHARGE_THRESHOLD = 0.5
-
-#: Saturation of the unbounded features (waiting jobs per vehicle; grid power over delta), so that every
-#: observation space is finite.
-WAITING_CAP = 10.0
-GRID_CAP = 10.0
 
 
 class Bounds(NamedTuple):
@@ -87,7 +87,7 @@ def status_one_hot(status: npt.NDArray[np.int64] | npt.NDArray[np.int8]) -> npt.
     [0, 5]
     """
     out = np.zeros((status.shape[0], N_STATUS))
-    out[np.arange(status.shape[0]), _ENCODED_AS[status]] = 1.0
+    out[np.arange(status.shape[0]), ENCODED_AS[status]] = 1.0
     return out
 
 
@@ -179,11 +179,6 @@ GLOBAL_FEATURES = (
     "mean_soc", "charging_frac",
 )
 
-#: Caps of the time-like per-vehicle features, h (keeps them in [0, 1]).
-BUSY_CAP_H = 4.0
-STATION_CAP_H = 2.0
-
-
 class PerVehicleEncoder:
     """Per-vehicle features plus a fleet context vector, for a policy whose weights are shared by vehicles.
 
@@ -200,6 +195,7 @@ class PerVehicleEncoder:
       vehicles charging.
 
     Nothing depends on zone ids or the fleet size, so one trained network runs on any fleet and city.
+    `evfleet.sim.learned.observe` computes the same features inside the kernel (`evfleet run`'s fast path).
     """
 
     name = "per-vehicle"

@@ -4,7 +4,9 @@
 policy registry's prefix hook, so a learned policy runs the same multi-year loop and writes the same
 outputs as any baseline. Observations and action scaling are the env's own (`evfleet.rl.encoders`), with
 the observation flags stored in the model, so evaluation sees exactly what training saw. Actions are the
-policy's deterministic (mean) output, so a run is reproducible for a seed; the model runs on the CPU.
+policy's deterministic (mean) output, so a run is reproducible for a seed. A per-vehicle model runs compiled
+(`evfleet.sim.learned`: all vehicles in one batched pass of its weights, inside the kernel's loop when
+`evfleet run` drives it); a flat (paper) model runs through torch on the CPU.
 """
 
 from __future__ import annotations
@@ -18,7 +20,9 @@ from evfleet.errors import ModelFileError
 from evfleet.rl.encoders import ObservationEncoder, action_orders, decode_action, make_encoder
 from evfleet.rl.modelfile import resolve_model_path
 from evfleet.rl.train import ModelMetadata, encoder_of, load_model
-from evfleet.sim.api import Orders, SimView
+from evfleet.sim.api import NativePolicySpec, Orders, SimView
+from evfleet.sim.learned import actions, pack_network
+from evfleet.sim.state import POLICY_NETWORK
 
 #: Prefix of learned-policy names ("ppo:PATH.zip").
 PREFIX = "ppo"
@@ -42,8 +46,8 @@ class PPOPolicy:
         self.encoder: ObservationEncoder = make_encoder(encoder_of(self.meta.policy), self.meta.rl_config)
         from evfleet.rl.networks import PerVehiclePolicy, deterministic_action
 
-        self.actor = NumpyPerVehicleActor.from_policy(self.model.policy) \
-            if isinstance(self.model.policy, PerVehiclePolicy) else None
+        #: the per-vehicle actor's packed weights (None: a flat model, evaluated by torch)
+        self.network = pack_actor(self.model.policy) if isinstance(self.model.policy, PerVehiclePolicy) else None
         self._act = deterministic_action
 
     @property
@@ -67,67 +71,40 @@ class PPOPolicy:
                     "(another number of stations with obs_free_ports?)"
                 )
 
+    def native_spec(self) -> NativePolicySpec | None:
+        """A per-vehicle model's compiled form (the kernel encodes and acts at each decision); None if flat."""
+        if self.network is None:
+            return None
+        nan = float("nan")
+        return NativePolicySpec(POLICY_NETWORK, nan, nan, nan, nan, nan, nan, network=self.network)
+
+    def act(self, obs: npt.NDArray[np.float32]) -> npt.NDArray[np.float32]:
+        """The deterministic action of an observation of the model's encoder, in [-1, 1]."""
+        if self.network is None:
+            out: npt.NDArray[np.float32] = self._act(self.model.policy, obs)
+            return out
+        fv, g = int(self.network[0]), int(self.network[1])
+        x = np.asarray(obs, np.float64)
+        n = (x.shape[0] - g) // fv
+        return actions(self.network, x[: n * fv].reshape(n, fv), x[n * fv:])
+
     def decide(self, view: SimView) -> Orders:
         """Charge decisions and rates for every vehicle from the current view."""
-        obs = self.encoder.encode(view)
-        action = self.actor(obs) if self.actor is not None else self._act(self.model.policy, obs)
+        action = self.act(self.encoder.encode(view))
         return action_orders(decode_action(action, view.n_vehicles, float(view.vehicle_max_charge_kw)))
 
 
-class NumpyPerVehicleActor:
-    """The deterministic actor of a `PerVehiclePolicy` in numpy: all vehicles in one batched pass, no torch.
-
-    The same float32 arithmetic as the torch network (embedding of each vehicle's features with the fleet
-    context, mean pooling, actor layer, shared (charge, rate) head), without torch's per-call overhead, so
-    a decision of a 50-vehicle fleet costs tens of microseconds. `act_one` evaluates one vehicle (given
-    the fleet's pooled embedding) and gives the same numbers as its row of the batched pass.
-    """
-
-    def __init__(self, weights: dict[str, npt.NDArray[np.float32]], n_vehicle_features: int,
-                 n_global_features: int) -> None:
-        self.w = weights
-        self.fv = int(n_vehicle_features)
-        self.g = int(n_global_features)
-
-    @classmethod
-    def from_policy(cls, policy: object) -> NumpyPerVehicleActor:
-        """Copy the actor's weights out of a trained `PerVehiclePolicy`."""
-        sd = policy.state_dict()  # type: ignore[attr-defined]
-        keys = {"e0": "mlp_extractor.embed.0", "e1": "mlp_extractor.embed.2", "a0": "mlp_extractor.actor.0",
-                "out": "action_net"}
-        w: dict[str, npt.NDArray[np.float32]] = {}
-        for k, name in keys.items():
-            w[k + "_w"] = sd[name + ".weight"].detach().cpu().numpy().astype(np.float32).T.copy()
-            w[k + "_b"] = sd[name + ".bias"].detach().cpu().numpy().astype(np.float32).copy()
-        return cls(w, policy.n_vehicle_features, policy.n_global_features)  # type: ignore[attr-defined]
-
-    def _embed(self, obs: npt.NDArray[np.float32]) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.float32]]:
-        x = np.asarray(obs, np.float32)
-        n = (x.shape[0] - self.g) // self.fv
-        veh = x[: n * self.fv].reshape(n, self.fv)
-        glob = np.broadcast_to(x[n * self.fv:], (n, self.g))
-        w = self.w
-        e = np.tanh(np.concatenate([veh, glob], axis=1) @ w["e0_w"] + w["e0_b"])
-        e = np.tanh(e @ w["e1_w"] + w["e1_b"])
-        return e, e.mean(axis=0, dtype=np.float32)
-
-    def _head(self, e: npt.NDArray[np.float32], pooled: npt.NDArray[np.float32]) -> npt.NDArray[np.float32]:
-        w = self.w
-        pooled_rows = np.broadcast_to(pooled, e.shape)
-        a = np.tanh(np.concatenate([e, pooled_rows], axis=-1) @ w["a0_w"] + w["a0_b"])
-        out: npt.NDArray[np.float32] = a @ w["out_w"] + w["out_b"]
-        return out
-
-    def __call__(self, obs: npt.NDArray[np.float32]) -> npt.NDArray[np.float32]:
-        """Actions of the whole fleet, layout of the env (all charge values, then all rates), in [-1, 1]."""
-        e, pooled = self._embed(obs)
-        mean = self._head(e, pooled)
-        return np.clip(mean.T.reshape(-1), -1.0, 1.0).astype(np.float32)
-
-    def act_one(self, obs: npt.NDArray[np.float32], v: int) -> npt.NDArray[np.float32]:
-        """(charge, rate) of vehicle v alone, in [-1, 1] (its embedding row, the fleet's pooled embedding)."""
-        e, pooled = self._embed(obs)
-        return np.clip(self._head(e[v:v + 1], pooled)[0], -1.0, 1.0).astype(np.float32)
+def pack_actor(policy: object) -> npt.NDArray[np.float64]:
+    """The actor weights of a trained `PerVehiclePolicy`, packed for `evfleet.sim.learned.actions`."""
+    sd = policy.state_dict()  # type: ignore[attr-defined]
+    keys = {"e0": "mlp_extractor.embed.0", "e1": "mlp_extractor.embed.2", "a0": "mlp_extractor.actor.0",
+            "out": "action_net"}
+    w = {}
+    for k, name in keys.items():
+        w[k + "_w"] = sd[name + ".weight"].detach().cpu().numpy().T
+        w[k + "_b"] = sd[name + ".bias"].detach().cpu().numpy()
+    return pack_network(w, policy.n_vehicle_features, policy.n_global_features,  # type: ignore[attr-defined]
+                        policy.hidden)  # type: ignore[attr-defined]
 
 
 def make_ppo_policy(spec: str) -> PPOPolicy:

@@ -271,9 +271,11 @@ class NativePolicySpec(NamedTuple):
     `evfleet.policies.v2g.EveningPeakV2GPolicy` (kind 2: the threshold rule, then its discharge rule) and
     `evfleet.policies.pricing.PriceAwarePolicy` (kind 3). For kinds 2 and 3 the engine computes the price
     ranks of every decision time (`price_rank`, from the stations' tariffs) and the kernel applies the rule.
+    Kind 4 is a learned per-vehicle network (`evfleet.rl.policy.PPOPolicy`; `evfleet.sim.learned`): only
+    `kind` and `network` matter then.
 
     Attributes:
-        kind: 0 threshold, 1 uncontrolled, 2 vehicle-to-grid example, 3 price-aware.
+        kind: 0 threshold, 1 uncontrolled, 2 vehicle-to-grid example, 3 price-aware, 4 learned network.
         low_soc: vehicles below this (in service, not already charging or deferred) get CHARGE (kind 3:
             unless the hour is dear).
         high_soc: target SoC of those orders (1.0 for uncontrolled).
@@ -290,6 +292,7 @@ class NativePolicySpec(NamedTuple):
         discharge_above: kind 2: IDLE vehicles above this SoC discharge in the peak.
         floor_soc: kind 2: the discharge stops at this SoC.
         discharge_kw: kind 2: requested export power, kW (grid side).
+        network: kind 4: the actor's weights (`evfleet.sim.learned.pack_network`).
     """
 
     kind: int
@@ -306,6 +309,7 @@ class NativePolicySpec(NamedTuple):
     discharge_above: float = float("nan")
     floor_soc: float = float("nan")
     discharge_kw: float = float("nan")
+    network: npt.NDArray[np.float64] | None = None
 
 
 def price_rank(hours: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:

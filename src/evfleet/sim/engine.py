@@ -501,6 +501,10 @@ class Simulator:
         pol[KS.POL_INTERVAL] = self.decision_interval_s
         pol[KS.POL_START] = self.start_s
         pol[KS.POL_EVENTS] = 1.0 if spec.at_events else 0.0
+        if spec.kind == KS.POLICY_NETWORK:
+            if spec.network is None:
+                raise SimulationError("a learned-network policy (NativePolicySpec kind 4) needs its network weights")
+            return np.concatenate([pol, spec.network])
         if spec.kind not in (KS.POLICY_V2G, KS.POLICY_PRICE_AWARE):
             return pol
         bidi = np.flatnonzero(self.S.discharge_max_kw > 0.0)

@@ -210,6 +210,7 @@ from evfleet.sim.dispatch import (
     zone_remove,
 )
 from evfleet.sim.events import EventKind
+from evfleet.sim.learned import network_decide
 from evfleet.sim.operations import (
     REPOSITION_DEMAND,
     REPOSITION_NONE,
@@ -363,6 +364,7 @@ from evfleet.sim.state import (
     POL_TAB_T0,
     POL_WEND,
     POL_WSTART,
+    POLICY_NETWORK,
     POLICY_PRICE_AWARE,
     POLICY_UNCONTROLLED,
     POLICY_V2G,
@@ -418,7 +420,7 @@ def _drop_stale_cache() -> None:
     deps = ("battery/kernel.py", "battery/state.py", "traffic/kernel.py", "charging/power.py",
             "charging/stations.py", "fleet/state.py", "fleet/status.py", "demand/jobs.py", "sim/api.py",
             "sim/dispatch.py", "sim/events.py", "sim/operations.py", "sim/state.py", "units.py", "rng.py",
-            "charging/schedule.py", "fleet/maintenance.py")
+            "charging/schedule.py", "fleet/maintenance.py", "sim/learned.py")
     digest = hashlib.sha256()
     for rel in deps:
         try:
@@ -2008,11 +2010,12 @@ def _buffers_code(ks: KernelState) -> int:
 def advance(ks: KernelState, t_end: int, pol: F64, orders: OrderArrays) -> int:
     """Run ticks until ctr[C_T] >= t_end, then advance every battery to it.
 
-    With `pol[POL_ON]`, a compiled threshold policy decides at every decision time (writing into the
-    scratch `orders`, shape (n,) each), exactly as the Python loop `apply_orders(decide(view));
-    advance_until(next decision)` would. Returns NEED_FLUSH early, at a boundary, when a buffer is nearly
-    full or more jobs must be loaded (NEED_GROW: the event buffer must be enlarged), or when a price rule's
-    per-decision table ends (POL_TAB_END: the engine builds the next one).
+    With `pol[POL_ON]`, a compiled policy (a threshold rule, or a learned network: evfleet.sim.learned)
+    decides at every decision time (writing into the scratch `orders`, shape (n,) each), exactly as the
+    Python loop `apply_orders(decide(view)); advance_until(next decision)` would. Returns NEED_FLUSH
+    early, at a boundary, when a buffer is nearly full or more jobs must be loaded (NEED_GROW: the event
+    buffer must be enlarged), or when a price rule's per-decision table ends (POL_TAB_END: the engine
+    builds the next one).
     """
     ctr = ks.counters.ctr
     tick_s = int(ks.params.ep[EP_TICK])
@@ -2033,7 +2036,10 @@ def advance(ks: KernelState, t_end: int, pol: F64, orders: OrderArrays) -> int:
         if native and (t - start) % interval == 0 and ctr[C_LAST_DECISION] != t:
             ctr[C_LAST_DECISION] = t
             sync_all(ks, float(t))
-            _native_decide(ks.fleet, pol, t, orders)
+            if pol[POL_KIND] == POLICY_NETWORK:
+                network_decide(ks, pol, t, orders)
+            else:
+                _native_decide(ks.fleet, pol, t, orders)
             _apply_orders(ks, orders)
         tick(ks)
     sync_all(ks, float(ctr[C_T]))

@@ -73,6 +73,8 @@ POL_CRITICAL, POL_CHEAP, POL_DEAR, POL_DIS_ABOVE, POL_DIS_FLOOR, POL_DIS_KW = ra
 POL_TAB_T0, POL_TAB_END, POL_NST, POL_ROW = range(18, 22)
 N_POL = 22
 POLICY_THRESHOLD, POLICY_UNCONTROLLED, POLICY_V2G, POLICY_PRICE_AWARE = 0, 1, 2, 3
+# a learned per-vehicle network (evfleet.sim.learned): its packed weights follow the N_POL slots
+POLICY_NETWORK = 4
 
 # ---------------------------------------------------------------------------------------------- counters
 # Integer counters (ctr). C_NEV .. C_NDAILY are the filled rows of the record buffers.
