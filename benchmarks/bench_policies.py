@@ -9,8 +9,9 @@ the travel model are not timed) and the script prints the run's wall time, its r
 (the baseline, measured first in the same process, on the compiled fast path), the extrapolation to
 5 years, and the decision time per call (wall and CPU, mean and p95) for policies that time themselves:
 `cap-lp`, `rolling-lp` and `valley-lp` (LP build + HiGHS solve; cap-lp and valley-lp also the whole decision)
-and PPO (torch network vs the batched numpy actor on the same observations). Use --days 1825 for a real
-5-year wall time.
+and PPO (torch network vs the compiled batched actor on the same observations). A per-vehicle PPO model
+also runs through its Python loop (`decide` every hour, the same orders; "(python loop)"), the path every
+PPO run took before the kernel evaluated the network. Use --days 1825 for a real 5-year wall time.
 """
 
 from __future__ import annotations
@@ -41,6 +42,20 @@ def _ppo_decision_times(policy: object, view: object, repeat: int = 200) -> str:
     return ", ".join(out)
 
 
+class _PythonLoop:
+    """A policy without its compiled form: `evfleet run` calls its `decide` at every decision time."""
+
+    def __init__(self, policy: object) -> None:
+        self.policy = policy
+        self.name = f"{policy.name} (python loop)"  # type: ignore[attr-defined]
+
+    def reset(self, view: object, seed: int) -> None:
+        self.policy.reset(view, seed)  # type: ignore[attr-defined]
+
+    def decide(self, view: object) -> object:
+        return self.policy.decide(view)  # type: ignore[attr-defined]
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenario", default="paper-nyc")
@@ -55,11 +70,15 @@ def main() -> None:
     print(f"{a.scenario}, {base.fleet.size} vehicles, {a.days:g} days; prepare {time.perf_counter() - t:.1f} s")
     names = ["eighty-twenty", *[p for p in a.policies if p != "eighty-twenty"]]
     baseline = None
-    for name in names:
+    runs = [(name, loop) for name in names for loop in ((False, True) if name.startswith("ppo:") else (False,))]
+    for name, loop in runs:
         if name.startswith("ppo:"):
             import evfleet.rl  # noqa: F401  (registers the prefix)
         sc = base.with_overrides({"policy.name": name})
         pol = make_policy(sc.policy, sc)
+        if loop:
+            pol = _PythonLoop(pol)  # type: ignore[assignment]
+            name = pol.name
         t, c = time.perf_counter(), time.process_time()
         s = run_scenario(sc, None, context=ctx, policy=pol)
         wall, cpu = time.perf_counter() - t, time.process_time() - c
@@ -79,7 +98,7 @@ def main() -> None:
         if dt:  # the whole decision: forecast update, LP, orders
             print(f"{'':32s} per decision: wall mean {1e3 * np.mean(dt):.1f} ms, p95 "
                   f"{1e3 * np.percentile(dt, 95):.1f} ms, max {1e3 * np.max(dt):.1f} ms ({len(dt)} decisions)")
-        if name.startswith("ppo:"):
+        if name.startswith("ppo:") and not loop:
             from evfleet.sim.engine import Simulator
 
             sim = Simulator(sc, ctx.replay(sc), ctx.travel)

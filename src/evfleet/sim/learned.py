@@ -16,6 +16,8 @@ weights out in one float64 vector (`network_sizes` reads the layer widths back).
 
 from __future__ import annotations
 
+import math
+
 import numba as nb
 import numpy as np
 import numpy.typing as npt
@@ -100,15 +102,28 @@ def pack_network(weights: dict[str, npt.NDArray[np.floating]], fv: int, g: int, 
 
 
 @nb.njit(cache=True)
-def _layer(net: F64, o: int, n_in: int, n_out: int) -> tuple[F64, F64, int]:
-    w = net[o : o + n_in * n_out].reshape(n_in, n_out)
-    o += n_in * n_out
-    return w, net[o : o + n_out], o + n_out
+def _block(net: F64, o: int, rows: int, cols: int) -> tuple[F64, int]:
+    """The (rows, cols) matrix stored row-major at net[o:] (a view), and the offset after it."""
+    return net[o : o + rows * cols].reshape(rows, cols), o + rows * cols
+
+
+@nb.njit(cache=True)
+def _tanh_into(x: F64) -> None:
+    """Replace every value by its tanh, through one exp each (twice as fast here as libm tanh, same to ~1e-16)."""
+    for i in range(x.shape[0]):
+        for j in range(x.shape[1]):
+            a = x[i, j]
+            e = math.exp(-2.0 * abs(a))
+            r = (1.0 - e) / (1.0 + e)
+            x[i, j] = r if a >= 0.0 else -r
 
 
 @nb.njit(cache=True)
 def actions(net: F64, veh: F64, glob: F64) -> F32:
     """The actor's (charge, rate) of every vehicle, clipped to [-1, 1], in the env's layout (float32, (2 n,)).
+
+    The fleet context enters the first layer and the pooled embedding the actor trunk once for all
+    vehicles (the same sums as joining them to every row).
 
     Args:
         net: `pack_network` weights.
@@ -117,25 +132,27 @@ def actions(net: F64, veh: F64, glob: F64) -> F32:
     """
     fv, g, h = int(net[0]), int(net[1]), int(net[2])
     n = veh.shape[0]
-    w0, b0, o = _layer(net, 3, fv + g, h)
-    w1, b1, o = _layer(net, o, h, h)
-    wa, ba, o = _layer(net, o, 2 * h, h)
-    wo, bo, o = _layer(net, o, h, 2)
-    x = np.empty((n, fv + g))
-    x[:, :fv] = veh
+    # the rows of a layer's matrix that multiply the vehicle part and the shared part are separate blocks
+    w0v, o = _block(net, 3, fv, h)
+    w0g, o = _block(net, o, g, h)
+    b0, o = _block(net, o, 1, h)
+    w1, o = _block(net, o, h, h)
+    b1, o = _block(net, o, 1, h)
+    wae, o = _block(net, o, h, h)
+    wap, o = _block(net, o, h, h)
+    ba, o = _block(net, o, 1, h)
+    wo, o = _block(net, o, h, 2)
+    bo, o = _block(net, o, 1, 2)
+    e = np.dot(np.ascontiguousarray(veh), w0v) + (np.dot(np.ascontiguousarray(glob).reshape(1, g), w0g) + b0)
+    _tanh_into(e)
+    e = np.dot(e, w1) + b1
+    _tanh_into(e)
+    pooled = np.zeros((1, h))
     for v in range(n):
-        x[v, fv:] = glob
-    e = np.tanh(np.dot(x, w0) + b0)
-    e = np.tanh(np.dot(e, w1) + b1)
-    pooled = np.zeros(h)
-    for v in range(n):
-        pooled += e[v]
+        pooled[0] += e[v]
     pooled /= n
-    y = np.empty((n, 2 * h))
-    y[:, :h] = e
-    for v in range(n):
-        y[v, h:] = pooled
-    a = np.tanh(np.dot(y, wa) + ba)
+    a = np.dot(e, wae) + (np.dot(pooled, wap) + ba)
+    _tanh_into(a)
     out = np.dot(a, wo) + bo
     act = np.empty(2 * n, np.float32)
     for v in range(n):
