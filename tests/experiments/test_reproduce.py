@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import json
 import sys
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -292,9 +293,12 @@ LFP_OUT_OF_RANGE = r"nrel_lfp_250ah .* leaves the tested"
 @pytest.fixture(scope="module")
 def quick(shared_data: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
     from evfleet.cli import main
+    from evfleet.traffic import DisconnectedZonesWarning
 
     out = tmp_path_factory.mktemp("quick") / "paper"
-    with pytest.warns(UserWarning, match=LFP_OUT_OF_RANGE):
+    with pytest.warns(UserWarning, match=LFP_OUT_OF_RANGE), warnings.catch_warnings():
+        # a traffic fit (when the user cache holds none yet) names the cities' zones without trips
+        warnings.simplefilter("ignore", DisconnectedZonesWarning)
         assert main(["reproduce", "paper", "--quick", "--out", str(out), "--data-dir", str(shared_data),
                      "--workers", "0"]) == 0
     return out

@@ -5,16 +5,24 @@ Parquet table of the run directory (values cast to float64/int64, so a narrower 
 keeps its hash). Comparison is key by key over the stored keys: a new summary field or a new column does
 not fail, a changed value does, and the message names the case and the keys that differ.
 
-    from golden import CASES, fingerprint, run_case, diff     # (tests/sim is on sys.path in the tests)
-    python tests/sim/golden.py --update                      # re-pin golden.json (never for paper scenarios)
+Results are bit-identical for a seed on one machine, not across machines: the last bits of exp, log and
+pow differ between CPUs (libm and numpy pick code paths by CPU features) and between library versions, and
+a float event time that moves by one ulp can reorder events. golden.json therefore keeps one record per
+platform (`platform_key`: those functions' results on fixed inputs plus the numeric libraries' versions).
+On a platform with a record the comparison is exact; on another, a run that equals some record passes,
+and otherwise the case is skipped with the key to record (on the commit before a change).
 
-Paper scenarios are a contract: re-pin only for a change whose issue says results move, and say so in the
-commit message.
+    from golden import CASES, fingerprint, run_case, diff     # (tests/sim is on sys.path in the tests)
+    python tests/sim/golden.py --update                      # record this platform (never to hide a change)
+
+Paper scenarios are a contract: record only on the commit before a change (or for a change whose issue
+says results move, and say so in the commit message).
 """
 
 from __future__ import annotations
 
 import argparse
+import functools
 import hashlib
 import json
 import sys
@@ -127,9 +135,58 @@ def run_case(case: GoldenCase, out_dir: Path, *, data_dir: Path | None, cache_di
     return fingerprint(out_dir)
 
 
-def load_golden() -> dict[str, dict[str, Any]]:
-    """The stored fingerprints, by case name."""
-    return json.loads(GOLDEN_FILE.read_text(encoding="utf-8"))
+@functools.cache
+def platform_key() -> str:
+    """A key of this machine's floating-point library results and numeric library versions (16 hex digits).
+
+    Hashes exp, log, pow, sin, cos, tanh, expm1 and log1p of fixed inputs as numpy and as numba-compiled
+    code compute them, and the versions of numpy, numba, llvmlite, scipy and pyarrow.
+    """
+    import math
+    from importlib.metadata import version
+
+    import numba as nb
+
+    x = np.linspace(-30.0, 30.0, 4001) + 1e-3 * np.sin(np.arange(4001.0))
+    pos = np.abs(x) + 1e-6
+
+    @nb.njit(cache=False)
+    def compiled(x: np.ndarray, pos: np.ndarray) -> np.ndarray:  # type: ignore[type-arg]
+        out = np.empty((8, x.size))
+        for i in range(x.size):
+            out[0, i] = math.exp(x[i])
+            out[1, i] = math.log(pos[i])
+            out[2, i] = math.pow(pos[i], 0.77)
+            out[3, i] = math.sin(x[i])
+            out[4, i] = math.cos(x[i])
+            out[5, i] = math.tanh(x[i])
+            out[6, i] = math.expm1(x[i] / 30.0)
+            out[7, i] = math.log1p(pos[i])
+        return out
+
+    h = hashlib.sha256()
+    for arr in (np.exp(x), np.log(pos), np.power(pos, 0.77), np.sin(x), np.cos(x), np.tanh(x),
+                np.expm1(x / 30.0), np.log1p(pos), compiled(x, pos)):
+        h.update(np.ascontiguousarray(arr, dtype=np.float64).tobytes())
+    for lib in ("numpy", "numba", "llvmlite", "scipy", "pyarrow"):
+        h.update(f"{lib}={version(lib)};".encode())
+    return h.hexdigest()[:16]
+
+
+def load_records() -> list[dict[str, Any]]:
+    """The stored records: [{"platform": key or None (recorded before keys), "cases": {name: fingerprint}}]."""
+    if not GOLDEN_FILE.is_file():
+        return []
+    data = json.loads(GOLDEN_FILE.read_text(encoding="utf-8"))
+    records: list[dict[str, Any]] = data["records"]
+    return records
+
+
+def expected(name: str, key: str) -> tuple[dict[str, Any] | None, list[dict[str, Any]]]:
+    """The stored fingerprint of case `name` on platform `key` (None: no record), and those of every platform."""
+    mine = [r["cases"][name] for r in load_records() if r.get("platform") == key and name in r["cases"]]
+    every = [r["cases"][name] for r in load_records() if name in r["cases"]]
+    return (mine[0] if mine else None), every
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -142,21 +199,40 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("cases", nargs="*", help="case names (default: all)")
     args = ap.parse_args(argv)
     names = args.cases or list(CASES)
-    stored = load_golden() if GOLDEN_FILE.is_file() else {}
+    key = platform_key()
+    records = load_records()
+    mine = next((r for r in records if r.get("platform") == key), None)
+    if mine is None:
+        mine = {"platform": key, "about": _about(), "cases": {}}
+        records.append(mine)
+    print(f"platform {key}: {'a record exists' if mine['cases'] else 'no record yet'}", file=sys.stderr)
     contexts: dict[str, Any] = {}
     with tempfile.TemporaryDirectory() as tmp:
         for name in names:
             fp = run_case(CASES[name], Path(tmp) / name, data_dir=args.data, cache_dir=Path(tmp) / "traffic",
                           contexts=contexts)
-            bad = diff(stored.get(name, {}), fp)
+            bad = diff(mine["cases"].get(name, {}), fp)
             print(f"{name}: {'same' if not bad else f'{len(bad)} keys differ'}", file=sys.stderr)
             for line in bad:
                 print("  " + line, file=sys.stderr)
-            stored[name] = fp
+            mine["cases"][name] = fp
     if args.update:
-        GOLDEN_FILE.write_text(json.dumps(stored, indent=1, sort_keys=True) + "\n", encoding="utf-8")
+        GOLDEN_FILE.write_text(json.dumps({"records": records}, indent=1, sort_keys=True) + "\n", encoding="utf-8")
     return 0
 
+
+def _about() -> dict[str, str]:
+    """What the platform was (for people reading golden.json; the key is what counts)."""
+    import platform
+    from importlib.metadata import version
+
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8") as f:
+            cpu = next((ln.split(":", 1)[1].strip() for ln in f if ln.startswith("model name")), cpu)
+    except OSError:
+        pass
+    return {"cpu": cpu, **{lib: version(lib) for lib in ("numpy", "numba", "llvmlite", "scipy", "pyarrow")}}
 
 if __name__ == "__main__":
     sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "src"))

@@ -11,25 +11,34 @@ policy's deterministic (mean) output, so a run is reproducible for a seed. A per
 
 from __future__ import annotations
 
+import io
 import os
+import pickle
+import zipfile
+from functools import cached_property
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 
 from evfleet.errors import ModelFileError
-from evfleet.rl.encoders import ObservationEncoder, action_orders, decode_action, make_encoder
-from evfleet.rl.modelfile import resolve_model_path
-from evfleet.rl.train import ModelMetadata, encoder_of, load_model
+from evfleet.rl.encoders import ObservationEncoder, PerVehicleEncoder, action_orders, decode_action, make_encoder
+from evfleet.rl.modelfile import ModelMetadata, read_metadata, resolve_model_path
 from evfleet.sim.api import NativePolicySpec, Orders, SimView
 from evfleet.sim.learned import actions, pack_network
 from evfleet.sim.state import POLICY_NETWORK
 
 #: Prefix of learned-policy names ("ppo:PATH.zip").
 PREFIX = "ppo"
+#: The member of an SB3 archive with the policy's weights (a torch state dict).
+WEIGHTS_MEMBER = "policy.pth"
 
 
 class PPOPolicy:
     """A trained PPO model (flat or per-vehicle) as a `evfleet.sim.api.Policy`.
+
+    A per-vehicle model needs only its weights (read with torch, without Stable-Baselines3); the SB3
+    model (`model`) is loaded when first used (a flat model, or a caller that asks for it).
 
     Args:
         model_path: MODEL.zip written by `evfleet rl train`, or the name of a shipped model.
@@ -41,14 +50,20 @@ class PPOPolicy:
 
     def __init__(self, model_path: str | os.PathLike[str]) -> None:
         self.path = resolve_model_path(model_path)
-        self.model, self.meta = load_model(self.path)
+        self.meta = read_metadata(self.path)
         self.name = f"{PREFIX}:{model_path}"
-        self.encoder: ObservationEncoder = make_encoder(encoder_of(self.meta.policy), self.meta.rl_config)
-        from evfleet.rl.networks import PerVehiclePolicy, deterministic_action
-
+        self.encoder: ObservationEncoder = make_encoder(self.meta.policy, self.meta.rl_config)
         #: the per-vehicle actor's packed weights (None: a flat model, evaluated by torch)
-        self.network = pack_actor(self.model.policy) if isinstance(self.model.policy, PerVehiclePolicy) else None
-        self._act = deterministic_action
+        self.network = load_actor(self.path) if self.meta.policy == PerVehicleEncoder.name else None
+        if self.network is None:
+            self.model  # noqa: B018  (a flat model is evaluated by SB3: load it now, failing early)
+
+    @cached_property
+    def model(self) -> Any:
+        """The SB3 PPO model (loaded on first use)."""
+        from evfleet.rl.train import load_model
+
+        return load_model(self.path)[0]
 
     @property
     def metadata(self) -> ModelMetadata:
@@ -81,7 +96,9 @@ class PPOPolicy:
     def act(self, obs: npt.NDArray[np.float32]) -> npt.NDArray[np.float32]:
         """The deterministic action of an observation of the model's encoder, in [-1, 1]."""
         if self.network is None:
-            out: npt.NDArray[np.float32] = self._act(self.model.policy, obs)
+            from evfleet.rl.networks import deterministic_action
+
+            out: npt.NDArray[np.float32] = deterministic_action(self.model.policy, obs)
             return out
         fv, g = int(self.network[0]), int(self.network[1])
         x = np.asarray(obs, np.float64)
@@ -94,17 +111,43 @@ class PPOPolicy:
         return action_orders(decode_action(action, view.n_vehicles, float(view.vehicle_max_charge_kw)))
 
 
-def pack_actor(policy: object) -> npt.NDArray[np.float64]:
-    """The actor weights of a trained `PerVehiclePolicy`, packed for `evfleet.sim.learned.actions`."""
-    sd = policy.state_dict()  # type: ignore[attr-defined]
+def pack_state_dict(sd: dict[str, Any], where: str = "model") -> npt.NDArray[np.float64]:
+    """The actor weights of a `PerVehiclePolicy` state dict, packed for `evfleet.sim.learned.actions`.
+
+    Raises:
+        ModelFileError: a weight is missing or of the wrong shape (naming `where`).
+    """
     keys = {"e0": "mlp_extractor.embed.0", "e1": "mlp_extractor.embed.2", "a0": "mlp_extractor.actor.0",
             "out": "action_net"}
-    w = {}
-    for k, name in keys.items():
-        w[k + "_w"] = sd[name + ".weight"].detach().cpu().numpy().T
-        w[k + "_b"] = sd[name + ".bias"].detach().cpu().numpy()
-    return pack_network(w, policy.n_vehicle_features, policy.n_global_features,  # type: ignore[attr-defined]
-                        policy.hidden)  # type: ignore[attr-defined]
+    try:
+        w = {}
+        for k, name in keys.items():
+            w[k + "_w"] = sd[name + ".weight"].detach().cpu().numpy().T
+            w[k + "_b"] = sd[name + ".bias"].detach().cpu().numpy()
+        return pack_network(w, PerVehicleEncoder.n_vehicle_features, PerVehicleEncoder.n_global_features,
+                            int(w["e1_w"].shape[0]))
+    except (KeyError, ValueError) as exc:
+        raise ModelFileError(f"{where}: not the weights of a per-vehicle policy ({exc})") from None
+
+
+def load_actor(path: str | os.PathLike[str]) -> npt.NDArray[np.float64]:
+    """The packed actor of a per-vehicle model archive (its `policy.pth`, read with torch on the CPU).
+
+    Raises:
+        ModelFileError: the archive has no readable weights of a per-vehicle policy.
+    """
+    from evfleet.rl import require
+
+    require("torch")
+    import torch as th
+
+    try:
+        with zipfile.ZipFile(path) as z:
+            raw = z.read(WEIGHTS_MEMBER)
+        sd = th.load(io.BytesIO(raw), map_location="cpu", weights_only=True)
+    except (KeyError, zipfile.BadZipFile, RuntimeError, pickle.UnpicklingError, EOFError) as exc:
+        raise ModelFileError(f"{path}: cannot read the weights ({WEIGHTS_MEMBER}): {exc}") from None
+    return pack_state_dict(sd, str(path))
 
 
 def make_ppo_policy(spec: str) -> PPOPolicy:

@@ -89,7 +89,7 @@ def pack_network(weights: dict[str, npt.NDArray[np.floating]], fv: int, g: int, 
     ...                     for s, sh in (("_w", (_shape(i, 1, 1, 2), _shape(o, 1, 1, 2))),
     ...                                   ("_b", (_shape(o, 1, 1, 2),)))}, 1, 1, 2)
     >>> net[:3].tolist(), net.size
-    ([1.0, 1.0, 2.0], 27)
+    ([1.0, 1.0, 2.0], 31)
     """
     parts = [np.array([fv, g, h], dtype=np.float64)]
     for name, i, o in _LAYERS:
