@@ -10,6 +10,7 @@ import pytest
 pytest.importorskip("stable_baselines3")
 
 from conftest import base_scenario  # noqa: E402
+from evfleet.fleet.status import VehicleStatus  # noqa: E402
 from evfleet.rl.encoders import GLOBAL_FEATURES, VEHICLE_FEATURES, PerVehicleEncoder  # noqa: E402
 from evfleet.rl.policy import PPOPolicy  # noqa: E402
 from evfleet.sim import learned  # noqa: E402
@@ -20,9 +21,9 @@ from evfleet.sim.engine import Simulator  # noqa: E402
 MODEL = "paper-nyc-per-vehicle"
 
 
-def _scenario(days: float = 2.0):  # type: ignore[no-untyped-def]
+def _scenario(days: float = 2.0, **over: object):  # type: ignore[no-untyped-def]
     # low SoC and a busy city: the model sends vehicles to charge and to serve, queues form at the stations
-    return base_scenario(**{"fleet.size": 12, "fleet.initial_soc": 0.3, "clock.horizon_days": days})
+    return base_scenario(**{"fleet.size": 12, "fleet.initial_soc": 0.3, "clock.horizon_days": days, **over})
 
 
 def test_feature_counts_match_the_encoder_names() -> None:
@@ -31,12 +32,14 @@ def test_feature_counts_match_the_encoder_names() -> None:
     assert learned.N_GLOBAL_FEATURES == len(GLOBAL_FEATURES)
 
 
-def test_observation_and_orders_equal_python_at_every_decision(make_sim: Callable[..., Simulator]) -> None:
+@pytest.mark.parametrize("over", [{}, {"policy.reposition": "demand-seeking"}], ids=["paper", "repositioning"])
+def test_observation_and_orders_equal_python_at_every_decision(make_sim: Callable[..., Simulator],
+                                                               over: dict[str, object]) -> None:
     """At every decision of a Python-driven run, `observe` equals the encoder and `network_decide` the orders."""
     policy = PPOPolicy(MODEL)
     spec = policy.native_spec()
     assert spec is not None and spec.kind == KS.POLICY_NETWORK
-    sim = make_sim(_scenario())
+    sim = make_sim(_scenario(**over))
     policy.reset(sim.view, 0)
     enc = PerVehicleEncoder()
     scratch = KS.new_order_arrays(sim.n_vehicles)
@@ -61,6 +64,8 @@ def test_observation_and_orders_equal_python_at_every_decision(make_sim: Callabl
         sim.advance_until(sim.next_decision_s)
     assert {int(OrderKind.CHARGE), int(OrderKind.SERVE)} <= kinds  # both orders were exercised
     assert len(statuses) >= 4  # and the features of several statuses
+    if over:
+        assert int(VehicleStatus.REPOSITIONING) in statuses  # encoded as IDLE by both
 
 
 @pytest.mark.parametrize("chunk", ["decision", "day"])
