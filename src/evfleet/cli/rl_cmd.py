@@ -82,14 +82,14 @@ def _train(args: argparse.Namespace) -> int:
 
 
 def _evaluate(args: argparse.Namespace) -> int:
-    from evfleet.rl.train import evaluate
+    from evfleet.rl.train import REWARD_TERMS, evaluate
 
     rows = evaluate(args.model, args.scenario, episodes=args.episodes, seed=args.seed, data_dir=args.data_dir)
     if args.json:
         for r in rows:
             print(json.dumps(r))
         return 0
-    keys = ("reward", "reward_jobs", "reward_degradation", "reward_grid", "grid_excess_kwh", "revenue")
+    keys = ("reward", *REWARD_TERMS, "grid_excess_kwh", "revenue")
     print("episode " + " ".join(f"{k:>18s}" for k in keys))
     for i, r in enumerate(rows):
         print(f"{args.seed + i:7d} " + " ".join(f"{r[k]:18.2f}" for k in keys))

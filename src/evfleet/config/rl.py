@@ -16,6 +16,12 @@ class RLConfig:
         r = jobs completed in the step
             - reward_lambda * fleet capacity lost in the step (kWh)
             - mu * energy drawn above reward_delta_kw in the step (kWh, tick resolution)
+            [- reward_peak_per_kw * max(0, step peak power - peak_delta_kw)            (kW; optional)
+             - life price per kWh (from reward_life_jobs) * fleet capacity lost (kWh)  (optional)]
+
+    The optional terms (issue 12) are off by default, so the default reward is the paper's. Their fields
+    default to None rather than 0 so that every existing scenario keeps its hash (`Scenario.hash` leaves
+    None fields out) and its cached results.
 
     Attributes:
         reward_lambda: weight of fleet capacity loss, per kWh (paper: 100).
@@ -27,6 +33,17 @@ class RLConfig:
             mu <- max(0, mu + dual_ascent_lr * (mean excess kWh per step - dual_budget_kwh)).
         dual_budget_kwh: mean excess energy per step that dual ascent tolerates, kWh (0: the paper's hard
             constraint P < delta, under which mu never decreases).
+        reward_peak_per_kw: weight of the peak term, per kW of the step's peak fleet power (the highest
+            tick-mean power) above `peak_delta_kw`, summed per step (None: no peak term).
+        reward_peak_delta_kw: threshold of the peak term, kW (None: reward_delta_kw). A field of its own
+            because reward_delta_kw also scales the per-vehicle observation (fleet power / delta) and the
+            simulator's excess indicators, and `evfleet run --policy ppo:MODEL` evaluates with the
+            scenario's delta: a model trained with another reward_delta_kw would see other observations
+            than in training.
+        reward_life_jobs: jobs one vehicle's battery life is worth, from SoH 1 down to the retirement SoH
+            (`battery.retire_below_soh`, else 1 - `battery.l_eol`); each kWh of capacity lost costs
+            reward_life_jobs / (nominal capacity x (1 - retirement SoH)) jobs (`evfleet.rl.reward.
+            life_price_per_kwh`), on top of reward_lambda (None: no life term).
         episode_steps: decision steps per episode (paper: 168 = one week of 1-h steps).
         initial_soh_lo, initial_soh_hi: range of the initial SoH drawn per vehicle at reset (uniform).
         initial_soc_lo, initial_soc_hi: range of the initial SoC drawn per vehicle at reset (uniform).
@@ -42,6 +59,9 @@ class RLConfig:
     reward_mu: float = bounded(1.0, 0.0, None)
     dual_ascent_lr: float = bounded(0.0, 0.0, None)
     dual_budget_kwh: float = bounded(0.0, 0.0, None)
+    reward_peak_per_kw: float | None = bounded(None, 0.0, None)
+    reward_peak_delta_kw: float | None = bounded(None, 0.0, None, lo_open=True)
+    reward_life_jobs: float | None = bounded(None, 0.0, None)
     episode_steps: int = bounded(168, 1, None)
     initial_soh_lo: float = bounded(0.8, 0.0, 1.0, lo_open=True)
     initial_soh_hi: float = 1.0
@@ -57,3 +77,12 @@ class RLConfig:
         check_bounds(self)
         check_range("initial_soh_hi", self.initial_soh_hi, self.initial_soh_lo, 1.0)
         check_range("initial_soc_hi", self.initial_soc_hi, self.initial_soc_lo, 1.0)
+
+    @property
+    def peak_delta_kw(self) -> float:
+        """Threshold of the peak term, kW: reward_peak_delta_kw, else reward_delta_kw.
+
+        >>> RLConfig().peak_delta_kw, RLConfig(reward_peak_delta_kw=300.0).peak_delta_kw
+        (500.0, 300.0)
+        """
+        return self.reward_delta_kw if self.reward_peak_delta_kw is None else self.reward_peak_delta_kw

@@ -16,7 +16,7 @@ from evfleet.errors import ConfigError, SimulationError
 from evfleet.fleet.status import VehicleStatus
 from evfleet.rl.context import SimContext, load_context, resolve_scenario
 from evfleet.rl.encoders import ObservationEncoder, OrderBuffer, decode_action, make_encoder
-from evfleet.rl.reward import DualAscent, RewardTerms, step_reward_terms
+from evfleet.rl.reward import DualAscent, RewardTerms, life_price_per_kwh, step_reward_terms
 from evfleet.sim.api import SimView, StepStats
 from evfleet.sim.engine import Simulator
 from evfleet.units import SECONDS_PER_HOUR
@@ -52,8 +52,13 @@ class FleetChargingEnv(gym.Env[Obs, Act]):
 
     ## Rewards
     Per step: jobs completed in the step - lambda x fleet capacity loss in the step (kWh) - mu x grid energy
-    above delta in the step (kWh); `evfleet.rl.reward`. `info` carries the three terms (`reward_jobs`,
-    `reward_degradation`, `reward_grid`), which sum to the reward, and the raw counters.
+    above delta in the step (kWh); `evfleet.rl.reward`. Two optional terms (`RLConfig`, off by default):
+    the peak term - `reward_peak_per_kw` x max(0, P_peak - `peak_delta_kw`), with P_peak the step's
+    highest tick-mean fleet power (kW), and the battery-life term - c_life x fleet capacity loss (kWh),
+    c_life = `reward_life_jobs` / (nominal capacity x (1 - retirement SoH)) jobs per kWh, the jobs the lost
+    capacity would have earned before the vehicle retires (retirement SoH: `battery.retire_below_soh`, else
+    1 - `battery.l_eol`). `info` carries the five terms (`reward_jobs`, `reward_degradation`,
+    `reward_grid`, `reward_peak`, `reward_life`), which sum to the reward, and the raw counters.
 
     ## Starting State
     A random whole decision interval of the cycled demand period (the replayed weeks of trip data), each
@@ -75,7 +80,8 @@ class FleetChargingEnv(gym.Env[Obs, Act]):
     - render_mode: None or "ansi".
 
     ## Version History
-    - v0: initial version (the paper's observation, action and reward).
+    - v0: initial version (the paper's observation, action and reward); the optional peak and battery-life
+      terms (off by default, so the default reward is unchanged) and their info keys were added later.
     """
 
     metadata: dict[str, Any] = {"render_modes": ["ansi"], "render_fps": 1}
@@ -109,6 +115,7 @@ class FleetChargingEnv(gym.Env[Obs, Act]):
         self._sim: Simulator | None = self._make_sim(0, 0, None, None)
         view = self._sim.view
         self.max_rate_kw = float(view.vehicle_max_charge_kw)
+        self.life_per_kwh = _life_price(sc, float(view.capacity_nominal_kwh))
         lo, hi = self.encoder.bounds(view)
         self.observation_space = gym.spaces.Box(lo, hi, dtype=np.float32)
         self.action_space = gym.spaces.Box(-1.0, 1.0, (2 * self.n_vehicles,), dtype=np.float32)
@@ -157,7 +164,11 @@ class FleetChargingEnv(gym.Env[Obs, Act]):
         sim.apply_orders(self._orders.fill(decode_action(action, self.n_vehicles, self.max_rate_kw)))
         stats = sim.advance_until(sim.next_decision_s)
         mu = self.dual.mu
-        terms = step_reward_terms(stats, self.rl.reward_lambda, mu)
+        rl = self.rl
+        terms = step_reward_terms(
+            stats, rl.reward_lambda, mu, peak_delta_kw=rl.peak_delta_kw, peak_per_kw=rl.reward_peak_per_kw or 0.0,
+            life_per_kwh=self.life_per_kwh,
+        )
         self._steps += 1
         self._excess_kwh += stats.grid_excess_kwh
         truncated = sim.done
@@ -224,12 +235,23 @@ class EnvFactory:
         return FleetChargingEnv(context=load_context(self.scenario, self.data_dir), encoder=self.encoder)
 
 
+def _life_price(sc: Scenario, capacity_nominal_kwh: float) -> float:
+    """The battery-life term's jobs per kWh of lost capacity (0 when `rl.reward_life_jobs` is None)."""
+    if sc.rl.reward_life_jobs is None:
+        return 0.0
+    b = sc.battery
+    soh_end = b.retire_below_soh if b.retire_below_soh is not None else 1.0 - b.l_eol
+    return life_price_per_kwh(sc.rl.reward_life_jobs, capacity_nominal_kwh, soh_end)
+
+
 def _step_info(stats: StepStats, terms: RewardTerms, mu: float) -> dict[str, Any]:
     return {
         "t_s": stats.t1_s,
         "reward_jobs": terms.jobs,
         "reward_degradation": terms.degradation,
         "reward_grid": terms.grid,
+        "reward_peak": terms.peak,
+        "reward_life": terms.life,
         "mu": mu,
         "jobs_completed": stats.jobs_completed,
         "jobs_released": stats.jobs_released,

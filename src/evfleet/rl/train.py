@@ -120,14 +120,17 @@ class _Const:
 # training
 
 
+#: The reward terms of the env's `info`, in the order they sum to the reward.
+REWARD_TERMS = ("reward_jobs", "reward_degradation", "reward_grid", "reward_peak", "reward_life")
+
 EPISODE_COLUMNS = (
-    "timesteps", "env", "episode", "reward", "reward_jobs", "reward_degradation", "reward_grid", "mu",
+    "timesteps", "env", "episode", "reward", *REWARD_TERMS, "mu",
     "jobs_completed", "capacity_loss_kwh", "grid_excess_kwh", "revenue", "wall_s",
 )
 
 
 CURVE_COLUMNS = (
-    "timesteps", "episodes", "reward", "reward_jobs", "reward_degradation", "reward_grid", "mu",
+    "timesteps", "episodes", "reward", *REWARD_TERMS, "mu",
     "jobs_completed", "grid_excess_kwh", "revenue", "wall_s",
 )
 
@@ -169,9 +172,8 @@ class EpisodeLog(BaseCallback):
         for i, info in enumerate(infos):
             a = self._acc[i]
             # the raw reward (the sum of its terms), also when training sees normalised rewards
-            a["reward"] += info["reward_jobs"] + info["reward_degradation"] + info["reward_grid"]
-            for k in ("reward_jobs", "reward_degradation", "reward_grid", "jobs_completed", "capacity_loss_kwh",
-                      "grid_excess_kwh", "revenue"):
+            a["reward"] += sum(float(info.get(k, 0.0)) for k in REWARD_TERMS)
+            for k in (*REWARD_TERMS, "jobs_completed", "capacity_loss_kwh", "grid_excess_kwh", "revenue"):
                 a[k] += float(info.get(k, 0.0))
             a["mu"] = float(info.get("mu", 0.0))
             if dones[i]:
@@ -195,7 +197,7 @@ class EpisodeLog(BaseCallback):
         for k in CURVE_COLUMNS[2:-1]:
             row[k] = float(np.mean([r[k] for r in recent]))
         self.curve.append(row)
-        for k in ("reward", "reward_jobs", "reward_degradation", "reward_grid", "mu"):
+        for k in ("reward", *REWARD_TERMS, "mu"):
             self.logger.record(f"episode/{k}", row[k])
 
     def _on_training_end(self) -> None:
@@ -379,8 +381,7 @@ def run_episodes(
             obs, r, term, trunc, info = env.step(act(obs))
             acc["reward"] += float(r)
             acc["steps"] += 1.0
-            for key in ("reward_jobs", "reward_degradation", "reward_grid", "jobs_completed", "capacity_loss_kwh",
-                        "grid_excess_kwh", "revenue"):
+            for key in (*REWARD_TERMS, "jobs_completed", "capacity_loss_kwh", "grid_excess_kwh", "revenue"):
                 acc[key] += float(info[key])
             acc["mu"] = float(info["mu"])
             done = bool(term or trunc)
