@@ -1,4 +1,4 @@
-"""The model shipped in evfleet/rl/models: loads by name, matches its recorded command, drives any fleet."""
+"""The models shipped in evfleet/rl/models: load by name, match their recorded command, drive any fleet."""
 
 from __future__ import annotations
 
@@ -19,20 +19,33 @@ from evfleet.sim.api import OrderKind  # noqa: E402
 from evfleet.sim.engine import Simulator  # noqa: E402
 
 NAME = "paper-nyc-per-vehicle"
+#: The second shipped model, trained with the peak and battery-life reward terms (issue 12).
+PEAK_NAME = "paper-nyc-per-vehicle-peak"
 
 
-def test_shipped_model_is_listed_small_and_documented() -> None:
-    """The shipped model is listed, under 1 MB, and its JSON records the archive's command, seed and steps."""
-    assert NAME in shipped_models()
-    path = MODELS_DIR / f"{NAME}.zip"
+@pytest.mark.parametrize("name", [NAME, PEAK_NAME])
+def test_shipped_model_is_listed_small_and_documented(name: str) -> None:
+    """Each shipped model is listed, under 1 MB, and its JSON records the archive's command, seed and steps."""
+    assert name in shipped_models()
+    path = MODELS_DIR / f"{name}.zip"
     assert path.stat().st_size < 1_000_000
     meta = read_metadata(path)
-    side = json.loads((MODELS_DIR / f"{NAME}.json").read_text(encoding="utf-8"))
+    side = json.loads((MODELS_DIR / f"{name}.json").read_text(encoding="utf-8"))
     assert side["training"]["command"] == meta.command
     assert (side["training"]["seed"], side["training"]["timesteps"]) == (meta.seed, meta.timesteps)
     assert meta.command.startswith("evfleet rl train --scenario paper-nyc --policy per-vehicle")
     assert (meta.policy, meta.scenario, meta.n_vehicles) == ("per-vehicle", "paper-nyc", 50)
-    assert (MODELS_DIR / "README.md").is_file()
+    assert f"## {name}\n" in (MODELS_DIR / "README.md").read_text(encoding="utf-8")
+
+
+def test_peak_model_records_its_reward_terms_and_the_default_observation_scale() -> None:
+    """The peak model was trained with the peak and life terms on and delta 500 kW, the scale its runs observe."""
+    meta = read_metadata(MODELS_DIR / f"{PEAK_NAME}.zip")
+    rl = meta.rl_config
+    assert rl.reward_peak_per_kw is not None and rl.reward_peak_per_kw > 0.0 and rl.peak_delta_kw < 500.0
+    assert rl.reward_life_jobs is not None and rl.reward_life_jobs > 0.0
+    assert rl.reward_delta_kw == 500.0  # the per-vehicle grid feature is fleet power / the scenario's delta
+    assert read_metadata(MODELS_DIR / f"{NAME}.zip").rl_config.reward_peak_per_kw is None  # first model: as it was
 
 
 def test_shipped_model_runs_by_name_on_another_fleet(tiny_context: SimContext) -> None:
