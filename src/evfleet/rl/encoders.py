@@ -23,6 +23,7 @@ from evfleet.fleet.status import VehicleStatus
 from evfleet.sim.api import OrderKind, Orders, SimView
 from evfleet.sim.learned import (
     BUSY_CAP_H,
+    CHARGE_THRESHOLD,
     ENCODED_AS,
     GRID_CAP,
     N_ENCODED_STATUS,
@@ -35,10 +36,6 @@ from evfleet.units import SECONDS_PER_DAY, SECONDS_PER_HOUR, SECONDS_PER_WEEK
 #: when the engine gains a status; a later status is encoded as the one it acts like (`ENCODED_AS`).
 ENCODED_STATUSES = tuple(VehicleStatus)[:N_ENCODED_STATUS]
 N_STATUS = len(ENCODED_STATUSES)
-
-#: Charge decision threshold on the rescaled action (paper: 0.5).
-CHARGE_THRESHOLD = 0.5
-
 
 class Bounds(NamedTuple):
     """Per-feature bounds of an observation vector (float32, shape (n_features,))."""

@@ -65,12 +65,16 @@ N_GLOBAL_FEATURES = 9
 _CHARGING = int(VehicleStatus.CHARGING)
 _ARRIVED = int(JobState.ARRIVED)
 _K_SERVE, _K_CHARGE = int(OrderKind.SERVE), int(OrderKind.CHARGE)
-#: The names and shapes of the packed weights, in order (fv, g, h: features per vehicle, context, width).
-_LAYERS = (("e0", "fv+g", "h"), ("e1", "h", "h"), ("a0", "2h", "h"), ("out", "h", "2"))
+#: Charge decision threshold on the rescaled action (a + 1) / 2 (paper: 0.5).
+CHARGE_THRESHOLD = 0.5
 
 
-def _shape(expr: str, fv: int, g: int, h: int) -> int:
-    return {"fv+g": fv + g, "h": h, "2h": 2 * h, "2": 2}[expr]
+def _layer_shapes(fv: int, g: int, h: int) -> tuple[tuple[str, int, int], ...]:
+    """(name, inputs, outputs) of the actor's layers, in packing order.
+
+    fv, g, h: features per vehicle, fleet context features, layer width.
+    """
+    return (("e0", fv + g, h), ("e1", h, h), ("a0", 2 * h, h), ("out", h, 2))
 
 
 def pack_network(weights: dict[str, npt.NDArray[np.floating]], fv: int, g: int, h: int) -> F64:
@@ -85,15 +89,14 @@ def pack_network(weights: dict[str, npt.NDArray[np.floating]], fv: int, g: int, 
     Raises:
         ValueError: a weight of the wrong shape.
 
-    >>> net = pack_network({k + s: np.zeros(sh) for k, i, o in _LAYERS
-    ...                     for s, sh in (("_w", (_shape(i, 1, 1, 2), _shape(o, 1, 1, 2))),
-    ...                                   ("_b", (_shape(o, 1, 1, 2),)))}, 1, 1, 2)
+    >>> w = {k + s: np.zeros(sh) for k, i, o in _layer_shapes(1, 1, 2) for s, sh in (("_w", (i, o)), ("_b", (o,)))}
+    >>> net = pack_network(w, 1, 1, 2)
     >>> net[:3].tolist(), net.size
     ([1.0, 1.0, 2.0], 31)
     """
     parts = [np.array([fv, g, h], dtype=np.float64)]
-    for name, i, o in _LAYERS:
-        shape = (_shape(i, fv, g, h), _shape(o, fv, g, h))
+    for name, i, o in _layer_shapes(fv, g, h):
+        shape = (i, o)
         w, b = np.asarray(weights[name + "_w"]), np.asarray(weights[name + "_b"])
         if w.shape != shape or b.shape != shape[1:]:
             raise ValueError(f"layer {name}: weight {w.shape} and bias {b.shape}; expected {shape} and {shape[1:]}")
@@ -230,7 +233,7 @@ def network_decide(ks: KernelState, pol: F64, t: int, orders: OrderArrays) -> No
     max_kw = ks.bp.max_charge_kw
     for v in range(n):
         u = (np.float64(act[v]) + 1.0) * 0.5
-        ok[v] = _K_CHARGE if u > 0.5 else _K_SERVE
+        ok[v] = _K_CHARGE if u > CHARGE_THRESHOLD else _K_SERVE
         oj[v] = -1
         os_[v] = -1
         orate[v] = (np.float64(act[n + v]) + 1.0) * 0.5 * max_kw
