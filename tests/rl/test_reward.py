@@ -13,7 +13,7 @@ from evfleet.config.base import to_dict
 from evfleet.errors import ConfigError
 from evfleet.rl.context import SimContext
 from evfleet.rl.env import FleetChargingEnv
-from evfleet.rl.reward import DualAscent, RewardTerms, life_price_per_kwh, peak_term, reward_terms
+from evfleet.rl.reward import DualAscent, RewardTerms, RewardWeights, life_price_per_kwh, peak_term, reward_terms
 
 CHARGE_ALL = np.ones(8, np.float32)  # 4 vehicles: charge, at the maximum rate
 SERVE_ALL = -np.ones(8, np.float32)  # 4 vehicles: do not charge
@@ -22,7 +22,7 @@ LATE_TRIP = [(5 * 86_400, 3, 4, 600.0, 2.0, 7.0)]  # one trip on day 5, far from
 
 def test_reward_terms_formula() -> None:
     """The reward is jobs - lambda x capacity loss - mu x excess energy, each term signed, summing to the total."""
-    t = reward_terms(7, 0.02, 12.5, 100.0, 2.0)
+    t = reward_terms(7, 0.02, 12.5, 0.0, 2.0, RewardWeights(100.0))
     assert t == RewardTerms(7.0, -2.0, -25.0)
     assert t.total == 7.0 - 2.0 - 25.0
 
@@ -31,7 +31,7 @@ def test_peak_term_formula() -> None:
     """The peak term is -w x (the step's peak - its threshold) above the threshold and 0 at or below it."""
     assert peak_term(420.0, 300.0, 0.25) == -30.0
     assert peak_term(300.0, 300.0, 0.25) == 0.0 and peak_term(120.0, 300.0, 0.25) == 0.0
-    t = reward_terms(7, 0.02, 12.5, 100.0, 2.0, grid_peak_kw=420.0, peak_delta_kw=300.0, peak_per_kw=0.25)
+    t = reward_terms(7, 0.02, 12.5, 420.0, 2.0, RewardWeights(100.0, peak_delta_kw=300.0, peak_per_kw=0.25))
     assert t == RewardTerms(7.0, -2.0, -25.0, -30.0, 0.0)
     assert t.total == 7.0 - 2.0 - 25.0 - 30.0
 
@@ -40,7 +40,7 @@ def test_life_price_formula() -> None:
     """A battery life worth L jobs over Q_nom x (1 - SoH_end) kWh prices each lost kWh at L / (Q_nom (1 - SoH_end))."""
     assert life_price_per_kwh(1500.0, 60.0, 0.75) == 100.0  # 15 kWh to lose over 1500 jobs
     assert life_price_per_kwh(0.0, 60.0, 0.75) == 0.0
-    t = reward_terms(0, 0.02, 0.0, 100.0, 2.0, life_per_kwh=100.0)
+    t = reward_terms(0, 0.02, 0.0, 0.0, 2.0, RewardWeights(100.0, life_per_kwh=100.0))
     assert (t.degradation, t.life) == (-2.0, -2.0)  # the life term adds to lambda's price
     with pytest.raises(ConfigError, match="soh_end = 1.0"):
         life_price_per_kwh(1500.0, 60.0, 1.0)

@@ -11,6 +11,7 @@ import numba as nb
 import numpy as np
 import numpy.typing as npt
 
+from evfleet.arrays import F64
 from evfleet.battery import kernel
 from evfleet.battery.presets import load_lfp_table
 from evfleet.battery.state import (
@@ -26,9 +27,6 @@ from evfleet.battery.state import (
 )
 from evfleet.errors import SimulationError
 
-FloatArray = npt.NDArray[np.float64]
-
-
 #: kernel.apply_segment inlined into the loop below: a compiled call passes BatteryParams and BatteryState
 #: (~170 words) on every segment, ~80 ns, as much as the segment's own work (benchmarks/bench_battery.py).
 #: Same function and options (the loop is compiled without NRT too), so the same results; numba inlines
@@ -40,22 +38,22 @@ _apply_segment_inline = nb.njit(**_INLINE_OPTIONS)(kernel.apply_segment.py_func)
 
 
 @nb.njit(**_LOOP_OPTIONS)
-def _apply_many(p: BatteryParams, st: BatteryState, idx: npt.NDArray[np.int64], de: FloatArray, dur: FloatArray,
-                temp: FloatArray, out: FloatArray) -> None:
+def _apply_many(p: BatteryParams, st: BatteryState, idx: npt.NDArray[np.int64], de: F64, dur: F64,
+                temp: F64, out: F64) -> None:
     for i in range(idx.shape[0]):
         out[i] = _apply_segment_inline(p, st, idx[i], de[i], dur[i], temp[i])
 
 
 @nb.njit(cache=True)
-def _idle_many(p: BatteryParams, st: BatteryState, idx: npt.NDArray[np.int64], dur: FloatArray, temp: FloatArray,
-               out: FloatArray) -> None:
+def _idle_many(p: BatteryParams, st: BatteryState, idx: npt.NDArray[np.int64], dur: F64, temp: F64,
+               out: F64) -> None:
     for i in range(idx.shape[0]):
         out[i] = kernel.idle(p, st, idx[i], dur[i], temp[i])
 
 
 @nb.njit(cache=True)
-def _charge_many(p: BatteryParams, st: BatteryState, idx: npt.NDArray[np.int64], p_kw: FloatArray, dur: FloatArray,
-                 target: FloatArray, temp: FloatArray, e_out: FloatArray, t_out: FloatArray) -> None:
+def _charge_many(p: BatteryParams, st: BatteryState, idx: npt.NDArray[np.int64], p_kw: F64, dur: F64,
+                 target: F64, temp: F64, e_out: F64, t_out: F64) -> None:
     for i in range(idx.shape[0]):
         e_out[i], t_out[i] = kernel.charge_for(p, st, idx[i], p_kw[i], dur[i], target[i], temp[i])
 
@@ -70,7 +68,7 @@ def _index(st: BatteryState, idx: npt.ArrayLike) -> npt.NDArray[np.int64]:
     return out
 
 
-def _column(name: str, value: float | npt.ArrayLike, m: int) -> FloatArray:
+def _column(name: str, value: float | npt.ArrayLike, m: int) -> F64:
     arr = np.asarray(value, dtype=np.float64)
     try:
         return np.ascontiguousarray(np.broadcast_to(arr, (m,)), dtype=np.float64)
@@ -85,7 +83,7 @@ def apply_segments(
     de_kwh: float | npt.ArrayLike,
     dur_h: float | npt.ArrayLike,
     temp_c: float | npt.ArrayLike = 25.0,
-) -> FloatArray:
+) -> F64:
     """Apply segments (vehicle idx[i], energy de_kwh[i] over dur_h[i]) in the given order.
 
     Args:
@@ -133,7 +131,7 @@ def idle_all(
     idx: npt.ArrayLike,
     dur_h: float | npt.ArrayLike,
     temp_c: float | npt.ArrayLike = 25.0,
-) -> FloatArray:
+) -> F64:
     """Rest vehicles idx for dur_h (calendar aging only); returns capacity lost per entry, kWh."""
     i = _index(st, idx)
     m = i.shape[0]
@@ -150,7 +148,7 @@ def charge_all(
     dur_h: float | npt.ArrayLike,
     target_soc: float | npt.ArrayLike = 1.0,
     temp_c: float | npt.ArrayLike = 25.0,
-) -> tuple[FloatArray, FloatArray]:
+) -> tuple[F64, F64]:
     """Charge vehicles idx under the taper (kernel.charge_for per entry, in order).
 
     Returns:
@@ -167,18 +165,18 @@ def charge_all(
     return e, t
 
 
-def soh(p: BatteryParams, st: BatteryState) -> FloatArray:
+def soh(p: BatteryParams, st: BatteryState) -> F64:
     """State of health Q_bar / Q_nom per vehicle, fraction."""
     return st.capacity_kwh / p.capacity_nom_kwh
 
 
-def soc(st: BatteryState) -> FloatArray:
+def soc(st: BatteryState) -> F64:
     """State of charge E / Q_bar per vehicle, fraction (0 where the capacity is 0)."""
     q = st.capacity_kwh
     return np.divide(st.energy_kwh, q, out=np.zeros_like(q), where=q > 0.0)
 
 
-def max_charge_kw_array(p: BatteryParams, soc: npt.ArrayLike) -> FloatArray:
+def max_charge_kw_array(p: BatteryParams, soc: npt.ArrayLike) -> F64:
     """Vectorised kernel.max_charge_kw: CC-CV taper limit per SoC, battery side, kW."""
     s = np.asarray(soc, dtype=np.float64)
     if p.taper_knee_soc >= 1.0:
@@ -187,18 +185,18 @@ def max_charge_kw_array(p: BatteryParams, soc: npt.ArrayLike) -> FloatArray:
     return np.asarray(p.max_charge_kw + (p.taper_end_kw - p.max_charge_kw) * frac, dtype=np.float64)
 
 
-def drive_energy_kwh(p: BatteryParams, distance_km: float | npt.ArrayLike) -> FloatArray:
+def drive_energy_kwh(p: BatteryParams, distance_km: float | npt.ArrayLike) -> F64:
     """Battery-side energy to drive distance_km, kWh (consumption_kwh_per_km x distance)."""
     return np.asarray(distance_km, dtype=np.float64) * p.consumption_kwh_per_km
 
 
 @nb.njit(cache=True)
-def _temperatures(p: BatteryParams, t_s: FloatArray, out: FloatArray) -> None:
+def _temperatures(p: BatteryParams, t_s: F64, out: F64) -> None:
     for i in range(t_s.shape[0]):
         out[i] = kernel.temperature_c(p, t_s[i])
 
 
-def temperature_c_array(p: BatteryParams, t_s: npt.ArrayLike) -> FloatArray:
+def temperature_c_array(p: BatteryParams, t_s: npt.ArrayLike) -> F64:
     """Vectorised kernel.temperature_c: profile temperature at times t_s (s from start), deg C."""
     t = np.asarray(t_s, dtype=np.float64)
     flat = np.ascontiguousarray(t.ravel())

@@ -29,9 +29,9 @@ from typing import Any
 
 import numba as nb
 import numpy as np
-import numpy.typing as npt
 
 from evfleet import units
+from evfleet.arrays import F64, I64
 from evfleet.battery.state import (
     CH_CHG_C,
     CH_DIR,
@@ -53,9 +53,6 @@ from evfleet.battery.state import (
     BatteryState,
 )
 
-FloatArray = npt.NDArray[np.float64]
-IntArray = npt.NDArray[np.int64]
-
 # Plain ints: numba freezes module-level globals as compile-time constants.
 WAN_RAINFLOW = 0
 WAN_KERNEL = 1
@@ -76,7 +73,7 @@ DAYS_PER_MONTH = DAYS_PER_YEAR / 12.0
 CHUNK_EPS_H = 1e-9
 
 
-def anode_potential_v(soc: FloatArray) -> FloatArray:
+def anode_potential_v(soc: F64) -> F64:
     """Graphite anode potential vs Li/Li+ at SoC, V (Safari & Delacourt 2011, as BLAST-Lite evaluates it).
 
     The anode lithiation is Xa = 0.0085 + SoC (0.78 - 0.0085), the stoichiometry BLAST-Lite assumes
@@ -164,7 +161,7 @@ def temperature_factor(p: BatteryParams, k: int, temp_c: float) -> float:
 
 
 @nb.njit(cache=True, error_model="numpy", inline="always")
-def _rainflow_push(rf: FloatArray, rf_len: IntArray, rf_tail: FloatArray, v: int, x: float, ia: float) -> float:
+def _rainflow_push(rf: F64, rf_len: I64, rf_tail: F64, v: int, x: float, ia: float) -> float:
     """Push signal value x onto row v of the rainflow residual; return the damage increment (spec 3.4).
 
     The increment is closed + D(R_after) - D(R_before) in reference-cycle units (multiply by L_EoL/N_cref)
@@ -248,7 +245,7 @@ def calendar_loss(p: BatteryParams, q_cal: float, soc: float, temp_c: float, dur
 
 
 @nb.njit(cache=True, error_model="numpy", inline="always")
-def _wan_cycle_loss(p: BatteryParams, q: float, e0: float, rf: FloatArray, rf_len: IntArray, rf_tail: FloatArray,
+def _wan_cycle_loss(p: BatteryParams, q: float, e0: float, rf: F64, rf_len: I64, rf_tail: F64,
                     v: int, de: float, dur_h: float, temp_c: float) -> float:
     """Cycle loss (fraction of Q_nom) of one clipped segment under wan_rainflow or wan_kernel (3.4, 3.5)."""
     k = stage_of(p, q / p.capacity_nom_kwh)
@@ -361,7 +358,7 @@ def power_state_step(y0: float, dx: float, k: float, p: float) -> float:
 
 
 @nb.njit(cache=True, error_model="numpy", inline="always")
-def _lfp_accumulate(p: BatteryParams, ch: FloatArray, v: int, sa: float, sb: float, h: float,
+def _lfp_accumulate(p: BatteryParams, ch: F64, v: int, sa: float, sb: float, h: float,
                     temp_c: float) -> None:
     """Add a linear SoC ramp sa -> sb over h hours at temp_c to vehicle v's open chunk."""
     if h <= 0.0:
@@ -379,7 +376,7 @@ def _lfp_accumulate(p: BatteryParams, ch: FloatArray, v: int, sa: float, sb: flo
 
 
 @nb.njit(cache=True, error_model="numpy", inline="always")
-def _lfp_close(p: BatteryParams, ch: FloatArray, v: int, q_init: float, q_cal: float, q_cyc: float,
+def _lfp_close(p: BatteryParams, ch: F64, v: int, q_init: float, q_cal: float, q_cyc: float,
                q_kwh: float, e_kwh: float) -> tuple[float, float]:
     """Close vehicle v's chunk: one state update of both losses from its mean rates; open the next chunk.
 

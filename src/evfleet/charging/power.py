@@ -26,10 +26,8 @@ import numba as nb
 import numpy as np
 import numpy.typing as npt
 
+from evfleet.arrays import F64, I64
 from evfleet.units import SECONDS_PER_DAY, SECONDS_PER_HOUR
-
-F64 = npt.NDArray[np.float64]
-I64 = npt.NDArray[np.int64]
 
 
 class SharingRule(IntEnum):

@@ -15,10 +15,8 @@ from typing import NamedTuple
 
 import numba as nb
 import numpy as np
-import numpy.typing as npt
 
-F64 = npt.NDArray[np.float64]
-I64 = npt.NDArray[np.int64]
+from evfleet.arrays import F64, I64
 
 
 class GridSchedule(NamedTuple):

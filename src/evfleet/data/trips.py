@@ -363,11 +363,12 @@ def _clean(raws: list[RawTrips], city: str, cfg: CleaningConfig) -> tuple[pa.Tab
 
 def _build_table(cols: dict[str, npt.NDArray[np.generic]]) -> pa.Table:
     """Arrow table of TRIP_SCHEMA from the cleaned, sorted arrays."""
-    used = np.unique(cols["src"])
+    src = np.asarray(cols["src"], dtype=np.int64)
+    used = np.unique(src)
     remap = np.zeros(len(SOURCES), dtype=np.int8)
     remap[used] = np.arange(len(used), dtype=np.int8)
     source = pa.DictionaryArray.from_arrays(
-        pa.array(remap[cols["src"]], pa.int8()), pa.array([SOURCES[i] for i in used], pa.string())
+        pa.array(remap[src], pa.int8()), pa.array([SOURCES[i] for i in used], pa.string())
     )
     return pa.table(
         [

@@ -22,11 +22,10 @@ from typing import Any, NamedTuple
 import numpy as np
 import numpy.typing as npt
 
+from evfleet.arrays import F64
 from evfleet.config.economics import EconomicsConfig
 from evfleet.economics.tariff import Bill, TariffTable, bill, period_label, price_at
 from evfleet.units import SECONDS_PER_DAY, SECONDS_PER_HOUR, SECONDS_PER_YEAR
-
-F64 = npt.NDArray[np.float64]
 
 YEAR_S = SECONDS_PER_YEAR
 

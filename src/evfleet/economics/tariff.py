@@ -19,13 +19,11 @@ from typing import NamedTuple
 import numpy as np
 import numpy.typing as npt
 
+from evfleet.arrays import F64, I64
 from evfleet.config.economics import TariffConfig, builtin_tariff_names, load_tariff
 from evfleet.config.scenario import Scenario
 from evfleet.errors import ConfigError
 from evfleet.units import SECONDS_PER_DAY, SECONDS_PER_HOUR
-
-F64 = npt.NDArray[np.float64]
-I64 = npt.NDArray[np.int64]
 
 
 class TariffTable(NamedTuple):

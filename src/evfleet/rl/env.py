@@ -16,7 +16,7 @@ from evfleet.errors import ConfigError, SimulationError
 from evfleet.fleet.status import VehicleStatus
 from evfleet.rl.context import SimContext, load_context, resolve_scenario
 from evfleet.rl.encoders import ObservationEncoder, OrderBuffer, decode_action, make_encoder
-from evfleet.rl.reward import DualAscent, RewardTerms, life_price_per_kwh, step_reward_terms
+from evfleet.rl.reward import DualAscent, RewardTerms, RewardWeights, life_price_per_kwh, reward_terms
 from evfleet.sim.api import SimView, StepStats
 from evfleet.sim.engine import Simulator
 from evfleet.units import SECONDS_PER_HOUR
@@ -116,6 +116,9 @@ class FleetChargingEnv(gym.Env[Obs, Act]):
         view = self._sim.view
         self.max_rate_kw = float(view.vehicle_max_charge_kw)
         self.life_per_kwh = _life_price(sc, float(view.capacity_nominal_kwh))
+        self.weights = RewardWeights(
+            self.rl.reward_lambda, self.rl.peak_delta_kw, self.rl.reward_peak_per_kw or 0.0, self.life_per_kwh
+        )
         lo, hi = self.encoder.bounds(view)
         self.observation_space = gym.spaces.Box(lo, hi, dtype=np.float32)
         self.action_space = gym.spaces.Box(-1.0, 1.0, (2 * self.n_vehicles,), dtype=np.float32)
@@ -164,10 +167,8 @@ class FleetChargingEnv(gym.Env[Obs, Act]):
         sim.apply_orders(self._orders.fill(decode_action(action, self.n_vehicles, self.max_rate_kw)))
         stats = sim.advance_until(sim.next_decision_s)
         mu = self.dual.mu
-        rl = self.rl
-        terms = step_reward_terms(
-            stats, rl.reward_lambda, mu, peak_delta_kw=rl.peak_delta_kw, peak_per_kw=rl.reward_peak_per_kw or 0.0,
-            life_per_kwh=self.life_per_kwh,
+        terms = reward_terms(
+            stats.jobs_completed, stats.capacity_loss_kwh, stats.grid_excess_kwh, stats.grid_peak_kw, mu, self.weights
         )
         self._steps += 1
         self._excess_kwh += stats.grid_excess_kwh

@@ -29,7 +29,6 @@ from __future__ import annotations
 from typing import NamedTuple
 
 from evfleet.errors import ConfigError
-from evfleet.sim.api import StepStats
 
 
 class RewardTerms(NamedTuple):
@@ -62,17 +61,25 @@ class RewardTerms(NamedTuple):
         return self.jobs + self.degradation + self.grid + self.peak + self.life
 
 
+class RewardWeights(NamedTuple):
+    """The reward's fixed prices (mu, which dual ascent moves, is passed on its own).
+
+    Attributes:
+        reward_lambda: weight of capacity loss, per kWh (paper: 100).
+        peak_delta_kw: threshold of the peak term, kW.
+        peak_per_kw: weight of the peak term, per kW of peak above `peak_delta_kw` (0: off).
+        life_per_kwh: price of a kWh of lost capacity in jobs of battery life (`life_price_per_kwh`; 0: off).
+    """
+
+    reward_lambda: float
+    peak_delta_kw: float = 0.0
+    peak_per_kw: float = 0.0
+    life_per_kwh: float = 0.0
+
+
 def reward_terms(
-    jobs_completed: int,
-    capacity_loss_kwh: float,
-    grid_excess_kwh: float,
-    reward_lambda: float,
-    mu: float,
-    *,
-    grid_peak_kw: float = 0.0,
-    peak_delta_kw: float = 0.0,
-    peak_per_kw: float = 0.0,
-    life_per_kwh: float = 0.0,
+    jobs_completed: int, capacity_loss_kwh: float, grid_excess_kwh: float, grid_peak_kw: float, mu: float,
+    weights: RewardWeights,
 ) -> RewardTerms:
     """The reward terms of a step from its counters (a pure function).
 
@@ -80,25 +87,22 @@ def reward_terms(
         jobs_completed: jobs completed in the step.
         capacity_loss_kwh: fleet capacity lost in the step, kWh (>= 0).
         grid_excess_kwh: grid energy drawn above delta in the step, kWh (>= 0).
-        reward_lambda: weight of capacity loss, per kWh (paper: 100).
-        mu: Lagrange multiplier of the grid constraint, per kWh.
         grid_peak_kw: the step's highest tick-mean fleet grid power, kW.
-        peak_delta_kw: threshold of the peak term, kW.
-        peak_per_kw: weight of the peak term, per kW of peak above `peak_delta_kw` (0: off).
-        life_per_kwh: price of a kWh of lost capacity in jobs of battery life (`life_price_per_kwh`; 0: off).
+        mu: Lagrange multiplier of the grid constraint, per kWh.
+        weights: lambda and the optional terms' prices.
 
-    >>> reward_terms(4, 0.01, 2.0, 100.0, 0.5)
+    >>> reward_terms(4, 0.01, 2.0, 420.0, 0.5, RewardWeights(100.0))
     RewardTerms(jobs=4.0, degradation=-1.0, grid=-1.0, peak=0.0, life=0.0)
-    >>> reward_terms(4, 0.01, 2.0, 100.0, 0.5, grid_peak_kw=420.0, peak_delta_kw=300.0, peak_per_kw=0.1,
-    ...              life_per_kwh=50.0)
+    >>> reward_terms(4, 0.01, 2.0, 420.0, 0.5, RewardWeights(100.0, 300.0, 0.1, 50.0))
     RewardTerms(jobs=4.0, degradation=-1.0, grid=-1.0, peak=-12.0, life=-0.5)
     """
+    w = weights
     return RewardTerms(
         jobs=float(jobs_completed),
-        degradation=-reward_lambda * float(capacity_loss_kwh),
+        degradation=-w.reward_lambda * float(capacity_loss_kwh),
         grid=-mu * float(grid_excess_kwh),
-        peak=peak_term(grid_peak_kw, peak_delta_kw, peak_per_kw),
-        life=-life_per_kwh * float(capacity_loss_kwh) if life_per_kwh > 0.0 else 0.0,  # +0.0 when off
+        peak=peak_term(grid_peak_kw, w.peak_delta_kw, w.peak_per_kw),
+        life=-w.life_per_kwh * float(capacity_loss_kwh) if w.life_per_kwh > 0.0 else 0.0,  # +0.0 when off
     )
 
 
@@ -132,23 +136,6 @@ def life_price_per_kwh(life_jobs: float, capacity_nominal_kwh: float, soh_end: f
             f"{capacity_nominal_kwh} > 0 and soh_end = {soh_end} in [0, 1)"
         )
     return float(life_jobs) / (float(capacity_nominal_kwh) * (1.0 - float(soh_end)))
-
-
-def step_reward_terms(
-    stats: StepStats,
-    reward_lambda: float,
-    mu: float,
-    *,
-    peak_delta_kw: float = 0.0,
-    peak_per_kw: float = 0.0,
-    life_per_kwh: float = 0.0,
-) -> RewardTerms:
-    """`reward_terms` of a simulator step."""
-    return reward_terms(
-        stats.jobs_completed, stats.capacity_loss_kwh, stats.grid_excess_kwh, reward_lambda, mu,
-        grid_peak_kw=stats.grid_peak_kw, peak_delta_kw=peak_delta_kw, peak_per_kw=peak_per_kw,
-        life_per_kwh=life_per_kwh,
-    )
 
 
 class DualAscent:

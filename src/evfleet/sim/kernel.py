@@ -111,8 +111,8 @@ from typing import Any
 
 import numba as nb
 import numpy as np
-import numpy.typing as npt
 
+from evfleet.arrays import B8, F64, I64
 from evfleet.battery.kernel import apply_segment, charge_energy, drive_energy_kwh, idle, max_charge_kw, temperature_c
 from evfleet.battery.state import BatteryParams, BatteryState
 from evfleet.charging.power import allocate_into, headroom_factor
@@ -445,9 +445,6 @@ def _drop_stale_cache() -> None:
 
 _drop_stale_cache()
 
-I64 = npt.NDArray[np.int64]
-F64 = npt.NDArray[np.float64]
-B8 = npt.NDArray[np.bool_]
 
 # Vehicle statuses, job states, order kinds and event kinds as plain ints for the compiled code (numba
 # freezes module-level ints as constants); the enums are their one definition.
@@ -760,6 +757,15 @@ def _start_leg(ks: KernelState, v: int, t: float, dest: int, status: int, dur_s:
 
 
 @_no_rc
+def _drive_to(ks: KernelState, v: int, t: float, dest: int, status: int, b: int, event: int, arg: int) -> None:
+    """Start a leg of vehicle v in `status` to zone `dest`, its travel drawn in bucket b, and log `event` (arg)."""
+    vi, vb, vf = ks.fleet
+    dur, dist = sample_travel(ks.tk, vi[VI_ZONE, v], dest, b, ks.rng)
+    _start_leg(ks, v, t, dest, status, dur, dist)
+    _log(ks, t, v, event, arg, vf[VF_SOC, v])
+
+
+@_no_rc
 def _depart_pickup(ks: KernelState, v: int, j: int, t: float) -> None:
     vi, vb, vf = ks.fleet
     ji = ks.jobs.ji
@@ -769,9 +775,7 @@ def _depart_pickup(ks: KernelState, v: int, j: int, t: float) -> None:
     vi[VI_JOB, v] = j
     vb[VB_HELD, v] = False
     b = time_bucket(ks.tk, t, int(ks.params.ep[EP_WEEKDAY]))
-    dur, dist = sample_travel(ks.tk, vi[VI_ZONE, v], ji[JI_PU, c], b, ks.rng)
-    _start_leg(ks, v, t, ji[JI_PU, c], TO_PICKUP, dur, dist)
-    _log(ks, t, v, EV_DISPATCH, j, vf[VF_SOC, v])
+    _drive_to(ks, v, t, ji[JI_PU, c], TO_PICKUP, b, EV_DISPATCH, j)
 
 
 @_no_rc
@@ -787,9 +791,7 @@ def _depart_charger(ks: KernelState, v: int, s: int, t: float) -> None:
     vb[VB_ACTIVE, v] = True
     vb[VB_PENDING, v] = False
     vi[VI_PSTATION, v] = -1
-    dur, dist = sample_travel(ks.tk, vi[VI_ZONE, v], si[SI_ZONE, s], b, ks.rng)
-    _start_leg(ks, v, t, si[SI_ZONE, s], TO_CHARGER, dur, dist)
-    _log(ks, t, v, EV_TO_CHARGER, s, vf[VF_SOC, v])
+    _drive_to(ks, v, t, si[SI_ZONE, s], TO_CHARGER, b, EV_TO_CHARGER, s)
 
 
 @_no_rc
@@ -1692,9 +1694,7 @@ def _try_reposition(ks: KernelState, v: int, t: float) -> None:
     need = (ops.range_km[b, z0, z] + ops.station_km[z]) * ks.bp.consumption_kwh_per_km + ep[EP_RESERVE_KWH]
     if ks.bs.energy_kwh[v] < need:
         return
-    dur, dist = sample_travel(tk, z0, z, b, ks.rng)
-    _start_leg(ks, v, t, z, REPOSITIONING, dur, dist)
-    _log(ks, t, v, EV_REPOSITION, z, vf[VF_SOC, v])
+    _drive_to(ks, v, t, z, REPOSITIONING, b, EV_REPOSITION, z)
 
 
 @_no_rc

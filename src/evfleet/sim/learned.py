@@ -22,6 +22,7 @@ import numba as nb
 import numpy as np
 import numpy.typing as npt
 
+from evfleet.arrays import F32, F64
 from evfleet.charging.stations import SF_POWER, SI_BUSY, SI_PORTS, SI_ZONE
 from evfleet.demand.jobs import JobState
 from evfleet.fleet.state import VB_HELD, VB_PENDING, VF_BUSY, VF_POWER, VF_SOC, VF_SOH, VI_STATUS, VI_ZONE
@@ -40,9 +41,6 @@ from evfleet.sim.state import (
 )
 from evfleet.traffic.kernel import time_bucket
 from evfleet.units import SECONDS_PER_DAY, SECONDS_PER_HOUR, SECONDS_PER_WEEK
-
-F64 = npt.NDArray[np.float64]
-F32 = npt.NDArray[np.float32]
 
 #: Statuses the observation one-hots: the paper's eight, so observation shapes (and shipped models) stay
 #: fixed when the engine gains a status; a later status is encoded as the one it acts like.

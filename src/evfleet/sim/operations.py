@@ -19,10 +19,8 @@ from __future__ import annotations
 
 import numba as nb
 import numpy as np
-import numpy.typing as npt
 
-I64 = npt.NDArray[np.int64]
-F64 = npt.NDArray[np.float64]
+from evfleet.arrays import F64, I64
 
 #: Repositioning rules (`policy.reposition`), as the kernel's integer codes.
 REPOSITION_NAMES = {"none": 0, "demand-seeking": 1, "return-to-stand": 2}

@@ -31,6 +31,7 @@ from typing import NamedTuple
 import numpy as np
 import numpy.typing as npt
 
+from evfleet.arrays import F64, I64
 from evfleet.battery.state import BatteryParams, BatteryState
 from evfleet.charging.schedule import GridSchedule
 from evfleet.charging.stations import StationBlocks
@@ -38,9 +39,6 @@ from evfleet.fleet.maintenance import VehicleDowntime
 from evfleet.fleet.state import FleetBlocks
 from evfleet.sim.dispatch import ZoneIndex
 from evfleet.traffic.kernel import TravelKernel
-
-I64 = npt.NDArray[np.int64]
-F64 = npt.NDArray[np.float64]
 
 # ---------------------------------------------------------------------------------------------- jobs
 # Job blocks: ji int64 rows, jf float64 rows, a window of the run's jobs in release order: column c holds job

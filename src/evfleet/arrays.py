@@ -1,0 +1,14 @@
+"""Array type aliases of the whole package (annotations only; numba sees plain arrays).
+
+>>> import numpy as np
+>>> F64 == np.typing.NDArray[np.float64]
+True
+"""
+
+import numpy as np
+import numpy.typing as npt
+
+F64 = npt.NDArray[np.float64]
+F32 = npt.NDArray[np.float32]
+I64 = npt.NDArray[np.int64]
+B8 = npt.NDArray[np.bool_]
