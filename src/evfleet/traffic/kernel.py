@@ -16,8 +16,9 @@ Each (bucket, origin, destination) cell of `entry` says how that pair is sampled
 
 The hot path reads only three packed arrays, `route`, `dist_params` and `support` (numba updates a
 reference count for every array passed to a function; with the seven separate arrays this cost about
-half of a draw). The numpy API (`KdeTravelModel.sample`) runs `sample_many` below, which calls the same
-`_sample` as `sample_travel`, so both paths use one algorithm.
+half of a draw). The numpy API (`KdeTravelModel.sample`) runs `sample_many` below: the body of
+`sample_travel` written out over arrays, with the same `_draw` and `_sample_path`, so both paths use one
+algorithm.
 """
 
 from __future__ import annotations
@@ -166,7 +167,7 @@ def _sample_path(
     b: int,
     rng_state: npt.NDArray[np.uint64],
 ) -> tuple[float, float]:
-    # Kept out of `_sample` (not inlined) so the common one-distribution case stays small.
+    # Kept out of `sample_travel` (not inlined) so the common one-distribution case stays small.
     cur = oi
     dur = 0.0
     dist = 0.0
@@ -182,15 +183,15 @@ def _sample_path(
 
 
 @nb.njit(cache=True, inline="always")
-def _sample(
-    route: npt.NDArray[np.int32],
-    params: npt.NDArray[np.float64],
-    support: npt.NDArray[np.float64],
-    oi: int,
-    di: int,
-    b: int,
-    rng_state: npt.NDArray[np.uint64],
+def sample_travel(
+    k: TravelKernel, oi: int, di: int, b: int, rng_state: npt.NDArray[np.uint64]
 ) -> tuple[float, float]:
+    """Draw (duration_s, distance_km) from zone index `oi` to `di` in bucket `b`; always positive, finite.
+
+    Composed pairs return the sum of one draw per leg of their least-expected-time path, times
+    `k.path_scale` (see `evfleet.traffic.fit`); ALIAS pairs draw as the pair of their zones' stand-ins.
+    """
+    route, params, support = k.route, k.dist_params, k.support
     e = route[b, oi, di, 0]
     if e == ALIAS:
         o2 = route[b, oi, di, 1]
@@ -201,18 +202,6 @@ def _sample(
     elif e < 0:
         return _sample_path(route, params, support, oi, di, b, rng_state)
     return _draw(params, support, e, rng_state)
-
-
-@nb.njit(cache=True, inline="always")
-def sample_travel(
-    k: TravelKernel, oi: int, di: int, b: int, rng_state: npt.NDArray[np.uint64]
-) -> tuple[float, float]:
-    """Draw (duration_s, distance_km) from zone index `oi` to `di` in bucket `b`; always positive, finite.
-
-    Composed pairs return the sum of one draw per leg of their least-expected-time path, times
-    `k.path_scale` (see `evfleet.traffic.fit`); ALIAS pairs draw as the pair of their zones' stand-ins.
-    """
-    return _sample(k.route, k.dist_params, k.support, oi, di, b, rng_state)
 
 
 @nb.njit(cache=True)
@@ -241,14 +230,14 @@ def sample_many(
 ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
     """`sample_travel` over arrays of zone indices and buckets, in order, from one xoshiro state.
 
-    The body of `_sample` is written out here: calling even an inlined function costs about 45 ns of
-    reference counting per draw (measured), a third of a draw. tests/traffic checks draw-by-draw parity.
+    The body of `sample_travel` is written out here: calling even an inlined function costs about 45 ns of
+    reference counting per draw (measured), a third of a draw; only composed pairs pay for the call to
+    `_sample_path`. tests/traffic checks draw-by-draw parity.
     """
     n = oi.shape[0]
     dur = np.empty(n, dtype=np.float64)
     dist = np.empty(n, dtype=np.float64)
     route, params, support = k.route, k.dist_params, k.support
-    scale = params.shape[0] - 1
     for j in range(n):
         o, d, bj = oi[j], di[j], b[j]
         e = route[bj, o, d, 0]
@@ -259,19 +248,8 @@ def sample_many(
             e = route[bj, o, d, 0]
         if e >= 0:
             dur[j], dist[j] = _draw(params, support, e, rng_state)
-            continue
-        cur = o
-        acc_dur = 0.0
-        acc_dist = 0.0
-        for _ in range(route.shape[1]):
-            if cur == d:
-                break
-            a, c = _draw(params, support, route[bj, cur, d, 2], rng_state)
-            acc_dur += a
-            acc_dist += c
-            cur = route[bj, cur, d, 1]
-        dur[j] = acc_dur * params[scale, 0]
-        dist[j] = acc_dist * params[scale, 1]
+        else:
+            dur[j], dist[j] = _sample_path(route, params, support, o, d, bj, rng_state)
     return dur, dist
 
 
