@@ -11,7 +11,8 @@ import zlib
 
 import numba as nb
 import numpy as np
-import numpy.typing as npt
+
+from evfleet.arrays import U64
 
 #: Stream names in spawn order; append new names at the end so existing streams keep their seeds.
 STREAMS = ("demand", "traffic", "fleet", "policy", "battery", "dispatch", "rl", "noise")
@@ -27,7 +28,7 @@ def stream(seed: int, name: str) -> np.random.Generator:
     return np.random.default_rng(np.random.SeedSequence(entropy=seed, spawn_key=(key,)))
 
 
-def kernel_state(gen: np.random.Generator) -> npt.NDArray[np.uint64]:
+def kernel_state(gen: np.random.Generator) -> U64:
     """Seed a xoshiro256** state (uint64[4], never all zero) from a Generator."""
     s = gen.integers(1, 2**63, size=4, dtype=np.uint64)
     return s
@@ -39,7 +40,7 @@ def _rotl(x: np.uint64, k: int) -> np.uint64:
 
 
 @nb.njit(cache=True)
-def next_u64(s: npt.NDArray[np.uint64]) -> np.uint64:
+def next_u64(s: U64) -> np.uint64:
     """Advance xoshiro256** state `s` in place and return 64 random bits."""
     result = _rotl(s[1] * np.uint64(5), 7) * np.uint64(9)
     t = s[1] << np.uint64(17)
@@ -53,6 +54,6 @@ def next_u64(s: npt.NDArray[np.uint64]) -> np.uint64:
 
 
 @nb.njit(cache=True)
-def next_double(s: npt.NDArray[np.uint64]) -> float:
+def next_double(s: U64) -> float:
     """Uniform float in [0, 1) from state `s` (53 random bits)."""
     return float(next_u64(s) >> np.uint64(11)) * (1.0 / 9007199254740992.0)

@@ -13,6 +13,7 @@ from typing import TypeVar
 import numpy as np
 import numpy.typing as npt
 
+from evfleet.arrays import B8
 from evfleet.errors import SimulationError
 
 S = TypeVar("S", bound=int)
@@ -27,7 +28,7 @@ def transition_pairs(successors: Mapping[S, Iterable[S]]) -> frozenset[tuple[S, 
     return frozenset((old, new) for old, news in successors.items() for new in news)
 
 
-def legal_matrix(pairs: Iterable[tuple[int, int]], n_states: int) -> npt.NDArray[np.bool_]:
+def legal_matrix(pairs: Iterable[tuple[int, int]], n_states: int) -> B8:
     """Boolean matrix m[old, new], True for the allowed pairs.
 
     >>> legal_matrix({(0, 1)}, 2).tolist()
@@ -40,7 +41,7 @@ def legal_matrix(pairs: Iterable[tuple[int, int]], n_states: int) -> npt.NDArray
 
 
 def check_transitions(
-    legal: npt.NDArray[np.bool_], states: type[IntEnum], what: str, old: npt.ArrayLike, new: npt.ArrayLike,
+    legal: B8, states: type[IntEnum], what: str, old: npt.ArrayLike, new: npt.ArrayLike,
     ids: npt.ArrayLike | None,
 ) -> None:
     """Raise SimulationError naming the first illegal old -> new transition (of a `what`, e.g. "job").

@@ -11,7 +11,7 @@ import numba as nb
 import numpy as np
 import numpy.typing as npt
 
-from evfleet.arrays import F64
+from evfleet.arrays import F64, I64
 from evfleet.battery import kernel
 from evfleet.battery.presets import load_lfp_table
 from evfleet.battery.state import (
@@ -38,27 +38,27 @@ _apply_segment_inline = nb.njit(**_INLINE_OPTIONS)(kernel.apply_segment.py_func)
 
 
 @nb.njit(**_LOOP_OPTIONS)
-def _apply_many(p: BatteryParams, st: BatteryState, idx: npt.NDArray[np.int64], de: F64, dur: F64,
+def _apply_many(p: BatteryParams, st: BatteryState, idx: I64, de: F64, dur: F64,
                 temp: F64, out: F64) -> None:
     for i in range(idx.shape[0]):
         out[i] = _apply_segment_inline(p, st, idx[i], de[i], dur[i], temp[i])
 
 
 @nb.njit(cache=True)
-def _idle_many(p: BatteryParams, st: BatteryState, idx: npt.NDArray[np.int64], dur: F64, temp: F64,
+def _idle_many(p: BatteryParams, st: BatteryState, idx: I64, dur: F64, temp: F64,
                out: F64) -> None:
     for i in range(idx.shape[0]):
         out[i] = kernel.idle(p, st, idx[i], dur[i], temp[i])
 
 
 @nb.njit(cache=True)
-def _charge_many(p: BatteryParams, st: BatteryState, idx: npt.NDArray[np.int64], p_kw: F64, dur: F64,
+def _charge_many(p: BatteryParams, st: BatteryState, idx: I64, p_kw: F64, dur: F64,
                  target: F64, temp: F64, e_out: F64, t_out: F64) -> None:
     for i in range(idx.shape[0]):
         e_out[i], t_out[i] = kernel.charge_for(p, st, idx[i], p_kw[i], dur[i], target[i], temp[i])
 
 
-def _index(st: BatteryState, idx: npt.ArrayLike) -> npt.NDArray[np.int64]:
+def _index(st: BatteryState, idx: npt.ArrayLike) -> I64:
     out = np.ascontiguousarray(np.atleast_1d(np.asarray(idx)), dtype=np.int64)
     n = st.capacity_kwh.shape[0]
     bad = (out < 0) | (out >= n)

@@ -16,6 +16,7 @@ from typing import NamedTuple
 import numpy as np
 import numpy.typing as npt
 
+from evfleet.arrays import F64, I64
 from evfleet.battery.presets import load_climate, load_lfp_table, load_stage_table
 from evfleet.config.battery import BatteryConfig, DegradationName
 from evfleet.config.fleet import VehicleConfig
@@ -187,16 +188,16 @@ class BatteryState(NamedTuple):
             CH_*; unused by the other models).
     """
 
-    capacity_kwh: npt.NDArray[np.float64]
-    energy_kwh: npt.NDArray[np.float64]
-    q_init: npt.NDArray[np.float64]
-    q_cyc: npt.NDArray[np.float64]
-    q_cal: npt.NDArray[np.float64]
-    fec: npt.NDArray[np.float64]
-    rf: npt.NDArray[np.float64]
-    rf_len: npt.NDArray[np.int64]
-    rf_tail: npt.NDArray[np.float64]
-    chunk: npt.NDArray[np.float64]
+    capacity_kwh: F64
+    energy_kwh: F64
+    q_init: F64
+    q_cyc: F64
+    q_cal: F64
+    fec: F64
+    rf: F64
+    rf_len: I64
+    rf_tail: F64
+    chunk: F64
 
 
 #: BatteryParams fields that make_params copies unchanged from BatteryConfig: (field, config field).
@@ -302,7 +303,7 @@ def make_params(battery: BatteryConfig, vehicle: VehicleConfig, start_day_of_yea
 
 def _per_vehicle(
     name: str, value: float | npt.ArrayLike, n: int, lo: float, hi: float, lo_open: bool
-) -> npt.NDArray[np.float64]:
+) -> F64:
     arr = np.array(np.broadcast_to(np.asarray(value, dtype=np.float64), (n,)), dtype=np.float64)
     bad = ~np.isfinite(arr) | (arr <= lo if lo_open else arr < lo) | (arr > hi)
     if bad.any():

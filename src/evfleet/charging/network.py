@@ -15,12 +15,13 @@ import numpy.typing as npt
 import pyarrow as pa
 import pyarrow.csv as pacsv
 
+from evfleet.arrays import I64
 from evfleet.config.charging import StationConfig, StationNetworkConfig
 from evfleet.errors import DataError
 from evfleet.rng import stream
 
 
-def highest_averages(counts: npt.ArrayLike, n_seats: int) -> npt.NDArray[np.int64]:
+def highest_averages(counts: npt.ArrayLike, n_seats: int) -> I64:
     """Seats per party by the D'Hondt rule: each seat to the largest count / (seats + 1), ties to the lower index.
 
     >>> highest_averages([100, 60, 10], 5).tolist()

@@ -24,7 +24,6 @@ from enum import IntEnum
 
 import numba as nb
 import numpy as np
-import numpy.typing as npt
 
 from evfleet.arrays import F64, I64
 from evfleet.units import SECONDS_PER_DAY, SECONDS_PER_HOUR
@@ -115,7 +114,7 @@ def allocate_into(request_kw: F64, station_of: I64, station_limit_kw: F64, grid_
 
 
 @nb.njit(cache=True)
-def headroom_factor(hours: npt.NDArray[np.float64], factors: npt.NDArray[np.float64], t_s: float) -> float:
+def headroom_factor(hours: F64, factors: F64, t_s: float) -> float:
     """Station-limit multiplier of the daily grid-headroom profile at sim time `t_s` (1 if no profile).
 
     Args:

@@ -15,6 +15,7 @@ from typing import NamedTuple
 import numpy as np
 import numpy.typing as npt
 
+from evfleet.arrays import F64, I64
 from evfleet.config.charging import StationConfig
 from evfleet.errors import DataError
 
@@ -29,36 +30,36 @@ N_SF = 10
 class StationBlocks(NamedTuple):
     """si int64 (N_SI, m), sf float64 (N_SF, m), port int64 (m, max_ports), queue int64 (m, n_vehicles)."""
 
-    si: npt.NDArray[np.int64]
-    sf: npt.NDArray[np.float64]
-    port: npt.NDArray[np.int64]
-    queue: npt.NDArray[np.int64]
+    si: I64
+    sf: F64
+    port: I64
+    queue: I64
 
 
 class StationArrays(NamedTuple):
     """Named row views of the station blocks, shape (n_stations,) each (see the module docstring)."""
 
-    zone: npt.NDArray[np.int64]
-    n_ports: npt.NDArray[np.int64]
-    busy: npt.NDArray[np.int64]
-    queue_len: npt.NDArray[np.int64]
-    down: npt.NDArray[np.int64]
-    ports_down: npt.NDArray[np.int64]
-    port_max_kw: npt.NDArray[np.float64]
-    max_kw: npt.NDArray[np.float64]
-    efficiency: npt.NDArray[np.float64]
-    limit_kw: npt.NDArray[np.float64]
-    used_kw: npt.NDArray[np.float64]
-    power_kw: npt.NDArray[np.float64]
-    energy_kwh: npt.NDArray[np.float64]
-    discharge_max_kw: npt.NDArray[np.float64]
-    discharge_efficiency: npt.NDArray[np.float64]
-    export_kw: npt.NDArray[np.float64]
+    zone: I64
+    n_ports: I64
+    busy: I64
+    queue_len: I64
+    down: I64
+    ports_down: I64
+    port_max_kw: F64
+    max_kw: F64
+    efficiency: F64
+    limit_kw: F64
+    used_kw: F64
+    power_kw: F64
+    energy_kwh: F64
+    discharge_max_kw: F64
+    discharge_efficiency: F64
+    export_kw: F64
 
 
 def make_stations(
     configs: Sequence[StationConfig],
-    zone_index: Callable[[npt.ArrayLike], npt.NDArray[np.int64]],
+    zone_index: Callable[[npt.ArrayLike], I64],
     n_vehicles: int,
     names: Sequence[str] | None = None,
 ) -> StationBlocks:

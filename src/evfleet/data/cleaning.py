@@ -12,6 +12,7 @@ import datetime as dt
 import numpy as np
 import numpy.typing as npt
 
+from evfleet.arrays import B8, F64, I8, I64
 from evfleet.config.cleaning import CleaningConfig
 from evfleet.data.quality import DropReason
 from evfleet.units import SECONDS_PER_DAY, SECONDS_PER_HOUR
@@ -49,7 +50,7 @@ def next_month(day: dt.date) -> dt.date:
     return dt.date(day.year + day.month // 12, day.month % 12 + 1, 1)
 
 
-def modal_month(pickup_s: npt.NDArray[np.int64]) -> dt.date | None:
+def modal_month(pickup_s: I64) -> dt.date | None:
     """First day of the calendar month holding most pickups (ties: the earliest), None if no pickups.
 
     Args:
@@ -70,20 +71,20 @@ def modal_month(pickup_s: npt.NDArray[np.int64]) -> dt.date | None:
 
 def drop_reasons(
     *,
-    pickup_s: npt.NDArray[np.int64],
-    dropoff_s: npt.NDArray[np.int64],
-    pickup_zone: npt.NDArray[np.float64],
-    dropoff_zone: npt.NDArray[np.float64],
-    distance_km: npt.NDArray[np.float64],
-    duration_s: npt.NDArray[np.float64],
-    fare: npt.NDArray[np.float64],
-    total: npt.NDArray[np.float64],
-    period_start_s: npt.NDArray[np.int64] | int,
-    period_end_s: npt.NDArray[np.int64] | int,
+    pickup_s: I64,
+    dropoff_s: I64,
+    pickup_zone: F64,
+    dropoff_zone: F64,
+    distance_km: F64,
+    duration_s: F64,
+    fare: F64,
+    total: F64,
+    period_start_s: I64 | int,
+    period_end_s: I64 | int,
     zone_min: int,
     zone_max: int,
     config: CleaningConfig,
-) -> npt.NDArray[np.int8]:
+) -> I8:
     """Drop-reason code of every row (0 = keep; else a `DropReason` value), duplicates not included.
 
     Args:
@@ -113,7 +114,7 @@ def drop_reasons(
     n = pickup_s.shape[0]
     reason = np.zeros(n, dtype=np.int8)
 
-    def mark(cond: npt.NDArray[np.bool_], why: DropReason) -> None:
+    def mark(cond: B8, why: DropReason) -> None:
         reason[cond & (reason == 0)] = why.value
 
     missing_time = (pickup_s == MISSING_TIME) | (dropoff_s == MISSING_TIME)
@@ -137,13 +138,13 @@ def drop_reasons(
     return reason
 
 
-def _valid_zone(zone: npt.NDArray[np.float64], lo: int, hi: int) -> npt.NDArray[np.bool_]:
+def _valid_zone(zone: F64, lo: int, hi: int) -> B8:
     """True where `zone` is an integer id in [lo, hi] (NaN and fractional ids are invalid)."""
     with np.errstate(invalid="ignore"):
         return (zone >= lo) & (zone <= hi) & (np.floor(zone) == zone)
 
 
-def adjacent_duplicates(columns: list[npt.NDArray[np.generic]]) -> npt.NDArray[np.bool_]:
+def adjacent_duplicates(columns: list[npt.NDArray[np.generic]]) -> B8:
     """True for every row equal to the row before it in all `columns` (NaN equals NaN).
 
     Sort the rows lexicographically first: then every second and later copy of a row is marked.

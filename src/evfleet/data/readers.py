@@ -14,10 +14,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import numpy.typing as npt
 import pyarrow as pa
 import pyarrow.compute as pc
 
+from evfleet.arrays import B8, F64, I8, I64
 from evfleet.config.cities import CITIES
 from evfleet.data.cleaning import MISSING_TIME
 from evfleet.data.files import sniff_format
@@ -164,18 +164,18 @@ class RawTrips:
 
     path: Path
     format: TripFormat
-    pickup_s: npt.NDArray[np.int64]
-    dropoff_s: npt.NDArray[np.int64]
-    pickup_zone: npt.NDArray[np.float64]
-    dropoff_zone: npt.NDArray[np.float64]
-    distance_km: npt.NDArray[np.float64]
-    duration_s: npt.NDArray[np.float64]
-    fare: npt.NDArray[np.float64]
-    total: npt.NDArray[np.float64]
-    source_code: npt.NDArray[np.int8]
-    key: npt.NDArray[np.int64]
+    pickup_s: I64
+    dropoff_s: I64
+    pickup_zone: F64
+    dropoff_zone: F64
+    distance_km: F64
+    duration_s: F64
+    fare: F64
+    total: F64
+    source_code: I8
+    key: I64
     has_fare: bool
-    bad_value: npt.NDArray[np.bool_]
+    bad_value: B8
     malformed_rows: int = 0
     bad_by_column: Mapping[str, int] = field(default_factory=dict)
     example: tuple[int, str, object] | None = None
@@ -199,7 +199,7 @@ class _BadValues:
         self.by_column: dict[str, int] = {}
         self.example: tuple[int, str, object] | None = None
 
-    def add(self, name: str, bad: npt.NDArray[np.bool_], col: pa.ChunkedArray) -> None:
+    def add(self, name: str, bad: B8, col: pa.ChunkedArray) -> None:
         if not bad.any():
             return
         self.mask |= bad
@@ -422,7 +422,7 @@ def _to_arrays(path: Path, fmt: TripFormat, table: pa.Table, malformed: int = 0)
     )
 
 
-def _optional_floats(path: Path, name: str | None, table: pa.Table, bad: _BadValues) -> npt.NDArray[np.float64]:
+def _optional_floats(path: Path, name: str | None, table: pa.Table, bad: _BadValues) -> F64:
     """An optional numeric column as float64, all NaN when the format or the file lacks it."""
     if name is None or name not in table.column_names:
         return np.full(table.num_rows, np.nan)
@@ -444,7 +444,7 @@ def _lenient_cast(name: str, col: pa.ChunkedArray, pattern: str, to: pa.DataType
     return pc.if_else(ok, text, pa.scalar(None, text.type)).cast(to)
 
 
-def _times_s(path: Path, fmt: TripFormat, name: str, col: pa.ChunkedArray, bad: _BadValues) -> npt.NDArray[np.int64]:
+def _times_s(path: Path, fmt: TripFormat, name: str, col: pa.ChunkedArray, bad: _BadValues) -> I64:
     """Naive local seconds since 1970 of a time column (MISSING_TIME for nulls and unparseable values)."""
     typ = col.type
     if fmt.city == "chicago" and (pa.types.is_string(typ) or pa.types.is_large_string(typ)) and _mostly_integers(col):
@@ -506,7 +506,7 @@ def _parse_text_times(name: str, col: pa.ChunkedArray, bad: _BadValues) -> pa.Ch
     return out
 
 
-def _floats(path: Path, name: str, col: pa.ChunkedArray, bad: _BadValues) -> npt.NDArray[np.float64]:
+def _floats(path: Path, name: str, col: pa.ChunkedArray, bad: _BadValues) -> F64:
     """A numeric (or numeric-text) column as float64 with NaN for nulls, blanks and unparseable text."""
     typ = col.type
     if pa.types.is_null(typ):
@@ -521,7 +521,7 @@ def _floats(path: Path, name: str, col: pa.ChunkedArray, bad: _BadValues) -> npt
     return np.asarray(col.cast(pa.float64()).to_numpy(zero_copy_only=False), dtype=np.float64)
 
 
-def _colour_sources(path: Path, fmt: TripFormat, col: pa.ChunkedArray, bad: _BadValues) -> npt.NDArray[np.int8]:
+def _colour_sources(path: Path, fmt: TripFormat, col: pa.ChunkedArray, bad: _BadValues) -> I8:
     """Per-row source labels from a 'yellow'/'green' column (seaborn's mixed sample)."""
     colours = pc.utf8_lower(pc.utf8_trim_whitespace(col.cast(pa.string())))
     out = np.full(len(col), SOURCES.index(fmt.source), dtype=np.int8)
@@ -533,7 +533,7 @@ def _colour_sources(path: Path, fmt: TripFormat, col: pa.ChunkedArray, bad: _Bad
     return out
 
 
-def _key_codes(col: pa.ChunkedArray) -> npt.NDArray[np.int64]:
+def _key_codes(col: pa.ChunkedArray) -> I64:
     """Integer codes of an identity column (equal values, equal codes; null = -1)."""
     arr = col.combine_chunks() if isinstance(col, pa.ChunkedArray) else col
     if pa.types.is_dictionary(arr.type):

@@ -17,8 +17,8 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
-import numpy.typing as npt
 
+from evfleet.arrays import B8, F64, I64
 from evfleet.errors import DataError
 
 #: Mean km per degree of latitude (WGS84); km per degree of longitude is this times cos(latitude).
@@ -42,7 +42,7 @@ class SiteDecision(NamedTuple):
     moved_km: float
 
 
-def centroid_km(lonlat: npt.NDArray[np.float64], i: int) -> npt.NDArray[np.float64]:
+def centroid_km(lonlat: F64, i: int) -> F64:
     """Planar distance (km) from centroid row i to every row of lonlat (n, 2) (NaN rows give NaN).
 
     >>> centroid_km(np.array([[0.0, 0.0], [0.0, 1.0]]), 0).round(2).tolist()
@@ -56,9 +56,9 @@ def centroid_km(lonlat: npt.NDArray[np.float64], i: int) -> npt.NDArray[np.float
 
 def relocate_sites(
     sites: list[int],
-    zone_ids: npt.NDArray[np.int64],
-    lonlat: npt.NDArray[np.float64],
-    dropoff_zone: npt.NDArray[np.int64],
+    zone_ids: I64,
+    lonlat: F64,
+    dropoff_zone: I64,
     *,
     radius_km: float = 10.0,
     min_share: float = 0.10,
@@ -82,7 +82,7 @@ def relocate_sites(
     pos = {int(z): i for i, z in enumerate(zone_ids)}
     known = np.isin(dropoff_zone, zone_ids)
     counts = np.bincount(np.searchsorted(zone_ids, dropoff_zone[known]), minlength=zone_ids.size)
-    has_xy: npt.NDArray[np.bool_] = np.asarray(np.isfinite(lonlat).all(axis=1))
+    has_xy: B8 = np.asarray(np.isfinite(lonlat).all(axis=1))
     total = counts[has_xy].sum()
     if total == 0:
         raise DataError("site relocation: no drop-off lies in a zone with a centroid")

@@ -14,9 +14,9 @@ from __future__ import annotations
 import datetime as dt
 
 import numpy as np
-import numpy.typing as npt
 import pyarrow as pa
 
+from evfleet.arrays import F64, I32
 from evfleet.config.demand import SyntheticCityConfig
 from evfleet.data.schema import TRIP_SCHEMA, with_metadata
 from evfleet.units import SECONDS_PER_DAY, SECONDS_PER_HOUR
@@ -32,7 +32,7 @@ MIN_DISTANCE_KM = 0.3
 STOP_TIME_S = 60.0
 
 
-def zone_centres_km(cfg: SyntheticCityConfig) -> tuple[npt.NDArray[np.int32], npt.NDArray[np.float64]]:
+def zone_centres_km(cfg: SyntheticCityConfig) -> tuple[I32, F64]:
     """Zone ids (1..N) and their centre coordinates (x_km, y_km), shape (N, 2)."""
     g = cfg.grid_size
     ids = np.arange(1, g * g + 1, dtype=np.int32)
@@ -41,7 +41,7 @@ def zone_centres_km(cfg: SyntheticCityConfig) -> tuple[npt.NDArray[np.int32], np
     return ids, xy
 
 
-def make_demo_trips(cfg: SyntheticCityConfig, seed: int) -> tuple[pa.Table, npt.NDArray[np.int32]]:
+def make_demo_trips(cfg: SyntheticCityConfig, seed: int) -> tuple[pa.Table, I32]:
     """Generate the demo city's trips as a canonical trip table, plus its zone ids.
 
     Args:

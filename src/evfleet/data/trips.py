@@ -19,6 +19,7 @@ import numpy.typing as npt
 import pyarrow as pa
 import pyarrow.compute as pc
 
+from evfleet.arrays import I8
 from evfleet.config.base import to_dict
 from evfleet.config.cleaning import CleaningConfig
 from evfleet.data.cleaning import (
@@ -275,7 +276,7 @@ def _file_period(raw: RawTrips, cfg: CleaningConfig) -> tuple[dt.date, dt.date, 
 def _clean(raws: list[RawTrips], city: str, cfg: CleaningConfig) -> tuple[pa.Table, DataQualityReport]:
     zone_lo, zone_hi = ZONE_ID_RANGE[city]
     periods = [_file_period(r, cfg) for r in raws]
-    codes_per_file: list[npt.NDArray[np.int8]] = []
+    codes_per_file: list[I8] = []
     for raw, (start, end, _) in zip(raws, periods, strict=True):
         codes_per_file.append(
             drop_reasons(

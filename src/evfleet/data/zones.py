@@ -11,6 +11,7 @@ import numpy as np
 import numpy.typing as npt
 import pyarrow as pa
 
+from evfleet.arrays import F64, I32
 from evfleet.config.cities import CITIES
 from evfleet.data.files import StrPath, data_roots, find_in_roots
 from evfleet.data.schema import ZONE_SCHEMA
@@ -49,7 +50,7 @@ def _check_city(city: str) -> str:
     return city
 
 
-def valid_zone_ids(city: str) -> npt.NDArray[np.int32]:
+def valid_zone_ids(city: str) -> I32:
     """Sorted zone ids a trip of `city` may carry (no files needed): NYC 1..263, Chicago 1..77.
 
     >>> valid_zone_ids("chicago")[[0, -1]].tolist()
@@ -95,7 +96,7 @@ def load_zones(city: str, data_dir: StrPath | None = None) -> pa.Table:
 ZoneNames = tuple[list[str | None], list[str | None], list[str | None]]
 
 
-def _nyc_zone_names(lookup: Path | None, ids: npt.NDArray[np.int32], looked: str) -> ZoneNames:
+def _nyc_zone_names(lookup: Path | None, ids: I32, looked: str) -> ZoneNames:
     """From the TLC taxi zone lookup, which NYC needs (`looked`: where it was looked for)."""
     if lookup is None:
         raise DataError(
@@ -106,7 +107,7 @@ def _nyc_zone_names(lookup: Path | None, ids: npt.NDArray[np.int32], looked: str
     return _read_nyc_lookup(lookup, ids)
 
 
-def _chicago_zone_names(lookup: Path | None, ids: npt.NDArray[np.int32], looked: str) -> ZoneNames:
+def _chicago_zone_names(lookup: Path | None, ids: I32, looked: str) -> ZoneNames:
     """From the community area table, else the built-in names; the borough is "Chicago", no service zone."""
     names: list[str | None] = (
         _read_chicago_names(lookup, ids) if lookup is not None else list(CHICAGO_COMMUNITY_AREAS)
@@ -114,7 +115,7 @@ def _chicago_zone_names(lookup: Path | None, ids: npt.NDArray[np.int32], looked:
     return names, ["Chicago"] * len(ids), [None] * len(ids)
 
 
-def _read_nyc_lookup(path: Path, ids: npt.NDArray[np.int32]) -> ZoneNames:
+def _read_nyc_lookup(path: Path, ids: I32) -> ZoneNames:
     import pyarrow.csv as pacsv
 
     try:
@@ -136,7 +137,7 @@ def _read_nyc_lookup(path: Path, ids: npt.NDArray[np.int32]) -> ZoneNames:
     )
 
 
-def _read_chicago_names(path: Path, ids: npt.NDArray[np.int32]) -> list[str | None]:
+def _read_chicago_names(path: Path, ids: I32) -> list[str | None]:
     import pyarrow.csv as pacsv
 
     try:
@@ -151,13 +152,13 @@ def _read_chicago_names(path: Path, ids: npt.NDArray[np.int32]) -> list[str | No
 
 #: How each city's zone lookup gives the zone names: (lookup file or None, valid ids, where it was looked
 #: for) -> names, boroughs, service zones (`load_zones`).
-ZONE_NAME_READERS: dict[str, Callable[[Path | None, npt.NDArray[np.int32], str], ZoneNames]] = {
+ZONE_NAME_READERS: dict[str, Callable[[Path | None, I32, str], ZoneNames]] = {
     "nyc": _nyc_zone_names,
     "chicago": _chicago_zone_names,
 }
 
 
-def read_polygons(path: Path, id_field: str) -> dict[int, list[list[npt.NDArray[np.float64]]]]:
+def read_polygons(path: Path, id_field: str) -> dict[int, list[list[F64]]]:
     """Polygons per zone id of a GeoJSON FeatureCollection of (Multi)Polygons: zone -> [[ring, hole, ...], ...].
 
     Each ring is an array (k, 2) of (lon, lat); a zone with several features (NYC 56, 103) gets all of them.
@@ -170,7 +171,7 @@ def read_polygons(path: Path, id_field: str) -> dict[int, list[list[npt.NDArray[
         features = doc["features"]
     except (OSError, ValueError, KeyError, TypeError) as exc:
         raise DataError(f"{path}: not a GeoJSON FeatureCollection: {exc}") from None
-    out: dict[int, list[list[npt.NDArray[np.float64]]]] = {}
+    out: dict[int, list[list[F64]]] = {}
     for i, feat in enumerate(features):
         try:
             zone = int(feat["properties"][id_field])
@@ -206,14 +207,14 @@ def zone_centroids(path: Path, id_field: str) -> dict[int, tuple[float, float]]:
 
 def zone_polygons(
     city: str, data_dir: StrPath | None = None
-) -> dict[int, list[list[npt.NDArray[np.float64]]]] | None:
+) -> dict[int, list[list[F64]]] | None:
     """The zone polygons of `city` from its GeoJSON (ZONE_FILES), or None when the file is not found."""
     _check_city(city)
     geo = find_in_roots(ZONE_FILES[city][1], data_dir)
     return None if geo is None else read_polygons(geo, GEO_ID_FIELD[city])
 
 
-def ring_centroid(xy: npt.NDArray[np.float64]) -> tuple[float, float, float]:
+def ring_centroid(xy: F64) -> tuple[float, float, float]:
     """Signed area and centroid (area, cx, cy) of a closed ring, shape (k, 2), by the shoelace formula.
 
     >>> ring_centroid(np.array([[0.0, 0.0], [2.0, 0.0], [2.0, 2.0], [0.0, 2.0], [0.0, 0.0]]))
@@ -238,7 +239,7 @@ def ring_centroid(xy: npt.NDArray[np.float64]) -> tuple[float, float, float]:
 
 def zone_lonlat_array(
     city: str, zone_ids: npt.ArrayLike, data_dir: str | os.PathLike[str] | None = None
-) -> npt.NDArray[np.float64] | None:
+) -> F64 | None:
     """Centroids (lon, lat), shape (len(zone_ids), 2), aligned with `zone_ids`; None without zone files.
 
     NaN rows mark zones without geometry. Used as the traffic fit's stand-in geography (and so as part of

@@ -21,10 +21,10 @@ import datetime as dt
 from typing import Any, NamedTuple
 
 import numpy as np
-import numpy.typing as npt
 import pyarrow as pa
 import pyarrow.compute as pc
 
+from evfleet.arrays import B8, F64, I32, I64
 from evfleet.config.demand import DemandConfig
 from evfleet.data.schema import get_metadata
 from evfleet.errors import DataError
@@ -45,25 +45,25 @@ class JobTable(NamedTuple):
         trip_row: row of the canonical trip table the job replays, int64.
     """
 
-    release_s: npt.NDArray[np.int64]
-    pickup_zone: npt.NDArray[np.int32]
-    dropoff_zone: npt.NDArray[np.int32]
-    distance_km: npt.NDArray[np.float64]
-    duration_s: npt.NDArray[np.float64]
-    fare: npt.NDArray[np.float64]
-    trip_row: npt.NDArray[np.int64]
+    release_s: I64
+    pickup_zone: I32
+    dropoff_zone: I32
+    distance_km: F64
+    duration_s: F64
+    fare: F64
+    trip_row: I64
 
     @property
     def size(self) -> int:
         """Number of jobs."""
         return int(self.release_s.shape[0])
 
-    def take(self, idx: npt.NDArray[np.int64] | npt.NDArray[np.bool_] | slice) -> JobTable:
+    def take(self, idx: I64 | B8 | slice) -> JobTable:
         """Rows `idx` of every column."""
         return JobTable._make(col[idx] for col in self)
 
 
-def _as_epoch_s(col: pa.ChunkedArray | pa.Array) -> npt.NDArray[np.int64]:
+def _as_epoch_s(col: pa.ChunkedArray | pa.Array) -> I64:
     arr = pc.cast(col, pa.timestamp("s")).cast(pa.int64())
     return np.asarray(arr.to_numpy(zero_copy_only=False), dtype=np.int64)
 
@@ -117,14 +117,14 @@ class TripReplay:
         fare = np.asarray(fare, dtype=np.float64)[rows]
         self.fares_missing = int(np.isnan(fare).sum())
         self._fare = np.nan_to_num(fare, nan=0.0)
-        self._cache: dict[int, tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]]] = {}
+        self._cache: dict[int, tuple[I64, I64]] = {}
 
     @property
     def trips_per_period(self) -> int:
         """Recorded trips inside one cycled period (before thinning/scaling)."""
         return int(self._offset_s.shape[0])
 
-    def _cycle_order(self, c: int) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]]:
+    def _cycle_order(self, c: int) -> tuple[I64, I64]:
         """Cycle `c`'s jobs as (row of the cycled period, release time), sorted by release (cached, last 2)."""
         if c in self._cache:
             return self._cache[c]
@@ -155,7 +155,7 @@ class TripReplay:
         self._cache[c] = out
         return out
 
-    def _gather(self, idx: npt.NDArray[np.int64], release_s: npt.NDArray[np.int64]) -> JobTable:
+    def _gather(self, idx: I64, release_s: I64) -> JobTable:
         return JobTable(
             release_s=release_s, pickup_zone=self._pu[idx], dropoff_zone=self._do[idx], distance_km=self._dist[idx],
             duration_s=self._dur[idx], fare=self._fare[idx], trip_row=self._rows[idx],
@@ -173,7 +173,7 @@ class TripReplay:
         """
         return self._gather(*self.window(t0_s, t1_s))
 
-    def window(self, t0_s: int, t1_s: int) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]]:
+    def window(self, t0_s: int, t1_s: int) -> tuple[I64, I64]:
         """The jobs released in [t0_s, t1_s) as (row of `period_jobs()`, release time, s), sorted by release."""
         if t1_s <= t0_s:
             return np.zeros(0, np.int64), np.zeros(0, np.int64)

@@ -8,9 +8,9 @@ from pathlib import Path
 from typing import Any, NamedTuple
 
 import numpy as np
-import numpy.typing as npt
 import pyarrow as pa
 
+from evfleet.arrays import I32
 from evfleet.config.base import stable_hash
 from evfleet.config.scenario import Scenario, resolve_data_path
 from evfleet.errors import ConfigError
@@ -28,13 +28,13 @@ class DemandData(NamedTuple):
     """
 
     trips: pa.Table
-    zone_ids: npt.NDArray[np.int32]
+    zone_ids: I32
     data_hash: str
     quality: dict[str, Any] | None
     source: str
 
 
-def scenario_zone_ids(scenario: Scenario) -> npt.NDArray[np.int32]:
+def scenario_zone_ids(scenario: Scenario) -> I32:
     """The zone ids the scenario's city has (no files needed): the demo grid's 1..N, or the city's zone set."""
     d = scenario.demand
     if d.source == "synthetic":

@@ -22,7 +22,7 @@ from typing import Any, NamedTuple
 import numpy as np
 import numpy.typing as npt
 
-from evfleet.arrays import F64
+from evfleet.arrays import F64, I64
 from evfleet.config.economics import EconomicsConfig
 from evfleet.economics.tariff import Bill, TariffTable, bill, period_label, price_at
 from evfleet.units import SECONDS_PER_DAY, SECONDS_PER_HOUR, SECONDS_PER_YEAR
@@ -63,11 +63,11 @@ class RunSeries(NamedTuple):
         start_epoch_s: calendar time of t = 0 (naive local), s since 1970-01-01.
     """
 
-    time_s: npt.NDArray[np.int64]
+    time_s: I64
     interval_s: int
     station_kw: F64
     revenue_cum: F64
-    n_retired: npt.NDArray[np.int64]
+    n_retired: I64
     n_vehicles: int
     capacity_nominal_kwh: float
     soh_start: F64

@@ -19,7 +19,7 @@ from typing import NamedTuple
 import numpy as np
 import numpy.typing as npt
 
-from evfleet.arrays import F64, I64
+from evfleet.arrays import B8, F64, I64
 from evfleet.config.economics import TariffConfig, builtin_tariff_names, load_tariff
 from evfleet.config.scenario import Scenario
 from evfleet.errors import ConfigError
@@ -40,13 +40,13 @@ class TariffTable(NamedTuple):
 
     import_per_kwh: F64
     export_per_kwh: F64
-    demand_mask: npt.NDArray[np.bool_]
+    demand_mask: B8
     demand_per_kw: F64
     demand_interval_s: int
     fixed_monthly: float
 
 
-def _window(months: tuple[int, ...], weekdays: tuple[int, ...], hours: tuple[int, ...]) -> npt.NDArray[np.bool_]:
+def _window(months: tuple[int, ...], weekdays: tuple[int, ...], hours: tuple[int, ...]) -> B8:
     m = np.zeros(12, np.bool_)
     m[[x - 1 for x in months] if months else slice(None)] = True
     d = np.zeros(7, np.bool_)

@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from evfleet.arrays import F64
 from evfleet.battery.state import make_params
 from evfleet.config import Scenario, load_scenario
 from evfleet.units import SECONDS_PER_DAY, SECONDS_PER_HOUR
@@ -105,8 +106,8 @@ def _station_power_kw(sc: Scenario) -> tuple[float, float]:
     return float(site), float(max(s.port_max_kw for s in sc.stations))
 
 
-def _peak_bound(sc: Scenario, ts: dict[str, npt.NDArray[Any]], drive: npt.NDArray[np.float64],
-                cap: npt.NDArray[np.float64], energy: npt.NDArray[np.float64], e_start: float,
+def _peak_bound(sc: Scenario, ts: dict[str, npt.NDArray[Any]], drive: F64,
+                cap: F64, energy: F64, e_start: float,
                 strand_s: npt.NDArray[Any], days: int) -> tuple[float, int]:
     from scipy.optimize import linprog
 

@@ -7,8 +7,10 @@ from collections.abc import Sequence
 import numpy as np
 import numpy.typing as npt
 
+from evfleet.arrays import B8
 
-def pareto_mask(values: npt.ArrayLike, maximize: Sequence[bool]) -> npt.NDArray[np.bool_]:
+
+def pareto_mask(values: npt.ArrayLike, maximize: Sequence[bool]) -> B8:
     """Which rows are non-dominated (the Pareto front); rows with a NaN are never on it.
 
     Row a dominates row b when a is at least as good in every objective and strictly better in one.
@@ -25,7 +27,7 @@ def pareto_mask(values: npt.ArrayLike, maximize: Sequence[bool]) -> npt.NDArray[
         raise ValueError(f"values must have shape (n, {len(maximize)}), got {v.shape}")
     sign = np.where(np.asarray(maximize, dtype=bool), 1.0, -1.0)
     g = v * sign  # larger is better in every column
-    ok: npt.NDArray[np.bool_] = np.asarray(~np.isnan(g).any(axis=1), dtype=bool)
+    ok: B8 = np.asarray(~np.isnan(g).any(axis=1), dtype=bool)
     front = ok.copy()
     idx = np.flatnonzero(ok)
     for i in idx:
@@ -36,7 +38,7 @@ def pareto_mask(values: npt.ArrayLike, maximize: Sequence[bool]) -> npt.NDArray[
     return front
 
 
-def dominated_by(point: npt.ArrayLike, values: npt.ArrayLike, maximize: Sequence[bool]) -> npt.NDArray[np.bool_]:
+def dominated_by(point: npt.ArrayLike, values: npt.ArrayLike, maximize: Sequence[bool]) -> B8:
     """Which rows of `values` dominate `point` (same conventions as `pareto_mask`)."""
     sign = np.where(np.asarray(maximize, dtype=bool), 1.0, -1.0)
     p = np.asarray(point, dtype=np.float64) * sign

@@ -28,8 +28,8 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import numpy.typing as npt
 
+from evfleet.arrays import F64, I64
 from evfleet.config.cities import city_label
 from evfleet.demand.jobs import JobState
 from evfleet.errors import DataError, DependencyNotInstalled
@@ -85,10 +85,10 @@ class FigureFiles:
 class _DailySeries:
     """A series sampled at the end of each simulated day; `day` is the 0-based day, shape (n,)."""
 
-    day: npt.NDArray[np.float64]
+    day: F64
 
     @property
-    def year(self) -> npt.NDArray[np.float64]:
+    def year(self) -> F64:
         """Elapsed simulated time at the end of each sampled day, years of 365 days."""
         return (self.day + 1.0) * SECONDS_PER_DAY / SECONDS_PER_YEAR
 
@@ -103,10 +103,10 @@ class SohBand(_DailySeries):
         n_vehicles: vehicles in the quantiles that day, shape (n,).
     """
 
-    q25: npt.NDArray[np.float64]
-    median: npt.NDArray[np.float64]
-    q75: npt.NDArray[np.float64]
-    n_vehicles: npt.NDArray[np.int64]
+    q25: F64
+    median: F64
+    q75: F64
+    n_vehicles: I64
 
 
 @dataclass(frozen=True)
@@ -119,8 +119,8 @@ class RevenueCurve(_DailySeries):
         n_retired: retired vehicles at the end of that day, shape (n,).
     """
 
-    revenue_cum: npt.NDArray[np.float64]
-    n_retired: npt.NDArray[np.int64]
+    revenue_cum: F64
+    n_retired: I64
 
 
 @dataclass(frozen=True)
@@ -135,9 +135,9 @@ class WeekPower:
     """
 
     start_s: int
-    hour: npt.NDArray[np.float64]
-    grid_kw: npt.NDArray[np.float64]
-    grid_kw_peak: npt.NDArray[np.float64]
+    hour: F64
+    grid_kw: F64
+    grid_kw_peak: F64
 
 
 @dataclass(frozen=True)
@@ -150,9 +150,9 @@ class PowerShares:
         idle_share: share of time the fleet drew exactly 0 kW.
     """
 
-    bin_lo_kw: npt.NDArray[np.float64]
-    bin_hi_kw: npt.NDArray[np.float64]
-    share: npt.NDArray[np.float64]
+    bin_lo_kw: F64
+    bin_hi_kw: F64
+    share: F64
     idle_share: float
 
 
@@ -220,7 +220,7 @@ def revenue_daily(ts: Timeseries) -> RevenueCurve:
     )
 
 
-def hourly(ts: Timeseries) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+def hourly(ts: Timeseries) -> tuple[I64, F64, F64]:
     """Resample the series to hours when its interval is finer: (hour start s, mean kW, peak kW).
 
     A coarser or irregular series is returned as it is.
@@ -287,10 +287,10 @@ def power_shares(run: RunDir) -> PowerShares:
 
 
 def crossover_year(
-    year_a: npt.NDArray[np.float64],
-    cum_a: npt.NDArray[np.float64],
-    year_b: npt.NDArray[np.float64],
-    cum_b: npt.NDArray[np.float64],
+    year_a: F64,
+    cum_a: F64,
+    year_b: F64,
+    cum_b: F64,
 ) -> float | None:
     """When curve b overtakes curve a for good (years), or None if b is never ahead at the end.
 
@@ -593,10 +593,10 @@ class ZoneOutcomes:
         served, lost, strandings: counts per zone (pickup zone for requests, where it happened for strandings).
     """
 
-    zone: npt.NDArray[np.int64]
-    served: npt.NDArray[np.int64]
-    lost: npt.NDArray[np.int64]
-    strandings: npt.NDArray[np.int64]
+    zone: I64
+    served: I64
+    lost: I64
+    strandings: I64
 
 
 def zone_outcomes(run: RunDir) -> ZoneOutcomes:
@@ -707,7 +707,7 @@ def plot_map(series: Sequence[Series], png: Path, data: Path, *, title: str = ""
                        "stations (triangles) and strandings (red crosses).")
 
 
-def _stair_grid(p: PowerShares) -> tuple[npt.NDArray[np.float64] | None, npt.NDArray[np.float64]]:
+def _stair_grid(p: PowerShares) -> tuple[F64 | None, F64]:
     """Put equal-width bins (possibly with empty ones left out) on one contiguous grid for `stairs`.
 
     Returns (None, empty) when the bins are not on a common grid, so the caller draws bars instead.

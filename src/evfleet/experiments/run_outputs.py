@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from evfleet.arrays import F64
 from evfleet.battery import validity_warnings
 from evfleet.config import Scenario
 from evfleet.demand import DemandData
@@ -146,7 +147,7 @@ def write_table(path: Path, columns: dict[str, npt.NDArray[Any]], metadata: dict
     write_parquet(path, columns_table(columns, metadata))
 
 
-def _quantiles(x: npt.NDArray[np.float64]) -> tuple[float, float, float]:
+def _quantiles(x: F64) -> tuple[float, float, float]:
     if x.size == 0:
         return (float("nan"),) * 3
     q25, q50, q75 = np.quantile(x, [0.25, 0.5, 0.75])

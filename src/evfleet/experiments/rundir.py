@@ -18,6 +18,7 @@ import numpy as np
 import numpy.typing as npt
 
 from evfleet import io
+from evfleet.arrays import B8, F64, I64
 from evfleet.config import Scenario, load_scenario_text
 from evfleet.config.sweep import ECONOMICS_SUMMARY_KEYS
 from evfleet.errors import ConfigError, DataError
@@ -117,13 +118,13 @@ class Timeseries:
         station_kw: mean power per station column name (`station_<i>_kw`), kW.
     """
 
-    time_s: npt.NDArray[np.int64]
-    grid_kw: npt.NDArray[np.float64]
-    grid_kw_peak: npt.NDArray[np.float64]
-    revenue_cum: npt.NDArray[np.float64]
-    soh_median: npt.NDArray[np.float64]
-    n_retired: npt.NDArray[np.int64]
-    station_kw: Mapping[str, npt.NDArray[np.float64]]
+    time_s: I64
+    grid_kw: F64
+    grid_kw_peak: F64
+    revenue_cum: F64
+    soh_median: F64
+    n_retired: I64
+    station_kw: Mapping[str, F64]
 
     @property
     def interval_s(self) -> int:
@@ -143,11 +144,11 @@ class VehiclesDaily:
         retired: whether the vehicle is retired at the end of that day, shape (n,).
     """
 
-    day: npt.NDArray[np.int64]
-    vehicle: npt.NDArray[np.int64]
-    soh: npt.NDArray[np.float64]
-    revenue: npt.NDArray[np.float64]
-    retired: npt.NDArray[np.bool_]
+    day: I64
+    vehicle: I64
+    soh: F64
+    revenue: F64
+    retired: B8
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -159,9 +160,9 @@ class PowerHist:
         seconds: time the fleet drew power in the bin, s, shape (n,).
     """
 
-    bin_lo_kw: npt.NDArray[np.float64]
-    bin_hi_kw: npt.NDArray[np.float64]
-    seconds: npt.NDArray[np.int64]
+    bin_lo_kw: F64
+    bin_hi_kw: F64
+    seconds: I64
 
     @property
     def total_s(self) -> int:
@@ -485,14 +486,14 @@ def _column(cols: Mapping[str, npt.NDArray[Any]], name: str, path: Path) -> npt.
     return cols[name]
 
 
-def _float(cols: Mapping[str, npt.NDArray[Any]], name: str, path: Path) -> npt.NDArray[np.float64]:
+def _float(cols: Mapping[str, npt.NDArray[Any]], name: str, path: Path) -> F64:
     a = _column(cols, name, path)
     if not np.issubdtype(a.dtype, np.number):
         raise DataError(f"{path}: column {name!r} must be numeric, got {a.dtype}")
     return a.astype(np.float64)
 
 
-def _int(cols: Mapping[str, npt.NDArray[Any]], name: str, path: Path) -> npt.NDArray[np.int64]:
+def _int(cols: Mapping[str, npt.NDArray[Any]], name: str, path: Path) -> I64:
     a = _column(cols, name, path)
     if not np.issubdtype(a.dtype, np.integer):
         raise DataError(f"{path}: column {name!r} must be an integer column, got {a.dtype}")
@@ -508,7 +509,7 @@ def _station_order(name: str) -> tuple[int, str]:
     return (int(mid) if mid.isdigit() else 1 << 30, name)
 
 
-def _check_increasing(a: npt.NDArray[np.int64], path: Path, name: str) -> None:
+def _check_increasing(a: I64, path: Path, name: str) -> None:
     bad = np.flatnonzero(np.diff(a) <= 0)
     if bad.size:
         i = int(bad[0]) + 1

@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import numpy.typing as npt
 
+from evfleet.arrays import B8, F64
 from evfleet.errors import DependencyNotInstalled
 
 if TYPE_CHECKING:
@@ -83,7 +84,7 @@ def plot_pareto(
 
 
 def _panel(
-    fig: Figure, ax: Axes, v: npt.NDArray[np.float64], front: npt.NDArray[np.bool_], rv: npt.NDArray[np.float64],
+    fig: Figure, ax: Axes, v: F64, front: B8, rv: F64,
     ref_labels: Sequence[str], names: Sequence[str], maximize: Sequence[bool],
     xi: int | None, yi: int, ci: int | None,
 ) -> None:
@@ -99,7 +100,7 @@ def _panel(
     else:
         kw = {"color": "tab:blue"}
 
-    def sub(mask: npt.NDArray[np.bool_]) -> dict[str, object]:
+    def sub(mask: B8) -> dict[str, object]:
         return {key: (val[mask] if isinstance(val, np.ndarray) else val) for key, val in kw.items()}
 
     sc = None

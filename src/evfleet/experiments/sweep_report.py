@@ -13,8 +13,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import numpy.typing as npt
 
+from evfleet.arrays import B8, F64
 from evfleet.errors import DataError
 from evfleet.experiments.pareto import pareto_mask
 from evfleet.experiments.sweep import SWEEP_FILE, TABLE_COLUMNS, TABLE_STEM
@@ -28,10 +28,10 @@ INDICATORS = (("revenue_total", True), ("soh_median_end", True), ("grid_peak_kw"
 class _Front:
     names: list[str]
     maximize: list[bool]
-    values: npt.NDArray[np.float64]
-    front: npt.NDArray[np.bool_]
+    values: F64
+    front: B8
     labels: list[str]
-    ref_values: npt.NDArray[np.float64]
+    ref_values: F64
     ref_labels: list[str]
 
 

@@ -11,7 +11,8 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
-import numpy.typing as npt
+
+from evfleet.arrays import F64, I64
 
 #: Reason codes of a maintenance (the event log's `a` column of MAINTENANCE events).
 REASON_PERIODIC, REASON_ODOMETER, REASON_RANDOM = 0, 1, 2
@@ -29,10 +30,10 @@ class VehicleDowntime(NamedTuple):
         reason: REASON_PERIODIC or REASON_RANDOM.
     """
 
-    t_s: npt.NDArray[np.int64]
-    vehicle: npt.NDArray[np.int64]
-    dur_s: npt.NDArray[np.float64]
-    reason: npt.NDArray[np.int64]
+    t_s: I64
+    vehicle: I64
+    dur_s: F64
+    reason: I64
 
 
 def _ceil_tick(t: float, tick_s: int) -> int:

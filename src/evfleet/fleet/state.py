@@ -37,8 +37,8 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
-import numpy.typing as npt
 
+from evfleet.arrays import B8, F64, I64
 from evfleet.fleet.status import VehicleStatus
 
 VI_STATUS, VI_ZONE, VI_DEST, VI_DEPOT, VI_JOB, VI_STATION, VI_ROUTE, VI_PORT, VI_PSTATION = 0, 1, 2, 3, 4, 5, 6, 7, 8
@@ -70,72 +70,72 @@ _VF_NAMES = ("leg_t0_s", "leg_t1_s", "leg_kwh", "leg_km", "event_s", "cursor_s",
 class FleetBlocks(NamedTuple):
     """The three state blocks: vi int64 (N_VI, n), vb bool (N_VB, n), vf float64 (N_VF, n)."""
 
-    vi: npt.NDArray[np.int64]
-    vb: npt.NDArray[np.bool_]
-    vf: npt.NDArray[np.float64]
+    vi: I64
+    vb: B8
+    vf: F64
 
 
 class FleetArrays(NamedTuple):
     """Named row views of the fleet blocks, shape (n_vehicles,) each (see the module docstring)."""
 
-    status: npt.NDArray[np.int64]
-    zone: npt.NDArray[np.int64]
-    dest: npt.NDArray[np.int64]
-    depot: npt.NDArray[np.int64]
-    job: npt.NDArray[np.int64]
-    station: npt.NDArray[np.int64]
-    route_station: npt.NDArray[np.int64]
-    port: npt.NDArray[np.int64]
-    pending_station: npt.NDArray[np.int64]
-    plug_seq: npt.NDArray[np.int64]
-    trips: npt.NDArray[np.int64]
-    idle_list: npt.NDArray[np.int64]
-    idle_pos: npt.NDArray[np.int64]
-    strand: npt.NDArray[np.bool_]
-    charge_active: npt.NDArray[np.bool_]
-    charge_pending: npt.NDArray[np.bool_]
-    held: npt.NDArray[np.bool_]
-    discharge: npt.NDArray[np.bool_]
-    maint_due: npt.NDArray[np.bool_]
-    off_shift: npt.NDArray[np.bool_]
-    leg_t0_s: npt.NDArray[np.float64]
-    leg_t1_s: npt.NDArray[np.float64]
-    leg_kwh: npt.NDArray[np.float64]
-    leg_km: npt.NDArray[np.float64]
-    event_s: npt.NDArray[np.float64]
-    cursor_s: npt.NDArray[np.float64]
-    busy_until_s: npt.NDArray[np.float64]
-    rate_kw: npt.NDArray[np.float64]
-    target_soc: npt.NDArray[np.float64]
-    power_kw: npt.NDArray[np.float64]
-    ch_e_kwh: npt.NDArray[np.float64]
-    ch_h: npt.NDArray[np.float64]
-    soc: npt.NDArray[np.float64]
-    soh: npt.NDArray[np.float64]
-    odometer_km: npt.NDArray[np.float64]
-    deadhead_km: npt.NDArray[np.float64]
-    charged_kwh: npt.NDArray[np.float64]
-    charged_grid_kwh: npt.NDArray[np.float64]
-    revenue: npt.NDArray[np.float64]
-    sess_arrive_s: npt.NDArray[np.float64]
-    sess_start_s: npt.NDArray[np.float64]
-    sess_kwh0: npt.NDArray[np.float64]
-    sess_grid0: npt.NDArray[np.float64]
-    sess_soc0: npt.NDArray[np.float64]
-    discharged_kwh: npt.NDArray[np.float64]
-    discharged_grid_kwh: npt.NDArray[np.float64]
-    maint_due_s: npt.NDArray[np.float64]
-    maint_next_km: npt.NDArray[np.float64]
-    maint_start_s: npt.NDArray[np.float64]
-    maint_s: npt.NDArray[np.float64]
-    maint_reason: npt.NDArray[np.float64]
-    shift_until_s: npt.NDArray[np.float64]
-    off_start_s: npt.NDArray[np.float64]
-    off_shift_s: npt.NDArray[np.float64]
+    status: I64
+    zone: I64
+    dest: I64
+    depot: I64
+    job: I64
+    station: I64
+    route_station: I64
+    port: I64
+    pending_station: I64
+    plug_seq: I64
+    trips: I64
+    idle_list: I64
+    idle_pos: I64
+    strand: B8
+    charge_active: B8
+    charge_pending: B8
+    held: B8
+    discharge: B8
+    maint_due: B8
+    off_shift: B8
+    leg_t0_s: F64
+    leg_t1_s: F64
+    leg_kwh: F64
+    leg_km: F64
+    event_s: F64
+    cursor_s: F64
+    busy_until_s: F64
+    rate_kw: F64
+    target_soc: F64
+    power_kw: F64
+    ch_e_kwh: F64
+    ch_h: F64
+    soc: F64
+    soh: F64
+    odometer_km: F64
+    deadhead_km: F64
+    charged_kwh: F64
+    charged_grid_kwh: F64
+    revenue: F64
+    sess_arrive_s: F64
+    sess_start_s: F64
+    sess_kwh0: F64
+    sess_grid0: F64
+    sess_soc0: F64
+    discharged_kwh: F64
+    discharged_grid_kwh: F64
+    maint_due_s: F64
+    maint_next_km: F64
+    maint_start_s: F64
+    maint_s: F64
+    maint_reason: F64
+    shift_until_s: F64
+    off_start_s: F64
+    off_shift_s: F64
 
 
 def new_fleet(
-    depot_zone: npt.NDArray[np.int64], soc: npt.NDArray[np.float64], soh: npt.NDArray[np.float64],
+    depot_zone: I64, soc: F64, soh: F64,
     t_s: float = 0.0,
 ) -> FleetBlocks:
     """A fleet of IDLE vehicles parked at their depots at time t_s.

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 from enum import IntEnum
 
-import numpy as np
 import numpy.typing as npt
 
+from evfleet.arrays import B8
 from evfleet.transitions import check_transitions, legal_matrix, transition_pairs
 
 
@@ -63,7 +63,7 @@ LEGAL_VEHICLE_TRANSITIONS: frozenset[tuple[VehicleStatus, VehicleStatus]] = tran
 })
 
 #: Boolean matrix LEGAL_VEHICLE_MATRIX[old, new] for vectorised or compiled checks.
-LEGAL_VEHICLE_MATRIX: npt.NDArray[np.bool_] = legal_matrix(LEGAL_VEHICLE_TRANSITIONS, len(VehicleStatus))
+LEGAL_VEHICLE_MATRIX: B8 = legal_matrix(LEGAL_VEHICLE_TRANSITIONS, len(VehicleStatus))
 
 #: Statuses of vehicles that are in service (not stranded, not retired).
 IN_SERVICE = (S.IDLE, S.TO_PICKUP, S.WITH_PASSENGER, S.TO_CHARGER, S.WAITING, S.CHARGING, S.REPOSITIONING)

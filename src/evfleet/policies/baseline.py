@@ -8,8 +8,8 @@ charging serve the closest demand.
 from __future__ import annotations
 
 import numpy as np
-import numpy.typing as npt
 
+from evfleet.arrays import B8
 from evfleet.config.sim import PolicyConfig
 from evfleet.fleet.status import VehicleStatus
 from evfleet.sim.api import NativePolicySpec, OrderKind, Orders, SimView
@@ -76,7 +76,7 @@ class ThresholdPolicy:
     def reset(self, view: SimView, seed: int) -> None:
         """Stateless: nothing to reset."""
 
-    def _needs_charge(self, view: SimView) -> npt.NDArray[np.bool_]:
+    def _needs_charge(self, view: SimView) -> B8:
         st = view.status
         free = (view.station < 0) & ~view.charge_pending & (st != _OUT[0]) & (st != _OUT[1])
         return free & (view.soc < self.low_soc)

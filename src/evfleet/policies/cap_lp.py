@@ -43,9 +43,9 @@ from typing import Any, NamedTuple
 
 import highspy
 import numpy as np
-import numpy.typing as npt
 import scipy.sparse as sp
 
+from evfleet.arrays import F64
 from evfleet.config.sim import CapLPConfig, PolicyConfig
 from evfleet.fleet.status import VehicleStatus
 from evfleet.policies.baseline import ThresholdPolicy
@@ -79,11 +79,11 @@ class CapPlan(NamedTuple):
     """
 
     t_s: int
-    energy_kwh: npt.NDArray[np.float64]
-    backlog_kwh: npt.NDArray[np.float64]
+    energy_kwh: F64
+    backlog_kwh: F64
     base_kw: float
     peak_kw: float
-    demand_kwh: npt.NDArray[np.float64]
+    demand_kwh: F64
 
     @property
     def cap_kw(self) -> float:
@@ -113,8 +113,8 @@ class CapLP:
         self._cols = np.arange(n, dtype=np.int32)
         self._rows = np.arange(H, dtype=np.int32)
 
-    def solve(self, demand_kwh: npt.NDArray[np.float64], wait: npt.NDArray[np.float64], e_max_kw: float,
-              base_cost: float, above_cost: float, peak_cost: float) -> npt.NDArray[np.float64] | None:
+    def solve(self, demand_kwh: F64, wait: F64, e_max_kw: float,
+              base_cost: float, above_cost: float, peak_cost: float) -> F64 | None:
         """The optimal [e, b, u, Q, P] for demand d (d_0 includes the backlog), or None without an optimum."""
         h, H = self.h, self.H
         cost = np.concatenate([np.full(H, _ENERGY_TIE), wait, np.full(H, above_cost), [base_cost, peak_cost]])
@@ -161,7 +161,7 @@ class CapLPPolicy(ThresholdPolicy):
         self.solve_times_s = []
         self.decide_times_s = []
 
-    def _need_kwh(self, view: SimView, target_soc: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+    def _need_kwh(self, view: SimView, target_soc: F64) -> F64:
         """Grid energy each vehicle needs to reach target_soc at its station (nearest if none), kWh."""
         st = station_of(view)
         return np.maximum(target_soc - view.soc, 0.0) * view.capacity_kwh / view.station_efficiency[st]

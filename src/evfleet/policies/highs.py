@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import highspy
 import numpy as np
-import numpy.typing as npt
 import scipy.sparse as sp
+
+from evfleet.arrays import F64
 
 
 def highs_model(a: sp.csc_matrix, n_eq: int) -> highspy.Highs:
@@ -32,7 +33,7 @@ def highs_model(a: sp.csc_matrix, n_eq: int) -> highspy.Highs:
     return h
 
 
-def highs_solution(h: highspy.Highs) -> npt.NDArray[np.float64] | None:
+def highs_solution(h: highspy.Highs) -> F64 | None:
     """Solve the model; its optimal x, or None when HiGHS finds no optimum."""
     h.run()
     if h.getModelStatus() != highspy.HighsModelStatus.kOptimal:

@@ -39,6 +39,7 @@ import numpy.typing as npt
 import scipy.sparse as sp
 from scipy.optimize import linprog
 
+from evfleet.arrays import B8, F64, I64
 from evfleet.config.sim import LPConfig, PolicyConfig
 from evfleet.fleet.status import VehicleStatus
 from evfleet.sim.api import OrderKind, Orders, SimView
@@ -59,12 +60,12 @@ def hour_of_week(view: SimView, t_s: int) -> int:
     return int(t_s // SECONDS_PER_HOUR + 24 * view.start_weekday)
 
 
-def is_either(status: npt.NDArray[np.int64], kinds: tuple[int, int]) -> npt.NDArray[np.bool_]:
+def is_either(status: I64, kinds: tuple[int, int]) -> B8:
     """Whether each status is one of two kinds (np.isin is ten times slower on 50 values)."""
     return (status == kinds[0]) | (status == kinds[1])
 
 
-def station_of(view: SimView) -> npt.NDArray[np.int64]:
+def station_of(view: SimView) -> I64:
     """The station each vehicle would charge at: the one it is at or heading to, else its nearest.
 
     Nearest to where the vehicle is, or to its drop-off zone while on a job.
@@ -74,13 +75,13 @@ def station_of(view: SimView) -> npt.NDArray[np.int64]:
     return np.where(st >= 0, st, view.nearest_station(zone))
 
 
-def ports_up(view: SimView) -> npt.NDArray[np.int64]:
+def ports_up(view: SimView) -> I64:
     """Working ports per station (none at a station that is down)."""
     return np.maximum(view.station_ports - view.station_ports_down, 0) * (1 - view.station_down)
 
 
 def depth_slopes(soc_high: float, soc_reserve: float, inv_alpha: float,
-                 loss_per_cycle: float) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+                 loss_per_cycle: float) -> tuple[F64, F64]:
     """Segment widths and slopes of the capacity lost by a full cycle of depth d below `soc_high`.
 
     A full cycle of depth d (fraction of capacity) loses `loss_per_cycle` x d^inv_alpha of the nameplate
@@ -134,7 +135,7 @@ class HourOfWeekForecast:
         self.total += v
         self.n += 1
 
-    def predict(self, hours_of_week: npt.NDArray[np.int64]) -> npt.NDArray[np.float64]:
+    def predict(self, hours_of_week: I64) -> F64:
         """Forecast per requested hour, shape (len(hours), n_quantities); zeros before anything was seen."""
         h = np.asarray(hours_of_week) % _WEEK_H
         d = h % 24
@@ -167,8 +168,8 @@ class DamageLaw(NamedTuple):
         return cls(tuple(float(a) for a in p.inv_alpha), tuple(float(x) for x in p.soh_above),
                    float(p.kappa * p.damage_per_cycle), float(p.consumption_kwh_per_km))
 
-    def depth_slopes(self, soh: float, soc_high: float, soc_low: float) -> tuple[npt.NDArray[np.float64],
-                                                                                   npt.NDArray[np.float64]]:
+    def depth_slopes(self, soh: float, soc_high: float, soc_low: float) -> tuple[F64,
+                                                                                   F64]:
         """`depth_slopes` of the window [soc_low, soc_high] in the damage stage of a battery at soh."""
         stage = 0 if soh > self.soh_above[0] else 1 if soh > self.soh_above[1] else 2
         return depth_slopes(soc_high, soc_low, self.inv_alpha[stage], self.loss_per_cycle)
@@ -308,10 +309,10 @@ class RollingHorizonLPPolicy:
         # energy at the end of hour t: e0 - C_t + sum_{tau <= t} g[v,tau] x[v,tau], g = eta + c_tau / p_v
         g = eta[:, None] + c[None, :] / port[:, None]
         tri_t, tri_tau = np.tril_indices(H)
-        rows: list[npt.NDArray[np.int64]] = []
-        cols: list[npt.NDArray[np.int64]] = []
-        vals: list[npt.NDArray[np.float64]] = []
-        rhs: list[npt.NDArray[np.float64]] = []
+        rows: list[I64] = []
+        cols: list[I64] = []
+        vals: list[F64] = []
+        rhs: list[F64] = []
         # depth rows (v,t): -sum_tau g x - sum_k u <= e0 - C_t - soc_high q
         rows += [(np.arange(n)[:, None] * H + tri_t[None, :]).ravel(),
                  np.repeat(vt[:, :, None], K, axis=2).ravel()]
@@ -353,7 +354,7 @@ class RollingHorizonLPPolicy:
         peak = float(res.x[ip]) / L if res.status == 0 and res.x is not None else float(lo[ip]) / L
         return Plan(view.t_s, np.repeat(x, L, axis=1), peak)  # per hour: kWh = mean kW
 
-    def _orders(self, view: SimView, x: npt.NDArray[np.float64], orders: Orders) -> Orders:
+    def _orders(self, view: SimView, x: F64, orders: Orders) -> Orders:
         """The current hour of a plan as orders (see the module docstring)."""
         act = ~np.isin(view.status, _OUT)
         plugged = (view.station >= 0) & act
@@ -374,8 +375,8 @@ class RollingHorizonLPPolicy:
         return orders
 
 
-    def _rate(self, view: SimView, x0: npt.NDArray[np.float64],
-              station: npt.NDArray[np.int64]) -> npt.NDArray[np.float64]:
+    def _rate(self, view: SimView, x0: F64,
+              station: I64) -> F64:
         """Order rates, kW, per `policy.lp.rate`.
 
         "fast": the port maximum, scaled down together so that they sum to at most the plan's peak (the
@@ -394,7 +395,7 @@ class Plan(NamedTuple):
     """A solved plan: when it was made, grid energy per vehicle and hour (kWh, (n_vehicles, H)), fleet peak (kW)."""
 
     t_s: int
-    x_kwh: npt.NDArray[np.float64]
+    x_kwh: F64
     peak_kw: float
 
 

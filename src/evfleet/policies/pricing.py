@@ -8,8 +8,8 @@ tariff at a time) and nothing else of the tariff.
 from __future__ import annotations
 
 import numpy as np
-import numpy.typing as npt
 
+from evfleet.arrays import F64
 from evfleet.config.sim import PolicyConfig
 from evfleet.fleet.status import VehicleStatus
 from evfleet.sim.api import NativePolicySpec, OrderKind, Orders, SimView, price_rank
@@ -18,7 +18,7 @@ from evfleet.units import HOURS_PER_DAY, SECONDS_PER_HOUR
 _OUT = (VehicleStatus.RECOVERY, VehicleStatus.RETIRED)
 
 
-def day_price_rank(view: SimView) -> npt.NDArray[np.float64]:
+def day_price_rank(view: SimView) -> F64:
     """Where the price of each station now lies between the next 24 h's cheapest (0) and dearest (1) hour."""
     return price_rank(view.energy_price_per_kwh(view.t_s + SECONDS_PER_HOUR * np.arange(HOURS_PER_DAY)))
 

@@ -56,9 +56,9 @@ from typing import Any, NamedTuple
 
 import highspy
 import numpy as np
-import numpy.typing as npt
 import scipy.sparse as sp
 
+from evfleet.arrays import B8, F64, I64
 from evfleet.config.sim import PolicyConfig, ValleyLPConfig
 from evfleet.fleet.status import VehicleStatus
 from evfleet.policies.highs import highs_model, highs_solution
@@ -132,8 +132,8 @@ class PlanLP:
         self.h = highs_model(a, H)
         self._coef = (np.nan, np.nan)
 
-    def solve(self, cost: npt.NDArray[np.float64], lo: npt.NDArray[np.float64], hi: npt.NDArray[np.float64],
-              b_ub: npt.NDArray[np.float64], eta: float, k_off: float) -> npt.NDArray[np.float64] | None:
+    def solve(self, cost: F64, lo: F64, hi: F64,
+              b_ub: F64, eta: float, k_off: float) -> F64 | None:
         """The optimal [P, s, w, E, Pk, z, D], or None when HiGHS finds no optimum."""
         h, H = self.h, self.shape[0]
         if self._coef != (eta, k_off):
@@ -161,10 +161,10 @@ class ValleyPlan(NamedTuple):
     """
 
     t_s: int
-    power_kw: npt.NDArray[np.float64]
+    power_kw: F64
     peak_kw: float
-    free: npt.NDArray[np.float64]
-    drive_kwh: npt.NDArray[np.float64]
+    free: F64
+    drive_kwh: F64
 
 
 class ValleyLPPolicy:
@@ -247,21 +247,21 @@ class ValleyLPPolicy:
         self.decide_times_s.append(time.perf_counter() - t0)
         return out
 
-    def _trip_h(self, view: SimView, station: npt.NDArray[np.int64]) -> npt.NDArray[np.float64]:
+    def _trip_h(self, view: SimView, station: I64) -> F64:
         """Expected drive from where each vehicle is (or will drop off) to its station, h (0 when plugged)."""
         zone = np.where(is_either(view.status, _BUSY), view.dest_zone, view.zone)
         d = view.expected_duration_s()[zone, view.station_zone[station]] / SECONDS_PER_HOUR
         return np.where(view.station >= 0, 0.0, d)
 
-    def _availability(self, view: SimView, trip_h: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+    def _availability(self, view: SimView, trip_h: F64) -> F64:
         """Fraction of the coming hour each vehicle can spend plugged in (after its job and its trip)."""
         on_job = is_either(view.status, _BUSY)
         left = np.where(on_job, np.maximum(view.busy_until_s - view.t_s, 0.0) / SECONDS_PER_HOUR, 0.0)
         a = np.clip(1.0 - left - trip_h, 0.0, 1.0)
         return np.where(is_either(view.status, _OUT), 0.0, a)
 
-    def _demand(self, view: SimView, hours: npt.NDArray[np.int64], n: int) -> tuple[
-            npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64], float]:
+    def _demand(self, view: SimView, hours: I64, n: int) -> tuple[
+            F64, F64, F64, float]:
         """Forecast per step: value of a vehicle-hour, vehicles needed, driving kWh per on-road vehicle-hour; unit."""
         H = hours.size
         if self.forecast.n == 0:  # nothing seen yet: every vehicle needed, one fare unit per vehicle-hour
@@ -348,8 +348,8 @@ class ValleyLPPolicy:
             peak = float(max(power.max(), lo[ipk]))
         return ValleyPlan(view.t_s, power, peak, free, c)
 
-    def _depth_levels(self, view: SimView, act: npt.NDArray[np.bool_]) -> tuple[
-            npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+    def _depth_levels(self, view: SimView, act: B8) -> tuple[
+            F64, F64]:
         """SoC levels between `soc_high` and the floor and the cost per kWh of shortfall below each (fare units).
 
         The damage law's segment slopes (fraction of nameplate per unit depth, stage of the median SoH) are
@@ -368,7 +368,7 @@ class ValleyLPPolicy:
         per_kwh = dslope * float(view.capacity_nominal_kwh) / q_mean * cfg.degradation_cost_vehicle_h
         return levels, per_kwh
 
-    def targets(self, view: SimView, plan: ValleyPlan) -> npt.NDArray[np.float64]:
+    def targets(self, view: SimView, plan: ValleyPlan) -> F64:
         """Session target SoC of each vehicle: `soc_high` in a free hour, else just enough for the next one.
 
         A free hour is one in which the forecast leaves at least one vehicle free (need_t <= n - 1). Outside

@@ -17,6 +17,7 @@ from typing import NamedTuple, Protocol
 import numpy as np
 import numpy.typing as npt
 
+from evfleet.arrays import B8, F32, F64, I8, I64
 from evfleet.config.rl import RLConfig
 from evfleet.errors import ConfigError, SimulationError
 from evfleet.fleet.status import VehicleStatus
@@ -40,8 +41,8 @@ N_STATUS = len(ENCODED_STATUSES)
 class Bounds(NamedTuple):
     """Per-feature bounds of an observation vector (float32, shape (n_features,))."""
 
-    low: npt.NDArray[np.float32]
-    high: npt.NDArray[np.float32]
+    low: F32
+    high: F32
 
 
 class ObservationEncoder(Protocol):
@@ -53,7 +54,7 @@ class ObservationEncoder(Protocol):
         """Feature bounds for the fleet and stations of `view` (they define the observation space)."""
         ...
 
-    def encode(self, view: SimView) -> npt.NDArray[np.float32]:
+    def encode(self, view: SimView) -> F32:
         """The observation at the view's current time, within `bounds(view)`."""
         ...
 
@@ -62,7 +63,7 @@ class ObservationEncoder(Protocol):
 # shared feature helpers
 
 
-def time_features(t_s: int, start_weekday: int) -> npt.NDArray[np.float64]:
+def time_features(t_s: int, start_weekday: int) -> F64:
     """Time of day and day of week as (sin, cos) pairs: shape (4,), values in [-1, 1].
 
     Args:
@@ -77,7 +78,7 @@ def time_features(t_s: int, start_weekday: int) -> npt.NDArray[np.float64]:
     return np.array([np.sin(day), np.cos(day), np.sin(week), np.cos(week)])
 
 
-def status_one_hot(status: npt.NDArray[np.int64] | npt.NDArray[np.int8]) -> npt.NDArray[np.float64]:
+def status_one_hot(status: I64 | I8) -> F64:
     """One-hot vehicle statuses, shape (n_vehicles, 8) in {0, 1}.
 
     >>> status_one_hot(np.array([0, 5], np.int8)).argmax(axis=1).tolist()
@@ -88,7 +89,7 @@ def status_one_hot(status: npt.NDArray[np.int64] | npt.NDArray[np.int8]) -> npt.
     return out
 
 
-def free_port_fraction(view: SimView) -> npt.NDArray[np.float64]:
+def free_port_fraction(view: SimView) -> F64:
     """Fraction of free ports of each station, shape (n_stations,), in [0, 1]."""
     ports = view.station_ports.astype(np.float64)
     return np.clip((ports - view.station_ports_busy) / ports, 0.0, 1.0)
@@ -126,8 +127,8 @@ class FlatEncoder:
     def bounds(self, view: SimView) -> Bounds:
         """See `ObservationEncoder.bounds`."""
         n, m = view.n_vehicles, view.n_stations
-        lo: list[npt.NDArray[np.float64]] = [np.zeros(2 * n)]
-        hi: list[npt.NDArray[np.float64]] = [np.ones(2 * n)]
+        lo: list[F64] = [np.zeros(2 * n)]
+        hi: list[F64] = [np.ones(2 * n)]
         if self.rl.obs_time:
             lo.append(-np.ones(4))
             hi.append(np.ones(4))
@@ -145,9 +146,9 @@ class FlatEncoder:
             hi.append(np.ones(N_STATUS * n))
         return Bounds(np.concatenate(lo).astype(np.float32), np.concatenate(hi).astype(np.float32))
 
-    def encode(self, view: SimView) -> npt.NDArray[np.float32]:
+    def encode(self, view: SimView) -> F32:
         """See `ObservationEncoder.encode`."""
-        parts: list[npt.NDArray[np.float64]] = [np.clip(view.soh, 0.0, 1.0), np.clip(view.soc, 0.0, 1.0)]
+        parts: list[F64] = [np.clip(view.soh, 0.0, 1.0), np.clip(view.soc, 0.0, 1.0)]
         rl = self.rl
         if rl.obs_time:
             parts.append(time_features(view.t_s, view.start_weekday))
@@ -208,7 +209,7 @@ class PerVehicleEncoder:
         )
         return Bounds(lo.astype(np.float32), hi.astype(np.float32))
 
-    def encode(self, view: SimView) -> npt.NDArray[np.float32]:
+    def encode(self, view: SimView) -> F32:
         """See `ObservationEncoder.encode`."""
         n = view.n_vehicles
         t = view.t_s
@@ -267,8 +268,8 @@ class ChargeAction(NamedTuple):
         rate_kw: requested grid-side charging power, kW, shape (n_vehicles,), in [0, max_rate_kw].
     """
 
-    charge: npt.NDArray[np.bool_]
-    rate_kw: npt.NDArray[np.float64]
+    charge: B8
+    rate_kw: F64
 
 
 def decode_action(action: npt.ArrayLike, n_vehicles: int, max_rate_kw: float) -> ChargeAction:
@@ -330,7 +331,7 @@ class OrderBuffer:
         return o
 
 
-def encode_charge_action(charge: npt.ArrayLike, rate_kw: npt.ArrayLike, max_rate_kw: float) -> npt.NDArray[np.float32]:
+def encode_charge_action(charge: npt.ArrayLike, rate_kw: npt.ArrayLike, max_rate_kw: float) -> F32:
     """The normalised action that decodes to `charge` and `rate_kw` (inverse of `decode_action`).
 
     >>> encode_charge_action([True, False], [60.0, 0.0], 60.0).tolist()

@@ -8,8 +8,8 @@ from typing import Any, SupportsFloat
 
 import gymnasium as gym
 import numpy as np
-import numpy.typing as npt
 
+from evfleet.arrays import F32, F64
 from evfleet.config.rl import RLConfig
 from evfleet.config.scenario import Scenario
 from evfleet.errors import ConfigError, SimulationError
@@ -24,8 +24,8 @@ from evfleet.units import SECONDS_PER_HOUR
 ENV_ID = "evfleet/FleetCharging-v0"
 PER_VEHICLE_ENV_ID = "evfleet/FleetChargingPerVehicle-v0"
 
-Obs = npt.NDArray[np.float32]
-Act = npt.NDArray[np.float32]
+Obs = F32
+Act = F32
 
 
 class FleetChargingEnv(gym.Env[Obs, Act]):
@@ -209,8 +209,8 @@ class FleetChargingEnv(gym.Env[Obs, Act]):
         self,
         seed: int,
         start_s: int,
-        soc: npt.NDArray[np.float64] | None,
-        soh: npt.NDArray[np.float64] | None,
+        soc: F64 | None,
+        soh: F64 | None,
     ) -> Simulator:
         ctx = self.context
         return Simulator(

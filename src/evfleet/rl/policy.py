@@ -19,8 +19,8 @@ from functools import cached_property
 from typing import Any
 
 import numpy as np
-import numpy.typing as npt
 
+from evfleet.arrays import F32, F64
 from evfleet.errors import ModelFileError
 from evfleet.rl.encoders import ObservationEncoder, PerVehicleEncoder, action_orders, decode_action, make_encoder
 from evfleet.rl.modelfile import ModelMetadata, read_metadata, resolve_model_path
@@ -93,12 +93,12 @@ class PPOPolicy:
         nan = float("nan")
         return NativePolicySpec(POLICY_NETWORK, nan, nan, nan, nan, nan, nan, network=self.network)
 
-    def act(self, obs: npt.NDArray[np.float32]) -> npt.NDArray[np.float32]:
+    def act(self, obs: F32) -> F32:
         """The deterministic action of an observation of the model's encoder, in [-1, 1]."""
         if self.network is None:
             from evfleet.rl.networks import deterministic_action
 
-            out: npt.NDArray[np.float32] = deterministic_action(self.model.policy, obs)
+            out: F32 = deterministic_action(self.model.policy, obs)
             return out
         fv, g = int(self.network[0]), int(self.network[1])
         x = np.asarray(obs, np.float64)
@@ -111,7 +111,7 @@ class PPOPolicy:
         return action_orders(decode_action(action, view.n_vehicles, float(view.vehicle_max_charge_kw)))
 
 
-def pack_state_dict(sd: dict[str, Any], where: str = "model") -> npt.NDArray[np.float64]:
+def pack_state_dict(sd: dict[str, Any], where: str = "model") -> F64:
     """The actor weights of a `PerVehiclePolicy` state dict, packed for `evfleet.sim.learned.actions`.
 
     Raises:
@@ -130,7 +130,7 @@ def pack_state_dict(sd: dict[str, Any], where: str = "model") -> npt.NDArray[np.
         raise ModelFileError(f"{where}: not the weights of a per-vehicle policy ({exc})") from None
 
 
-def load_actor(path: str | os.PathLike[str]) -> npt.NDArray[np.float64]:
+def load_actor(path: str | os.PathLike[str]) -> F64:
     """The packed actor of a per-vehicle model archive (its `policy.pth`, read with torch on the CPU).
 
     Raises:

@@ -58,6 +58,7 @@ import numba as nb
 import numpy as np
 import numpy.typing as npt
 
+from evfleet.arrays import B8, F64, I8, I32, I64
 from evfleet.errors import SimulationError
 
 T = TypeVar("T")
@@ -102,11 +103,11 @@ class Orders:
             shared out by `grid.sharing` like them (a policy that manages the fleet's peak).
     """
 
-    kind: npt.NDArray[np.int8]
-    job: npt.NDArray[np.int64]
-    station: npt.NDArray[np.int64]
-    rate_kw: npt.NDArray[np.float64]
-    target_soc: npt.NDArray[np.float64]
+    kind: I8
+    job: I64
+    station: I64
+    rate_kw: F64
+    target_soc: F64
     fleet_cap_kw: float = np.nan
 
     @property
@@ -226,8 +227,8 @@ class Orders:
 
 
 @nb.njit(cache=True)
-def _all_valid(kind: npt.NDArray[np.int64], job: npt.NDArray[np.int64], station: npt.NDArray[np.int64],
-               rate_kw: npt.NDArray[np.float64], target_soc: npt.NDArray[np.float64], n_stations: int) -> bool:
+def _all_valid(kind: I64, job: I64, station: I64,
+               rate_kw: F64, target_soc: F64, n_stations: int) -> bool:
     """Whether orders pass every range rule of `Orders.validate` (no two serve orders share a job)."""
     n = kind.shape[0]
     k_jobs = 0
@@ -309,10 +310,10 @@ class NativePolicySpec(NamedTuple):
     discharge_above: float = float("nan")
     floor_soc: float = float("nan")
     discharge_kw: float = float("nan")
-    network: npt.NDArray[np.float64] | None = None
+    network: F64 | None = None
 
 
-def price_rank(hours: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+def price_rank(hours: F64) -> F64:
     """Where the first hour's price lies between the cheapest (0) and the dearest (1) of `hours`.
 
     Args:
@@ -341,13 +342,13 @@ class WaitingJobs(NamedTuple):
         expires_s: time after which the job is REJECTED (release + patience), s, int64.
     """
 
-    job: npt.NDArray[np.int64]
-    release_s: npt.NDArray[np.int64]
-    pickup_zone: npt.NDArray[np.int32]
-    dropoff_zone: npt.NDArray[np.int32]
-    distance_km: npt.NDArray[np.float64]
-    fare: npt.NDArray[np.float64]
-    expires_s: npt.NDArray[np.int64]
+    job: I64
+    release_s: I64
+    pickup_zone: I32
+    dropoff_zone: I32
+    distance_km: F64
+    fare: F64
+    expires_s: I64
 
 
 class DemandResponseEvents(NamedTuple):
@@ -360,11 +361,11 @@ class DemandResponseEvents(NamedTuple):
         announced_s: when the event was announced (start - notice), s, int64.
     """
 
-    station: npt.NDArray[np.int64]
-    start_s: npt.NDArray[np.int64]
-    end_s: npt.NDArray[np.int64]
-    cap_kw: npt.NDArray[np.float64]
-    announced_s: npt.NDArray[np.int64]
+    station: I64
+    start_s: I64
+    end_s: I64
+    cap_kw: F64
+    announced_s: I64
 
 
 class StepStats(NamedTuple):
@@ -497,38 +498,38 @@ class SimView:
 
     __slots__ = ("_src", *_VIEW_ARRAYS, *_VIEW_STATIC)
 
-    status: npt.NDArray[np.int64]
-    zone: npt.NDArray[np.int64]
-    dest_zone: npt.NDArray[np.int64]
-    depot: npt.NDArray[np.int64]
-    soc: npt.NDArray[np.float64]
-    soh: npt.NDArray[np.float64]
-    energy_kwh: npt.NDArray[np.float64]
-    capacity_kwh: npt.NDArray[np.float64]
-    odometer_km: npt.NDArray[np.float64]
-    busy_until_s: npt.NDArray[np.float64]
-    job: npt.NDArray[np.int64]
-    station: npt.NDArray[np.int64]
-    charge_rate_kw: npt.NDArray[np.float64]
-    charge_target_soc: npt.NDArray[np.float64]
-    charge_pending: npt.NDArray[np.bool_]
-    discharging: npt.NDArray[np.bool_]
-    held: npt.NDArray[np.bool_]
-    power_kw: npt.NDArray[np.float64]
-    station_zone: npt.NDArray[np.int64]
-    station_ports: npt.NDArray[np.int64]
-    station_port_max_kw: npt.NDArray[np.float64]
-    station_max_kw: npt.NDArray[np.float64]
-    station_limit_kw: npt.NDArray[np.float64]
-    station_efficiency: npt.NDArray[np.float64]
-    station_discharge_max_kw: npt.NDArray[np.float64]
-    station_discharge_efficiency: npt.NDArray[np.float64]
-    station_ports_busy: npt.NDArray[np.int64]
-    station_queue_len: npt.NDArray[np.int64]
-    station_power_kw: npt.NDArray[np.float64]
-    station_down: npt.NDArray[np.int64]
-    station_ports_down: npt.NDArray[np.int64]
-    zone_ids: npt.NDArray[np.int32]
+    status: I64
+    zone: I64
+    dest_zone: I64
+    depot: I64
+    soc: F64
+    soh: F64
+    energy_kwh: F64
+    capacity_kwh: F64
+    odometer_km: F64
+    busy_until_s: F64
+    job: I64
+    station: I64
+    charge_rate_kw: F64
+    charge_target_soc: F64
+    charge_pending: B8
+    discharging: B8
+    held: B8
+    power_kw: F64
+    station_zone: I64
+    station_ports: I64
+    station_port_max_kw: F64
+    station_max_kw: F64
+    station_limit_kw: F64
+    station_efficiency: F64
+    station_discharge_max_kw: F64
+    station_discharge_efficiency: F64
+    station_ports_busy: I64
+    station_queue_len: I64
+    station_power_kw: F64
+    station_down: I64
+    station_ports_down: I64
+    zone_ids: I32
     tick_s: int
     decision_interval_s: int
     horizon_s: int
@@ -572,7 +573,7 @@ class SimView:
         """Demand-response events announced by now and not yet over (current and coming caps)."""
         return self._src.view_demand_response()
 
-    def energy_price_per_kwh(self, t_s: npt.ArrayLike | None = None) -> npt.NDArray[np.float64]:
+    def energy_price_per_kwh(self, t_s: npt.ArrayLike | None = None) -> F64:
         """Import energy price of each station's tariff at sim time(s) t_s (default now), per kWh.
 
         Shape (n_stations,) for a scalar time, (k, n_stations) for k times; zeros without a tariff.
@@ -583,11 +584,11 @@ class SimView:
         """The waiting (ARRIVED) jobs, in release order (a fresh copy)."""
         return self._src.view_waiting_jobs()
 
-    def expected_duration_s(self, bucket: int | None = None) -> npt.NDArray[np.float64]:
+    def expected_duration_s(self, bucket: int | None = None) -> F64:
         """Expected travel time between zone indices, s, shape (n_zones, n_zones) (default: current bucket)."""
         return self._src.view_expected_duration_s(bucket)
 
-    def nearest_station(self, zone: npt.ArrayLike | None = None) -> npt.NDArray[np.int64]:
+    def nearest_station(self, zone: npt.ArrayLike | None = None) -> I64:
         """Nearest station (expected travel time, current bucket) of zone indices (default: vehicle zones)."""
         return self._src.view_nearest_station(zone)
 
@@ -603,13 +604,13 @@ class _ViewSource(Protocol):
 
     def view_waiting_jobs(self) -> WaitingJobs: ...
 
-    def view_expected_duration_s(self, bucket: int | None) -> npt.NDArray[np.float64]: ...
+    def view_expected_duration_s(self, bucket: int | None) -> F64: ...
 
-    def view_nearest_station(self, zone: npt.ArrayLike | None) -> npt.NDArray[np.int64]: ...
+    def view_nearest_station(self, zone: npt.ArrayLike | None) -> I64: ...
 
     def view_demand_response(self) -> DemandResponseEvents: ...
 
-    def view_energy_price(self, t_s: npt.ArrayLike) -> npt.NDArray[np.float64]: ...
+    def view_energy_price(self, t_s: npt.ArrayLike) -> F64: ...
 
 
 @runtime_checkable

@@ -15,7 +15,8 @@ from typing import NamedTuple
 
 import numba as nb
 import numpy as np
-import numpy.typing as npt
+
+from evfleet.arrays import B8, F64, I32, I64
 
 #: Cost given to a forbidden (too far) pair in the batch matrix; above any sum of real costs, so the
 #: matching first maximises the number of allowed pairs, then minimises their total cost.
@@ -23,7 +24,7 @@ FORBIDDEN_COST = 1e12
 
 
 @nb.njit(cache=True)
-def linear_sum_assignment(cost: npt.NDArray[np.float64]) -> npt.NDArray[np.int64]:
+def linear_sum_assignment(cost: F64) -> I64:
     """Min-cost assignment of rows to columns of a finite cost matrix (shortest augmenting paths).
 
     The algorithm of `scipy.optimize.linear_sum_assignment` (Crouse 2016, "On implementing 2D
@@ -123,10 +124,10 @@ class ZoneIndex(NamedTuple):
         zone_of: int64[n_vehicles], the zone whose set holds each vehicle (-1: none).
     """
 
-    words: npt.NDArray[np.int64]
-    summary: npt.NDArray[np.int64]
-    n_in_zone: npt.NDArray[np.int64]
-    zone_of: npt.NDArray[np.int64]
+    words: I64
+    summary: I64
+    n_in_zone: I64
+    zone_of: I64
 
 
 def new_zone_index(n_zones: int, n_vehicles: int) -> ZoneIndex:
@@ -137,7 +138,7 @@ def new_zone_index(n_zones: int, n_vehicles: int) -> ZoneIndex:
                      np.zeros(n_zones, np.int64), np.full(n_vehicles, -1, np.int64))
 
 
-def _debruijn_table() -> tuple[int, npt.NDArray[np.int64]]:
+def _debruijn_table() -> tuple[int, I64]:
     mult = 0x03F79D71B4CB0A89
     table = np.zeros(64, np.int64)
     for i in range(64):
@@ -208,7 +209,7 @@ def zone_next(zx: ZoneIndex, z: int, v0: int) -> int:
     return (w << 6) + _lowest_bit(zx.words[z, w])
 
 
-def visit_order(expected_duration_s: npt.NDArray[np.float64]) -> npt.NDArray[np.int32]:
+def visit_order(expected_duration_s: F64) -> I32:
     """Origin zones of each (bucket, pickup zone) in increasing expected time to the pickup (stable: ties by zone).
 
     Args:
@@ -225,9 +226,9 @@ def visit_order(expected_duration_s: npt.NDArray[np.float64]) -> npt.NDArray[np.
 
 
 @nb.njit(cache=True)
-def nearest_in_zones(zx: ZoneIndex, order: npt.NDArray[np.int32], cost: npt.NDArray[np.float64],
-                     dist_km: npt.NDArray[np.float64], need_kwh: float, kwh_per_km: float,
-                     energy_kwh: npt.NDArray[np.float64], held: npt.NDArray[np.bool_], max_cost: float) -> int:
+def nearest_in_zones(zx: ZoneIndex, order: I32, cost: F64,
+                     dist_km: F64, need_kwh: float, kwh_per_km: float,
+                     energy_kwh: F64, held: B8, max_cost: float) -> int:
     """The nearest eligible vehicle of the index for one pickup, or -1.
 
     Eligible: in the index, not held, cost[zone] <= max_cost and energy_kwh >= need_kwh + dist_km[zone] x
@@ -277,7 +278,7 @@ BOUND_SLACK_KWH = 1e-6
 
 
 @nb.njit(cache=True, inline="always")
-def _reach_zone(zx: ZoneIndex, v: int, cost: npt.NDArray[np.float64], held: npt.NDArray[np.bool_],
+def _reach_zone(zx: ZoneIndex, v: int, cost: F64, held: B8,
                 max_cost: float) -> int:
     """Member v's zone when v is not held and its zone's cost is finite and within max_cost, else -1."""
     z = zx.zone_of[v]
@@ -288,9 +289,9 @@ def _reach_zone(zx: ZoneIndex, v: int, cost: npt.NDArray[np.float64], held: npt.
 
 
 @nb.njit(cache=True)
-def nearest_in_list(zx: ZoneIndex, members: npt.NDArray[np.int64], cost: npt.NDArray[np.float64],
-                    dist_km: npt.NDArray[np.float64], need_kwh: float, kwh_per_km: float,
-                    energy_kwh: npt.NDArray[np.float64], held: npt.NDArray[np.bool_], max_cost: float) -> int:
+def nearest_in_list(zx: ZoneIndex, members: I64, cost: F64,
+                    dist_km: F64, need_kwh: float, kwh_per_km: float,
+                    energy_kwh: F64, held: B8, max_cost: float) -> int:
     """`nearest_in_zones` by a scan of the index's members (any order): the same vehicle, or -1.
 
     `members` are the vehicles in the index (its `zone_of` gives each member's zone); the other arguments
@@ -311,9 +312,9 @@ def nearest_in_list(zx: ZoneIndex, members: npt.NDArray[np.int64], cost: npt.NDA
 
 
 @nb.njit(cache=True)
-def coverable_need(zx: ZoneIndex, members: npt.NDArray[np.int64], cost: npt.NDArray[np.float64],
-                   dist_km: npt.NDArray[np.float64], kwh_per_km: float, energy_kwh: npt.NDArray[np.float64],
-                   held: npt.NDArray[np.bool_], max_cost: float) -> float:
+def coverable_need(zx: ZoneIndex, members: I64, cost: F64,
+                   dist_km: F64, kwh_per_km: float, energy_kwh: F64,
+                   held: B8, max_cost: float) -> float:
     """The largest need_kwh for which `nearest_in_zones` finds a vehicle among the members (-inf: for none).
 
     A vehicle within the bound covers any need up to energy_kwh - dist_km[zone] x kwh_per_km. The arguments
@@ -329,7 +330,7 @@ def coverable_need(zx: ZoneIndex, members: npt.NDArray[np.int64], cost: npt.NDAr
 
 
 @nb.njit(cache=True)
-def raise_bounds(bound: npt.NDArray[np.float64], cost: npt.NDArray[np.float64], dist_km: npt.NDArray[np.float64],
+def raise_bounds(bound: F64, cost: F64, dist_km: F64,
                  energy_kwh: float, kwh_per_km: float, max_cost: float) -> None:
     """A vehicle joins the available set: each known bound (not NaN) covers what it can cover (`coverable_need`).
 

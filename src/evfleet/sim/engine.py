@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from evfleet.arrays import F64, I64, U64
 from evfleet.battery.state import BatteryState, make_params, new_state
 from evfleet.charging.power import SHARING_NAMES
 from evfleet.charging.schedule import schedule_index
@@ -62,7 +63,7 @@ def _start_day_of_year(replay: TripReplay) -> int:
     return start.timetuple().tm_yday - 1
 
 
-def draw_depots(scenario: Scenario, replay: TripReplay, travel: TravelModel) -> npt.NDArray[np.int64]:
+def draw_depots(scenario: Scenario, replay: TripReplay, travel: TravelModel) -> I64:
     """Depot zone index of each vehicle.
 
     `fleet.depot_zones` round-robin when given, else drawn (stream "fleet") from the pickup-zone
@@ -238,7 +239,7 @@ class Simulator:
             stands = self.F.depot
         self.stand_zones = np.unique(np.asarray(stands, dtype=np.int64))
 
-    def _engine_params(self) -> npt.NDArray[np.float64]:
+    def _engine_params(self) -> F64:
         """The kernel's constants of this run (EP_*)."""
         sc = self.scenario
         retire = sc.battery.retire_below_soh
@@ -308,19 +309,19 @@ class Simulator:
         )
 
     # ------------------------------------------------------------------ state groups
-    ctr: npt.NDArray[np.int64] = _in_state("counters.ctr", "Integer counters (C_* of evfleet.sim.state).")
-    acc: npt.NDArray[np.float64] = _in_state("counters.acc", "Float accumulators (A_*).")
-    hist: npt.NDArray[np.int64] = _in_state("counters.hist", "Seconds per fleet-power bin of HIST_BIN_KW.")
-    ep: npt.NDArray[np.float64] = _in_state("params.ep", "The kernel's run constants (EP_*).")
-    headroom_hours: npt.NDArray[np.float64] = _in_state("params.headroom_hours", "Grid headroom profile: hours of day.")
-    headroom_factors: npt.NDArray[np.float64] = _in_state(
+    ctr: I64 = _in_state("counters.ctr", "Integer counters (C_* of evfleet.sim.state).")
+    acc: F64 = _in_state("counters.acc", "Float accumulators (A_*).")
+    hist: I64 = _in_state("counters.hist", "Seconds per fleet-power bin of HIST_BIN_KW.")
+    ep: F64 = _in_state("params.ep", "The kernel's run constants (EP_*).")
+    headroom_hours: F64 = _in_state("params.headroom_hours", "Grid headroom profile: hours of day.")
+    headroom_factors: F64 = _in_state(
         "params.headroom_factors", "Grid headroom profile: factor from each hour on.")
-    rng: npt.NDArray[np.uint64] = _in_state("rng", "The traffic RNG state.")
-    ji: npt.NDArray[np.int64] = _in_state("jobs.ji", "Job int rows (JI_*); the first jobs_loaded columns are loaded.")
-    jf: npt.NDArray[np.float64] = _in_state("jobs.jf", "Job float rows (JF_*).")
+    rng: U64 = _in_state("rng", "The traffic RNG state.")
+    ji: I64 = _in_state("jobs.ji", "Job int rows (JI_*); the first jobs_loaded columns are loaded.")
+    jf: F64 = _in_state("jobs.jf", "Job float rows (JF_*).")
     records: KS.Records = _in_state("records", "The record buffers (drained by the recorder).")
 
-    def replace_records(self, **buffers: npt.NDArray[np.float64]) -> None:
+    def replace_records(self, **buffers: F64) -> None:
         """Swap record buffers (by `Records` field name) for others, e.g. larger ones; call after a drain."""
         self.state = self.state._replace(records=self.state.records._replace(**buffers))
 
@@ -482,7 +483,7 @@ class Simulator:
             np.asarray(orders.target_soc, dtype=np.float64),
         ))
 
-    def native_policy_array(self, spec: NativePolicySpec, t_end: int | None = None) -> npt.NDArray[np.float64]:
+    def native_policy_array(self, spec: NativePolicySpec, t_end: int | None = None) -> F64:
         """The kernel's parameter array for a compiled policy (from now; price rules: a table until t_end).
 
         The price rules (kinds 2 and 3) get one row per decision time from now to t_end (at most a day;
@@ -536,7 +537,7 @@ class Simulator:
         peak = rank[:, bidi] >= spec.dear_rank  # EveningPeakV2GPolicy.decide
         table[:, bidi] = peak
         table[:, m:] = -1.0
-        near_of: dict[tuple[int, bytes], npt.NDArray[np.int64]] = {}
+        near_of: dict[tuple[int, bytes], I64] = {}
         for i, b in enumerate(buckets):
             if peak[i].any():
                 key = (b, peak[i].tobytes())
@@ -640,13 +641,13 @@ class Simulator:
         return {"shift_ends": int(self.ctr[KS.C_SHIFT_ENDS]),
                 "off_shift_h": float(self.off_shift_s().sum()) / SECONDS_PER_HOUR}
 
-    def off_shift_s(self) -> npt.NDArray[np.float64]:
+    def off_shift_s(self) -> F64:
         """Seconds each vehicle spent off shift so far (the current stay up to now included)."""
         F = self.F
         now = np.where((F.status == VehicleStatus.MAINTENANCE) & F.off_shift, self.t_s - F.off_start_s, 0.0)
         return F.off_shift_s + now
 
-    def maintenance_s(self) -> npt.NDArray[np.float64]:
+    def maintenance_s(self) -> F64:
         """Seconds each vehicle spent in maintenance so far (the current stay up to now included)."""
         F = self.F
         now = np.where((F.status == VehicleStatus.MAINTENANCE) & ~F.off_shift, self.t_s - F.maint_start_s, 0.0)
@@ -778,7 +779,7 @@ class Simulator:
             announced_s=self._cap_notice_s[keep].astype(np.int64),
         )
 
-    def view_energy_price(self, t_s: npt.ArrayLike) -> npt.NDArray[np.float64]:
+    def view_energy_price(self, t_s: npt.ArrayLike) -> F64:
         """Import price of each station's tariff at sim time(s) t_s (zeros without [economics])."""
         t = np.asarray(t_s, dtype=np.int64)
         m = self.n_stations
@@ -799,14 +800,14 @@ class Simulator:
             fare=self.jf[KS.JF_FARE, idx], expires_s=rel + self.scenario.demand.patience_s,
         )
 
-    def view_expected_duration_s(self, bucket: int | None) -> npt.NDArray[np.float64]:
+    def view_expected_duration_s(self, bucket: int | None) -> F64:
         """Expected travel times of a bucket (read-only)."""
         b = int(self.view_dynamic("time_bucket")) if bucket is None else int(bucket)
         out = self.tk.expected_duration_s[b].view()
         out.flags.writeable = False
         return out
 
-    def view_nearest_station(self, zone: npt.ArrayLike | None) -> npt.NDArray[np.int64]:
+    def view_nearest_station(self, zone: npt.ArrayLike | None) -> I64:
         """Nearest station of zone indices in the current bucket."""
         b = int(self.view_dynamic("time_bucket"))
         z = self.F.zone if zone is None else np.asarray(zone, dtype=np.int64)

@@ -5,9 +5,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import NamedTuple
 
-import numpy as np
-import numpy.typing as npt
-
+from evfleet.arrays import F64
 from evfleet.charging.schedule import (
     GridSchedule,
     Interval,
@@ -66,7 +64,7 @@ def daily_profile_caps(profile_kw: Sequence[float], start_s: int, end_s: int) ->
     return out
 
 
-def resolve_grid_events(scenario: Scenario, station_max_kw: npt.NDArray[np.float64], grid_limit_kw: float,
+def resolve_grid_events(scenario: Scenario, station_max_kw: F64, grid_limit_kw: float,
                         seed: int, start_s: int, end_s: int) -> GridEvents:
     """Demand-response caps, outages and vehicle maintenance of a scenario.
 

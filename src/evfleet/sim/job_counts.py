@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from evfleet.arrays import F64, I32, I64
 from evfleet.demand.jobs import JobState
 from evfleet.units import SECONDS_PER_DAY
 
@@ -23,7 +24,7 @@ _N_STATES = len(JobState)
 _PASSENGER = len(COUNT_COLUMNS)  # column of counts: seconds with a passenger (picked up and dropped off)
 
 
-def whole_seconds(t: npt.NDArray[np.float64]) -> npt.NDArray[np.int64]:
+def whole_seconds(t: F64) -> I64:
     """Event times rounded to whole seconds, -1 where the event did not happen (negative): jobs.parquet's rule."""
     return np.where(t < 0, -1, np.round(t)).astype(np.int64)
 
@@ -42,8 +43,8 @@ class ZoneHourCounts:
         self.counts = np.zeros((int(n_zones) * 24, len(COUNT_COLUMNS) + 1), dtype=np.int64)
         self.wait_hist = np.zeros(0, dtype=np.int64)
 
-    def add(self, release_s: npt.NDArray[np.int64], zone: npt.NDArray[np.int64], state: npt.NDArray[Any],
-            pickup_s: npt.NDArray[np.float64] | None = None, dropoff_s: npt.NDArray[np.float64] | None = None) -> None:
+    def add(self, release_s: I64, zone: I64, state: npt.NDArray[Any],
+            pickup_s: F64 | None = None, dropoff_s: F64 | None = None) -> None:
         """Count requests released at release_s (sim s; hour = hour of day) in zone indices, by their state.
 
         pickup_s, dropoff_s: their pickup and drop-off times (negative: not yet / never), for the passenger
@@ -81,7 +82,7 @@ class ZoneHourCounts:
             out.wait_hist[: extra.wait_hist.size] += extra.wait_hist
         return out
 
-    def columns(self, zone_ids: npt.NDArray[np.int32], extra: ZoneHourCounts | None = None) -> dict[str, Any]:
+    def columns(self, zone_ids: I32, extra: ZoneHourCounts | None = None) -> dict[str, Any]:
         """Rows with at least one release: zone (id), hour, the counts (plus `extra`'s), pending, passenger_s."""
         c = self.merged(extra).counts
         rows = np.flatnonzero(c[:, 0] > 0)

@@ -16,6 +16,7 @@ from typing import Any, Protocol
 import numpy as np
 import numpy.typing as npt
 
+from evfleet.arrays import F64, I32, I64
 from evfleet.errors import SimulationError
 from evfleet.sim import state as KS
 from evfleet.sim.job_counts import ZoneHourCounts, whole_seconds
@@ -48,7 +49,7 @@ class RecordSource(Protocol):
         ...
 
     @property
-    def zone_ids(self) -> npt.NDArray[np.int32]:
+    def zone_ids(self) -> I32:
         """Zone id of each zone index."""
         ...
 
@@ -89,11 +90,11 @@ class Recorder:
         if unknown:
             raise ValueError(f"recorder: unknown tables to stream: {sorted(unknown)}")
         self.keep_jobs = keep_jobs and "jobs" not in self.sinks
-        self.chunks: dict[str, list[npt.NDArray[np.float64]]] = {key: [] for key in KS.Records._fields}
+        self.chunks: dict[str, list[F64]] = {key: [] for key in KS.Records._fields}
         self.job_chunks: list[Columns] = []
         self.job_counts = ZoneHourCounts(sim.state.tk.n_zones)
         self._dy_last = np.zeros((sim.n_vehicles, len(_DAILY_CUM)))
-        self._soh_years: list[npt.NDArray[np.float64]] = []
+        self._soh_years: list[F64] = []
         self._hash = hashlib.sha256()
         self.n_events = 0
 
@@ -123,19 +124,19 @@ class Recorder:
             else:
                 self.chunks[key].append(rows)
 
-    def _note_year_ends(self, rows: npt.NDArray[np.float64]) -> None:
+    def _note_year_ends(self, rows: F64) -> None:
         """Keep the SoH of every vehicle at the end of each whole year (day 365 y - 1) for the summary."""
         n = self._sim.n_vehicles
         day = rows[::n, KS.DY_DAY]
         for i in np.flatnonzero((day + 1) % 365 == 0):
             self._soh_years.append(rows[i * n : (i + 1) * n, KS.DY_SOH].copy())
 
-    def soh_year_ends(self) -> list[npt.NDArray[np.float64]]:
+    def soh_year_ends(self) -> list[F64]:
         """SoH of each vehicle at the end of year 1, 2, ... (whole years simulated so far)."""
         self.drain()
         return list(self._soh_years)
 
-    def _columns(self, key: str, rows: npt.NDArray[np.float64]) -> Columns:
+    def _columns(self, key: str, rows: F64) -> Columns:
         """Output columns of drained rows of buffer `key` (streamed blocks continue the daily differences)."""
         sim = self._sim
         if key == "se":
@@ -170,7 +171,7 @@ class Recorder:
             self._hash.update(np.ascontiguousarray(rows).tobytes())
             self.n_events += rows.shape[0]
 
-    def _rows(self, key: str, cols: int) -> npt.NDArray[np.float64]:
+    def _rows(self, key: str, cols: int) -> F64:
         self.drain()
         if _TABLE_OF[key] in self.sinks:
             raise SimulationError(f"recorder: the {_TABLE_OF[key]} rows were streamed to their file, not kept")
@@ -181,7 +182,7 @@ class Recorder:
             self.chunks[key] = [np.concatenate(parts)]
         return self.chunks[key][0]
 
-    def event_rows(self) -> npt.NDArray[np.float64]:
+    def event_rows(self) -> F64:
         """Event log rows (when kept), shape (n, EV_COLS): t_s, vehicle, kind, a, soc."""
         return self._rows("ev", KS.EV_COLS)
 
@@ -220,7 +221,7 @@ class Recorder:
         return self._columns(key, np.zeros((0, width[key])))
 
     # ------------------------------------------------------------------ jobs
-    def retire_jobs(self, ji: npt.NDArray[np.int64], jf: npt.NDArray[np.float64]) -> None:
+    def retire_jobs(self, ji: I64, jf: F64) -> None:
         """Take the rows of finished jobs leaving the engine's job arrays (ids from ctr[C_JOB_BASE] on).
 
         They are counted by zone and hour; their rows are kept, streamed to the "jobs" sink, or dropped.
@@ -333,7 +334,7 @@ class Recorder:
         self._soh_years = [r.copy() for r in arrays["rec.soh_years"]]
 
 
-def event_columns(r: npt.NDArray[np.float64]) -> Columns:
+def event_columns(r: F64) -> Columns:
     """events.parquet columns of event-log rows."""
     return {
         "t_s": r[:, KS.LOG_T], "vehicle": r[:, KS.LOG_VEHICLE].astype(np.int32),
@@ -341,10 +342,10 @@ def event_columns(r: npt.NDArray[np.float64]) -> Columns:
     }
 
 
-def session_columns(r: npt.NDArray[np.float64]) -> Columns:
+def session_columns(r: F64) -> Columns:
     """sessions.parquet columns of session rows."""
 
-    def t(col: int) -> npt.NDArray[np.int64]:
+    def t(col: int) -> I64:
         return np.round(r[:, col]).astype(np.int64)
 
     return {
@@ -355,7 +356,7 @@ def session_columns(r: npt.NDArray[np.float64]) -> Columns:
     }
 
 
-def stranding_columns(r: npt.NDArray[np.float64], zone_ids: npt.NDArray[np.int32]) -> Columns:
+def stranding_columns(r: F64, zone_ids: I32) -> Columns:
     """strandings.parquet columns of stranding rows (zone as a zone id)."""
     return {
         "vehicle": r[:, KS.SD_VEHICLE].astype(np.int32), "time_s": np.round(r[:, KS.SD_T]).astype(np.int64),
@@ -364,7 +365,7 @@ def stranding_columns(r: npt.NDArray[np.float64], zone_ids: npt.NDArray[np.int32
     }
 
 
-def timeseries_columns(r: npt.NDArray[np.float64], m: int) -> Columns:
+def timeseries_columns(r: F64, m: int) -> Columns:
     """timeseries.parquet columns of time-series rows with m stations."""
     out: Columns = {
         "time_s": r[:, KS.TS_T].astype(np.int64), "grid_kw": r[:, KS.TS_GRID_KW], "grid_kw_peak": r[:, KS.TS_PEAK_KW],
@@ -381,8 +382,8 @@ def timeseries_columns(r: npt.NDArray[np.float64], m: int) -> Columns:
 
 
 def daily_columns(
-    r: npt.NDArray[np.float64], n: int, last: npt.NDArray[np.float64]
-) -> tuple[Columns, npt.NDArray[np.float64]]:
+    r: F64, n: int, last: F64
+) -> tuple[Columns, F64]:
     """vehicles_daily.parquet columns of whole days of daily rows, and the cumulatives of their last day.
 
     `last` holds the cumulative columns of the day before the first (zeros at the start of a run).
@@ -401,7 +402,7 @@ def daily_columns(
     return cols, (cum[-1].copy() if days else last)
 
 
-def job_columns(base: int, jobs: KS.Jobs, zone_ids: npt.NDArray[np.int32]) -> Columns:
+def job_columns(base: int, jobs: KS.Jobs, zone_ids: I32) -> Columns:
     """jobs.parquet columns of job-array columns holding jobs base, base + 1, ... (zones as zone ids)."""
     ji, jf = jobs
 

@@ -29,9 +29,8 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
-import numpy.typing as npt
 
-from evfleet.arrays import F64, I64
+from evfleet.arrays import F64, I8, I32, I64, U64
 from evfleet.battery.state import BatteryParams, BatteryState
 from evfleet.charging.schedule import GridSchedule
 from evfleet.charging.stations import StationBlocks
@@ -155,7 +154,7 @@ class Params(NamedTuple):
     headroom_hours: F64
     headroom_factors: F64
     nearest: I64
-    visit: npt.NDArray[np.int32]
+    visit: I32
 
 
 class Counters(NamedTuple):
@@ -221,7 +220,7 @@ class Work(NamedTuple):
 class OrderArrays(NamedTuple):
     """Per-vehicle orders as the kernel reads them (evfleet.sim.api.Orders, as plain arrays)."""
 
-    kind: npt.NDArray[np.int8]
+    kind: I8
     job: I64
     station: I64
     rate_kw: F64
@@ -264,7 +263,7 @@ class KernelState(NamedTuple):
     bp: BatteryParams
     bs: BatteryState
     tk: TravelKernel
-    rng: npt.NDArray[np.uint64]
+    rng: U64
     grid: GridSchedule
     vdown: VehicleDowntime
 

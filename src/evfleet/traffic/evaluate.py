@@ -6,8 +6,8 @@ from dataclasses import asdict, dataclass, field
 from typing import Any, NamedTuple
 
 import numpy as np
-import numpy.typing as npt
 
+from evfleet.arrays import F64, I64
 from evfleet.config.base import from_dict
 from evfleet.config.traffic import TrafficConfig
 from evfleet.errors import DataError
@@ -28,8 +28,8 @@ class PairSamples:
 
     origin: int
     dest: int
-    observed_s: npt.NDArray[np.float64]
-    sampled_s: npt.NDArray[np.float64]
+    observed_s: F64
+    sampled_s: F64
     ks_duration: float
 
 
@@ -123,7 +123,7 @@ def fit_settings(model: KdeTravelModel) -> TrafficConfig:
     return from_dict(TrafficConfig, dict(model.meta.get("fit_settings", {})), "fit_settings")
 
 
-def ks_statistic(a: npt.NDArray[np.float64], b: npt.NDArray[np.float64]) -> float:
+def ks_statistic(a: F64, b: F64) -> float:
     """Two-sample Kolmogorov-Smirnov statistic sup |F_a - F_b| (ties handled exactly).
 
     >>> ks_statistic(np.array([1.0, 2.0]), np.array([1.0, 2.0]))
@@ -211,20 +211,20 @@ def evaluate_model(
 class _HeldOut(NamedTuple):
     """The cleaned held-out trips, each array of shape (m,)."""
 
-    oi: npt.NDArray[np.int64]  #: origin zone index
-    di: npt.NDArray[np.int64]  #: destination zone index
-    pair: npt.NDArray[np.int64]  #: flat pair index oi * n_zones + di
-    bucket: npt.NDArray[np.int64]  #: time bucket of the pickup
-    dur: npt.NDArray[np.float64]  #: observed duration, s
-    dist: npt.NDArray[np.float64]  #: observed distance, km
+    oi: I64  #: origin zone index
+    di: I64  #: destination zone index
+    pair: I64  #: flat pair index oi * n_zones + di
+    bucket: I64  #: time bucket of the pickup
+    dur: F64  #: observed duration, s
+    dist: F64  #: observed distance, km
 
 
 def _per_pair_ks(
     rep: EvaluationReport,
     model: KdeTravelModel,
     held: _HeldOut,
-    s_dur: npt.NDArray[np.float64],
-    s_dist: npt.NDArray[np.float64],
+    s_dur: F64,
+    s_dist: F64,
     n_plot_pairs: int,
 ) -> list[PairSamples]:
     """KS statistics of every pair with `rep.min_trips` held-out trips, busiest first, into `rep`.
@@ -280,7 +280,7 @@ def _per_pair_ks(
 
 def _cell_duration_errors(
     model: KdeTravelModel, held: _HeldOut, min_cell_trips: int
-) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.int64]]:
+) -> tuple[F64, I64]:
     """Absolute relative error of the expected duration per (pair, bucket) cell with enough trips.
 
     Returns:

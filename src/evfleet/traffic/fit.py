@@ -58,6 +58,7 @@ import numpy.typing as npt
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components, dijkstra
 
+from evfleet.arrays import B8, F64, I8, I32, I64
 from evfleet.config.base import to_dict
 from evfleet.config.traffic import TrafficConfig
 from evfleet.errors import DataError
@@ -187,7 +188,7 @@ def _column(trips: Any, name: str) -> npt.NDArray[Any]:
     return np.asarray(col.to_numpy())
 
 
-def _pickup_seconds(trips: Any) -> npt.NDArray[np.int64]:
+def _pickup_seconds(trips: Any) -> I64:
     t = _column(trips, "pickup_time")
     if t.dtype.kind != "M":
         raise DataError(f"trip table column 'pickup_time' must be a timestamp, got {t.dtype}")
@@ -203,7 +204,7 @@ def trip_table_hash(trips: Any) -> str:
     return h.hexdigest()
 
 
-def tod_of_hour(cfg: TrafficConfig) -> npt.NDArray[np.int64]:
+def tod_of_hour(cfg: TrafficConfig) -> I64:
     """Time-of-day bucket of each hour 0..23 from `cfg.tod_bucket_hours`.
 
     >>> tod_of_hour(TrafficConfig(tod_bucket_hours=(0, 6, 20))).tolist()[:7]
@@ -213,11 +214,11 @@ def tod_of_hour(cfg: TrafficConfig) -> npt.NDArray[np.int64]:
 
 
 def bucket_of_timestamps(
-    pickup_s: npt.NDArray[np.int64],
-    tod_hour: npt.NDArray[np.int64],
+    pickup_s: I64,
+    tod_hour: I64,
     n_daytypes: int,
     n_seasons: int,
-) -> npt.NDArray[np.int64]:
+) -> I64:
     """Bucket index of naive local timestamps (s since 1970-01-01) for a model's bucket layout."""
     days = np.floor_divide(pickup_s, SECONDS_PER_DAY)
     hour = (pickup_s - days * SECONDS_PER_DAY) // SECONDS_PER_HOUR
@@ -233,9 +234,9 @@ def bucket_of_timestamps(
 
 
 def clean_trips(
-    trips: Any, zone_ids: npt.NDArray[np.int32], cfg: TrafficConfig, report: FitReport
-) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64], npt.NDArray[np.int64], npt.NDArray[np.float64],
-           npt.NDArray[np.float64]]:
+    trips: Any, zone_ids: I32, cfg: TrafficConfig, report: FitReport
+) -> tuple[I64, I64, I64, F64,
+           F64]:
     """Apply the fit's sanity filters to a trip table, counting each dropped row once in `report`.
 
     Args:
@@ -342,7 +343,7 @@ def fit_travel_model(
 
 def _zone_set(
     zone_ids: npt.ArrayLike, zone_lonlat: npt.ArrayLike | None
-) -> tuple[npt.NDArray[np.int32], npt.NDArray[np.float64] | None]:
+) -> tuple[I32, F64 | None]:
     """Sorted int32 zone ids and the centroids in that order (validated)."""
     zones = np.asarray(zone_ids, dtype=np.int64)
     if zones.ndim != 1 or zones.size == 0:
@@ -366,7 +367,7 @@ def _zone_set(
 class BucketLayout:
     """Step 2: the time buckets of a fit (n_buckets = n_seasons * n_daytypes * n_tod)."""
 
-    tod_hour: npt.NDArray[np.int64]
+    tod_hour: I64
     n_tod: int
     n_daytypes: int
     n_seasons: int
@@ -382,7 +383,7 @@ class BucketLayout:
         return self.n_daytypes * self.n_tod
 
 
-def fit_buckets(pickup_s: npt.NDArray[np.int64], cfg: TrafficConfig) -> BucketLayout:
+def fit_buckets(pickup_s: I64, cfg: TrafficConfig) -> BucketLayout:
     """Step 2: the bucket layout; seasons only with `split_season` and data spanning two seasons or more.
 
     >>> t = np.array([0, 200 * 86_400], dtype=np.int64)  # 1970-01-01 (DJF) and 1970-07-20 (JJA)
@@ -399,26 +400,26 @@ def fit_buckets(pickup_s: npt.NDArray[np.int64], cfg: TrafficConfig) -> BucketLa
 class _FitTrips:
     """The clean trips as the fit reads them: bucket, origin/destination index, log duration/distance, pair."""
 
-    bucket: npt.NDArray[np.int64]
-    oi: npt.NDArray[np.int64]
-    di: npt.NDArray[np.int64]
-    x: npt.NDArray[np.float64]
-    y: npt.NDArray[np.float64]
-    pair: npt.NDArray[np.int64]
+    bucket: I64
+    oi: I64
+    di: I64
+    x: F64
+    y: F64
+    pair: I64
 
 
 def bucket_shifts(
-    tr: _FitTrips, observed: npt.NDArray[np.bool_], n: int, layout: BucketLayout, cfg: TrafficConfig
-) -> npt.NDArray[np.float64]:
+    tr: _FitTrips, observed: B8, n: int, layout: BucketLayout, cfg: TrafficConfig
+) -> F64:
     """Step 4 (the effect): city-wide log-duration and log-distance effect of each bucket, shape (2, nb)."""
     usable = observed[tr.pair]
     return np.stack([_bucket_shift(v, tr, usable, n * n, layout, cfg.min_trips_per_bucket) for v in (tr.x, tr.y)])
 
 
 def _bucket_shift(
-    values: npt.NDArray[np.float64], tr: _FitTrips, usable: npt.NDArray[np.bool_], n_pairs: int, layout: BucketLayout,
+    values: F64, tr: _FitTrips, usable: B8, n_pairs: int, layout: BucketLayout,
     min_count: int,
-) -> npt.NDArray[np.float64]:
+) -> F64:
     """City-wide effect of each bucket: mean residual of `values` about each pair's mean (usable trips only).
 
     Buckets with fewer than `min_count` usable trips inherit the effect of the same time of day and
@@ -455,19 +456,19 @@ class KdeBlocks:
         block_of: (n^2 + 2, nb + 1) block index of each (pseudo-pair, slot), -1 when the group is not kept.
     """
 
-    support: npt.NDArray[np.float64]
-    block_start: npt.NDArray[np.int64]
-    block_len: npt.NDArray[np.int64]
-    chol: npt.NDArray[np.float64]
-    mean_exp_x: npt.NDArray[np.float64]
-    mean_exp_y: npt.NDArray[np.float64]
-    block_of: npt.NDArray[np.int64]
+    support: F64
+    block_start: I64
+    block_len: I64
+    chol: F64
+    mean_exp_x: F64
+    mean_exp_y: F64
+    block_of: I64
 
 
 def fit_kde_blocks(
     tr: _FitTrips,
-    observed: npt.NDArray[np.bool_],
-    shift: npt.NDArray[np.float64],
+    observed: B8,
+    shift: F64,
     n: int,
     nb: int,
     cfg: TrafficConfig,
@@ -542,13 +543,13 @@ def fit_kde_blocks(
 
 
 def _shrunk_covariances(
-    xs: npt.NDArray[np.float64],
-    ys: npt.NDArray[np.float64],
-    starts: npt.NDArray[np.int64],
-    counts: npt.NDArray[np.int64],
-    within: npt.NDArray[np.bool_],
+    xs: F64,
+    ys: F64,
+    starts: I64,
+    counts: I64,
+    within: B8,
     cfg: TrafficConfig,
-) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+) -> tuple[F64, F64, F64]:
     """Each group's sample covariance shrunk towards the pooled within-pair covariance (`within` groups).
 
     The weight of the prior is `bandwidth_prior_trips`; without any within-pair degree of freedom the prior
@@ -589,16 +590,16 @@ class BucketDistributions:
         e_dur, e_dist: expected duration (s) and distance (km) of each distribution.
     """
 
-    block: npt.NDArray[np.int64]
-    shift: npt.NDArray[np.float64]
-    first_of_pp: npt.NDArray[np.int64]
+    block: I64
+    shift: F64
+    first_of_pp: I64
     half_base: int
-    e_dur: npt.NDArray[np.float64]
-    e_dist: npt.NDArray[np.float64]
+    e_dur: F64
+    e_dist: F64
 
 
 def bucket_distributions(
-    blocks: KdeBlocks, shift: npt.NDArray[np.float64], n: int, nb: int, report: FitReport
+    blocks: KdeBlocks, shift: F64, n: int, nb: int, report: FitReport
 ) -> BucketDistributions:
     """Step 4: a bucket uses its own block when kept, else the pair's pooled block shifted by the bucket effect.
 
@@ -642,13 +643,13 @@ class _PairTable:
     alias: zone standing in for each zone (-1: none); path_scale: [duration, distance] of composed paths.
     """
 
-    kind: npt.NDArray[np.int8]
-    entry: npt.NDArray[np.int64]
-    expected_dur: npt.NDArray[np.float64]
-    expected_dist: npt.NDArray[np.float64]
-    next_hop: npt.NDArray[np.int32]
-    alias: npt.NDArray[np.int32]
-    path_scale: npt.NDArray[np.float64]
+    kind: I8
+    entry: I64
+    expected_dur: F64
+    expected_dist: F64
+    next_hop: I32
+    alias: I32
+    path_scale: F64
 
     @classmethod
     def empty(cls, n: int, nb: int) -> _PairTable:
@@ -662,7 +663,7 @@ class _PairTable:
 
 
 def assign_observed_and_intra(
-    pairs: _PairTable, observed: npt.NDArray[np.bool_], dists: BucketDistributions, n: int, report: FitReport
+    pairs: _PairTable, observed: B8, dists: BucketDistributions, n: int, report: FitReport
 ) -> None:
     """Steps 3 and 5: observed pairs draw from their own distributions, unobserved intra-zone pairs not.
 
@@ -684,7 +685,7 @@ def assign_observed_and_intra(
     report.n_pairs_intra_fallback = int(intra_missing.size)
 
 
-def assign_reverse(pairs: _PairTable, observed: npt.NDArray[np.bool_], report: FitReport) -> None:
+def assign_reverse(pairs: _PairTable, observed: B8, report: FitReport) -> None:
     """Step 6: an undecided pair whose reverse is observed draws from the reverse pair.
 
     Streets are mostly two-way; without this, zones where green taxis only drop off, like most of
@@ -701,13 +702,13 @@ def assign_reverse(pairs: _PairTable, observed: npt.NDArray[np.bool_], report: F
 
 def compose_paths(
     pairs: _PairTable,
-    pair_count: npt.NDArray[np.int64],
+    pair_count: I64,
     dists: BucketDistributions,
     n: int,
     cfg: TrafficConfig,
     rng: np.random.Generator,
     report: FitReport,
-) -> npt.NDArray[np.int64]:
+) -> I64:
     """Step 7: undecided pairs with a path of legs are composed along the bucket's least-expected-time path.
 
     Legs are the decided (observed, reverse) non-intra pairs with at least `min_trips_per_leg` trips (their
@@ -768,10 +769,10 @@ def compose_paths(
 
 def proxy_disconnected(
     pairs: _PairTable,
-    edges: npt.NDArray[np.int64],
-    touched_zones: npt.NDArray[np.int64],
-    zids: npt.NDArray[np.int32],
-    lonlat: npt.NDArray[np.float64] | None,
+    edges: I64,
+    touched_zones: I64,
+    zids: I32,
+    lonlat: F64 | None,
     dists: BucketDistributions,
     report: FitReport,
 ) -> None:
@@ -845,13 +846,13 @@ def _warn_fallbacks(report: FitReport) -> None:
 
 def _build_model(
     trips: Any,
-    zids: npt.NDArray[np.int32],
+    zids: I32,
     cfg: TrafficConfig,
     layout: BucketLayout,
     pairs: _PairTable,
     dists: BucketDistributions,
     blocks: KdeBlocks,
-    pair_count: npt.NDArray[np.int64],
+    pair_count: I64,
     report: FitReport,
     data_hash: str | None,
 ) -> KdeTravelModel:
@@ -893,16 +894,16 @@ def _build_model(
 
 
 def _path_calibration(
-    edge_dur: npt.NDArray[np.float64],
-    edge_dist: npt.NDArray[np.float64],
-    pair_dur: npt.NDArray[np.float64],
-    pair_dist: npt.NDArray[np.float64],
-    edges: npt.NDArray[np.int64],
-    cand: npt.NDArray[np.int64],
+    edge_dur: F64,
+    edge_dist: F64,
+    pair_dur: F64,
+    pair_dist: F64,
+    edges: I64,
+    cand: I64,
     n: int,
     rng: np.random.Generator,
     max_pairs: int,
-) -> tuple[npt.NDArray[np.float64], int]:
+) -> tuple[F64, int]:
     """Scale of composed paths: median over busy observed pairs of direct / leave-one-out path value.
 
     For each sampled pair (o, d) the legs o->d and d->o are removed and the least-expected-time path
@@ -942,7 +943,7 @@ def _path_calibration(
     return np.asarray(scale, dtype=np.float64), len(r_dur)
 
 
-def _nearest_alias(lonlat: npt.NDArray[np.float64], in_main: npt.NDArray[np.bool_]) -> npt.NDArray[np.int32]:
+def _nearest_alias(lonlat: F64, in_main: B8) -> I32:
     """Zone index standing in for each zone (-1 without a usable centroid).
 
     A zone inside the main component stands for itself; any other zone for the nearest main-component
@@ -963,7 +964,7 @@ def _nearest_alias(lonlat: npt.NDArray[np.float64], in_main: npt.NDArray[np.bool
     return alias
 
 
-def _path_legs(nh: npt.NDArray[np.int32], cells: npt.NDArray[np.int64], n: int) -> int:
+def _path_legs(nh: I32, cells: I64, n: int) -> int:
     """Most legs on the composed paths of `cells` (flat pair indices) in one bucket's next-hop tree."""
     cur, dst = cells // n, cells % n
     legs = 0

@@ -28,8 +28,8 @@ from typing import NamedTuple
 
 import numba as nb
 import numpy as np
-import numpy.typing as npt
 
+from evfleet.arrays import F64, I32, I64, U64
 from evfleet.rng import next_double
 from evfleet.units import DAYS_PER_YEAR, SECONDS_PER_DAY, SECONDS_PER_HOUR
 
@@ -72,17 +72,17 @@ class TravelKernel(NamedTuple):
     n_daytypes: int
     n_seasons: int
     start_day_of_year: int
-    tod_of_hour: npt.NDArray[np.int64]
-    season_of_day: npt.NDArray[np.int64]
-    expected_duration_s: npt.NDArray[np.float64]
-    expected_distance_km: npt.NDArray[np.float64]
-    entry: npt.NDArray[np.int32]
-    next_hop: npt.NDArray[np.int32]
-    alias: npt.NDArray[np.int32]
-    path_scale: npt.NDArray[np.float64]
-    route: npt.NDArray[np.int32]
-    dist_params: npt.NDArray[np.float64]
-    support: npt.NDArray[np.float64]
+    tod_of_hour: I64
+    season_of_day: I64
+    expected_duration_s: F64
+    expected_distance_km: F64
+    entry: I32
+    next_hop: I32
+    alias: I32
+    path_scale: F64
+    route: I32
+    dist_params: F64
+    support: F64
 
 
 @nb.njit(cache=True, inline="always")
@@ -105,7 +105,7 @@ def time_bucket(k: TravelKernel, t_s: float, start_weekday: int) -> int:
     return int((season * k.n_daytypes + daytype) * k.n_tod + tod)
 
 
-def _normal_quantile_table(m: int) -> npt.NDArray[np.float64]:
+def _normal_quantile_table(m: int) -> F64:
     """Knots z_i = inverse normal CDF at i / m for i = 1..m-1, plus two end knots.
 
     Linear interpolation at `u * m` then reproduces the normal quantiles at every interior knot; each
@@ -133,14 +133,14 @@ NORMAL_VARIANCE = float(
 
 
 @nb.njit(cache=True, inline="always")
-def _std_normal(rng_state: npt.NDArray[np.uint64]) -> float:
+def _std_normal(rng_state: U64) -> float:
     x = next_double(rng_state) * NORMAL_TABLE_SIZE
     i = int(x)
     return _NORMAL_Q[i] + (_NORMAL_Q[i + 1] - _NORMAL_Q[i]) * (x - i)
 
 
 @nb.njit(cache=True, inline="always")
-def _normal_pair(rng_state: npt.NDArray[np.uint64]) -> tuple[float, float]:
+def _normal_pair(rng_state: U64) -> tuple[float, float]:
     """Two independent (truncated, see NORMAL_TABLE_SIZE) standard normals from two uniforms."""
     z1 = _std_normal(rng_state)
     return z1, _std_normal(rng_state)
@@ -148,7 +148,7 @@ def _normal_pair(rng_state: npt.NDArray[np.uint64]) -> tuple[float, float]:
 
 @nb.njit(cache=True, inline="always")
 def _draw(
-    params: npt.NDArray[np.float64], support: npt.NDArray[np.float64], d: int, rng_state: npt.NDArray[np.uint64]
+    params: F64, support: F64, d: int, rng_state: U64
 ) -> tuple[float, float]:
     i = int(params[d, 0]) + int(next_double(rng_state) * params[d, 1])
     z1, z2 = _normal_pair(rng_state)
@@ -159,13 +159,13 @@ def _draw(
 
 @nb.njit(cache=True)
 def _sample_path(
-    route: npt.NDArray[np.int32],
-    params: npt.NDArray[np.float64],
-    support: npt.NDArray[np.float64],
+    route: I32,
+    params: F64,
+    support: F64,
     oi: int,
     di: int,
     b: int,
-    rng_state: npt.NDArray[np.uint64],
+    rng_state: U64,
 ) -> tuple[float, float]:
     # Kept out of `sample_travel` (not inlined) so the common one-distribution case stays small.
     cur = oi
@@ -184,7 +184,7 @@ def _sample_path(
 
 @nb.njit(cache=True, inline="always")
 def sample_travel(
-    k: TravelKernel, oi: int, di: int, b: int, rng_state: npt.NDArray[np.uint64]
+    k: TravelKernel, oi: int, di: int, b: int, rng_state: U64
 ) -> tuple[float, float]:
     """Draw (duration_s, distance_km) from zone index `oi` to `di` in bucket `b`; always positive, finite.
 
@@ -205,7 +205,7 @@ def sample_travel(
 
 
 @nb.njit(cache=True)
-def buckets_many(k: TravelKernel, times_s: npt.NDArray[np.float64], start_weekday: int) -> npt.NDArray[np.int64]:
+def buckets_many(k: TravelKernel, times_s: F64, start_weekday: int) -> I64:
     """`time_bucket` over an array of sim times (the same rule, written out over local arrays)."""
     out = np.empty(times_s.shape[0], dtype=np.int64)
     tod_of_hour, season_of_day = k.tod_of_hour, k.season_of_day
@@ -223,11 +223,11 @@ def buckets_many(k: TravelKernel, times_s: npt.NDArray[np.float64], start_weekda
 @nb.njit(cache=True)
 def sample_many(
     k: TravelKernel,
-    oi: npt.NDArray[np.int64],
-    di: npt.NDArray[np.int64],
-    b: npt.NDArray[np.int64],
-    rng_state: npt.NDArray[np.uint64],
-) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+    oi: I64,
+    di: I64,
+    b: I64,
+    rng_state: U64,
+) -> tuple[F64, F64]:
     """`sample_travel` over arrays of zone indices and buckets, in order, from one xoshiro state.
 
     The body of `sample_travel` is written out here: calling even an inlined function costs about 45 ns of
@@ -255,8 +255,8 @@ def sample_many(
 
 @nb.njit(cache=True)
 def path_sums(
-    edge_value: npt.NDArray[np.float64], next_hop: npt.NDArray[np.int32]
-) -> npt.NDArray[np.float64]:
+    edge_value: F64, next_hop: I32
+) -> F64:
     """Sum of `edge_value[cur, nxt]` along next-hop paths, for every (origin, dest); NaN if no path.
 
     Args:

@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from evfleet.arrays import F64, I8, I32, I64
 from evfleet.errors import DataError, ModelFileError
 from evfleet.io import atomic_path
 from evfleet.rng import kernel_state
@@ -73,23 +74,23 @@ class KdeTravelModel:
         meta: JSON-able metadata: data hash, fit settings, fit report.
     """
 
-    zone_ids: npt.NDArray[np.int32]
-    tod_of_hour: npt.NDArray[np.int64]
+    zone_ids: I32
+    tod_of_hour: I64
     n_daytypes: int
     n_seasons: int
-    expected_duration_s: npt.NDArray[np.float64]
-    expected_distance_km: npt.NDArray[np.float64]
-    entry: npt.NDArray[np.int32]
-    next_hop: npt.NDArray[np.int32]
-    alias: npt.NDArray[np.int32]
-    path_scale: npt.NDArray[np.float64]
-    dist_start: npt.NDArray[np.int64]
-    dist_len: npt.NDArray[np.int64]
-    dist_chol: npt.NDArray[np.float64]
-    dist_shift: npt.NDArray[np.float64]
-    support: npt.NDArray[np.float64]
-    pair_kind: npt.NDArray[np.int8]
-    pair_trips: npt.NDArray[np.int64]
+    expected_duration_s: F64
+    expected_distance_km: F64
+    entry: I32
+    next_hop: I32
+    alias: I32
+    path_scale: F64
+    dist_start: I64
+    dist_len: I64
+    dist_chol: F64
+    dist_shift: F64
+    support: F64
+    pair_kind: I8
+    pair_trips: I64
     meta: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -126,14 +127,14 @@ class KdeTravelModel:
         seasons = ["DJF", "MAM", "JJA", "SON"] if self.n_seasons == 4 else [""]
         return [f"{s} {d} {t}".strip() for s in seasons for d in days for t in tods]
 
-    def zone_index(self, zones: npt.ArrayLike) -> npt.NDArray[np.int64]:
+    def zone_index(self, zones: npt.ArrayLike) -> I64:
         """Map zone ids to indices; unknown ids raise DataError naming them."""
         z = np.asarray(zones)
         if z.dtype.kind not in "iu":
             if z.size and not np.all(np.mod(z, 1) == 0):
                 raise DataError(f"zone ids must be integers, got {z.dtype} values")
             z = z.astype(np.int64)
-        lookup: npt.NDArray[np.int64] = self._lookup  # type: ignore[attr-defined]
+        lookup: I64 = self._lookup  # type: ignore[attr-defined]
         inside = (z >= 0) & (z < lookup.shape[0])
         idx = np.full(z.shape, -1, dtype=np.int64)
         idx[inside] = lookup[z[inside]]
@@ -177,7 +178,7 @@ class KdeTravelModel:
             )
         return kernels[key]
 
-    def _dist_params(self) -> npt.NDArray[np.float64]:
+    def _dist_params(self) -> F64:
         """Packed per-distribution parameters plus the path-scale row (see `TravelKernel.dist_params`)."""
         nd = self.dist_start.shape[0]
         p = np.zeros((nd + 1, 8), dtype=np.float64)
@@ -188,7 +189,7 @@ class KdeTravelModel:
         p[nd, 0:2] = self.path_scale
         return p
 
-    def _route(self) -> npt.NDArray[np.int32]:
+    def _route(self) -> I32:
         """Packed entry / next hop / leg distribution / stand-ins (see `TravelKernel.route`)."""
         nb, n = self.n_buckets, self.n_zones
         route = np.full((nb, n, n, 4), -1, dtype=np.int32)
@@ -206,7 +207,7 @@ class KdeTravelModel:
 
     def bucket_of(
         self, times_s: npt.ArrayLike, start_weekday: int = 0, start_day_of_year: int = 0
-    ) -> npt.NDArray[np.int64]:
+    ) -> I64:
         """Time bucket index of each sim time (s since midnight of a day with weekday `start_weekday`).
 
         Args:
@@ -229,7 +230,7 @@ class KdeTravelModel:
         rng: np.random.Generator,
         start_weekday: int = 0,
         start_day_of_year: int = 0,
-    ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+    ) -> tuple[F64, F64]:
         """Draw (duration_s, distance_km), each positive and finite, for arrays of zone ids and times.
 
         The draws equal `sample_travel` called in order from the xoshiro state `kernel_state(rng)`.
@@ -253,7 +254,7 @@ class KdeTravelModel:
         buckets: npt.ArrayLike,
         rng: np.random.Generator,
         shape: tuple[int, ...] | None = None,
-    ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+    ) -> tuple[F64, F64]:
         """Like `sample` but with bucket indices instead of times (used by evaluation and planners)."""
         o, d, b = np.broadcast_arrays(np.asarray(origin_zones), np.asarray(dest_zones), np.asarray(buckets))
         bb = b.astype(np.int64).ravel()

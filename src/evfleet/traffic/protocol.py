@@ -26,13 +26,15 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 import numpy.typing as npt
 
+from evfleet.arrays import F64, I32, I64
+
 
 @runtime_checkable
 class TravelModel(Protocol):
     """A complete travel model over a fixed zone set."""
 
     @property
-    def zone_ids(self) -> npt.NDArray[np.int32]:
+    def zone_ids(self) -> I32:
         """Sorted zone ids; index i of every matrix refers to zone_ids[i]."""
         ...
 
@@ -41,13 +43,13 @@ class TravelModel(Protocol):
         """Number of time buckets."""
         ...
 
-    def zone_index(self, zones: npt.ArrayLike) -> npt.NDArray[np.int64]:
+    def zone_index(self, zones: npt.ArrayLike) -> I64:
         """Map zone ids to indices; unknown ids raise DataError naming them."""
         ...
 
     def bucket_of(
         self, times_s: npt.ArrayLike, start_weekday: int = 0, start_day_of_year: int = 0
-    ) -> npt.NDArray[np.int64]:
+    ) -> I64:
         """Time bucket index of each sim time."""
         ...
 
@@ -59,7 +61,7 @@ class TravelModel(Protocol):
         rng: np.random.Generator,
         start_weekday: int = 0,
         start_day_of_year: int = 0,
-    ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+    ) -> tuple[F64, F64]:
         """Draw (duration_s, distance_km), each positive and finite, for arrays of zone ids and times."""
         ...
 

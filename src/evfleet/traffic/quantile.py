@@ -14,12 +14,13 @@ import numba as nb
 import numpy as np
 import numpy.typing as npt
 
+from evfleet.arrays import B8, F64, U64
 from evfleet.traffic.kernel import TravelKernel, sample_travel
 
 
 @nb.njit(cache=True)
-def _quantiles(k: TravelKernel, q: float, n_draws: int, rng: npt.NDArray[np.uint64], max_s: float,
-               always: npt.NDArray[np.bool_], out: npt.NDArray[np.float64]) -> None:
+def _quantiles(k: TravelKernel, q: float, n_draws: int, rng: U64, max_s: float,
+               always: B8, out: F64) -> None:
     x = np.empty(n_draws)
     r = min(n_draws - 1, max(0, int(np.ceil(q * n_draws)) - 1))
     for b in range(k.n_buckets):
@@ -34,8 +35,8 @@ def _quantiles(k: TravelKernel, q: float, n_draws: int, rng: npt.NDArray[np.uint
                 out[b, o, d] = x[r]
 
 
-def distance_quantile_km(k: TravelKernel, q: float, rng: npt.NDArray[np.uint64], *, max_s: float = np.inf,
-                         to_zones: npt.ArrayLike = (), n_draws: int = 100) -> npt.NDArray[np.float64]:
+def distance_quantile_km(k: TravelKernel, q: float, rng: U64, *, max_s: float = np.inf,
+                         to_zones: npt.ArrayLike = (), n_draws: int = 100) -> F64:
     """The q-quantile of the drawn leg distance per cell, km, shape (n_buckets, n_zones, n_zones).
 
     Empirical quantile (the ceil(q n)-th smallest of n draws), never below the cell's expected distance
