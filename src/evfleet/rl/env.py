@@ -115,9 +115,9 @@ class FleetChargingEnv(gym.Env[Obs, Act]):
         self._sim: Simulator | None = self._make_sim(0, 0, None, None)
         view = self._sim.view
         self.max_rate_kw = float(view.vehicle_max_charge_kw)
-        self.life_per_kwh = _life_price(sc, float(view.capacity_nominal_kwh))
         self.weights = RewardWeights(
-            self.rl.reward_lambda, self.rl.peak_delta_kw, self.rl.reward_peak_per_kw or 0.0, self.life_per_kwh
+            self.rl.reward_lambda, self.rl.peak_delta_kw, self.rl.reward_peak_per_kw or 0.0,
+            _life_price(sc, float(view.capacity_nominal_kwh)),
         )
         lo, hi = self.encoder.bounds(view)
         self.observation_space = gym.spaces.Box(lo, hi, dtype=np.float32)
@@ -204,6 +204,11 @@ class FleetChargingEnv(gym.Env[Obs, Act]):
     def view(self) -> SimView:
         """The read-only view of the current episode's simulator."""
         return self.sim.view
+
+    @property
+    def life_per_kwh(self) -> float:
+        """Price of a kWh of lost capacity in jobs of battery life (0: the life term is off)."""
+        return self.weights.life_per_kwh
 
     def _make_sim(
         self,

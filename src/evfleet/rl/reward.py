@@ -96,13 +96,12 @@ def reward_terms(
     >>> reward_terms(4, 0.01, 2.0, 420.0, 0.5, RewardWeights(100.0, 300.0, 0.1, 50.0))
     RewardTerms(jobs=4.0, degradation=-1.0, grid=-1.0, peak=-12.0, life=-0.5)
     """
-    w = weights
     return RewardTerms(
         jobs=float(jobs_completed),
-        degradation=-w.reward_lambda * float(capacity_loss_kwh),
+        degradation=-weights.reward_lambda * float(capacity_loss_kwh),
         grid=-mu * float(grid_excess_kwh),
-        peak=peak_term(grid_peak_kw, w.peak_delta_kw, w.peak_per_kw),
-        life=-w.life_per_kwh * float(capacity_loss_kwh) if w.life_per_kwh > 0.0 else 0.0,  # +0.0 when off
+        peak=peak_term(grid_peak_kw, weights.peak_delta_kw, weights.peak_per_kw),
+        life=-weights.life_per_kwh * float(capacity_loss_kwh) if weights.life_per_kwh > 0.0 else 0.0,  # +0.0 when off
     )
 
 
