@@ -47,11 +47,11 @@ def test_observation_and_orders_equal_python_at_every_decision(make_sim: Callabl
     statuses: set[int] = set()
     while not sim.done:
         obs = enc.encode(sim.view)
-        veh, glob = learned.observe(sim.state, sim.t_s)
+        veh, glob = learned.observe(sim.kernel_state, sim.t_s)
         np.testing.assert_allclose(np.concatenate([veh.ravel(), glob]), obs, rtol=0, atol=1e-6,
                                    err_msg=f"t = {sim.t_s}")
         py = policy.decide(sim.view)
-        learned.network_decide(sim.state, sim.native_policy_array(spec), sim.t_s, scratch)
+        learned.network_decide(sim.kernel_state, sim.native_policy_array(spec), sim.t_s, scratch)
         ok, oj, os_, orate, otarget = scratch
         np.testing.assert_array_equal(ok, py.kind, err_msg=f"t = {sim.t_s}")
         np.testing.assert_array_equal(oj, py.job)

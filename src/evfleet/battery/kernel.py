@@ -52,6 +52,7 @@ from evfleet.battery.state import (
     BatteryParams,
     BatteryState,
 )
+from evfleet.jit import njit
 
 # Plain ints: numba freezes module-level globals as compile-time constants.
 WAN_RAINFLOW = 0
@@ -108,7 +109,7 @@ _STATEFUL_OPTIONS: dict[str, Any] = {"cache": True, "error_model": "numpy", "_nr
 _stateful = nb.njit(**_STATEFUL_OPTIONS)
 
 
-@nb.njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def stage_of(p: BatteryParams, soh: float) -> int:
     """Stage index k (0-based): 0 if SoH > soh_above[0], 1 if SoH > soh_above[1], else 2 (spec 3.3)."""
     if soh > p.soh_above[0]:
@@ -118,7 +119,7 @@ def stage_of(p: BatteryParams, soh: float) -> int:
     return 2
 
 
-@nb.njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def stage_value(table: tuple[float, ...], k: int) -> float:
     """table[k] of a 3-stage tuple, read at constant indices (a runtime tuple index compiles to a switch)."""
     if k == 0:
@@ -128,7 +129,7 @@ def stage_value(table: tuple[float, ...], k: int) -> float:
     return table[2]
 
 
-@nb.njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def c_rate_factor(p: BatteryParams, k: int, c_per_h: float) -> float:
     """C-rate stress factor f_C = (clip(c, c_lo, c_hi) / c_ref)^(1/beta_k) (spec 3.4).
 
@@ -143,7 +144,7 @@ def c_rate_factor(p: BatteryParams, k: int, c_per_h: float) -> float:
     return (c / p.c_ref_per_h) ** stage_value(p.inv_beta, k)
 
 
-@nb.njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def temperature_factor(p: BatteryParams, k: int, temp_c: float) -> float:
     """Temperature stress factor f_T = exp(-psi_k (1/T~ - 1/T_ref)), T~ clamped (spec 3.4).
 
@@ -160,7 +161,7 @@ def temperature_factor(p: BatteryParams, k: int, temp_c: float) -> float:
     return 1.0
 
 
-@nb.njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def _rainflow_push(rf: F64, rf_len: I64, rf_tail: F64, v: int, x: float, ia: float) -> float:
     """Push signal value x onto row v of the rainflow residual; return the damage increment (spec 3.4).
 
@@ -221,7 +222,7 @@ def _rainflow_push(rf: F64, rf_len: I64, rf_tail: F64, v: int, x: float, ia: flo
     return dd
 
 
-@nb.njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def calendar_loss(p: BatteryParams, q_cal: float, soc: float, temp_c: float, dur_h: float) -> float:
     """Calendar-loss increment over dur_h at mean SoC and temperature, sqrt-time law (spec 3.6).
 
@@ -244,7 +245,7 @@ def calendar_loss(p: BatteryParams, q_cal: float, soc: float, temp_c: float, dur
     return k_cal * tau / (math.sqrt(t_eq + tau) + math.sqrt(t_eq))
 
 
-@nb.njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def _wan_cycle_loss(p: BatteryParams, q: float, e0: float, rf: F64, rf_len: I64, rf_tail: F64,
                     v: int, de: float, dur_h: float, temp_c: float) -> float:
     """Cycle loss (fraction of Q_nom) of one clipped segment under wan_rainflow or wan_kernel (3.4, 3.5)."""
@@ -265,7 +266,7 @@ def _wan_cycle_loss(p: BatteryParams, q: float, e0: float, rf: F64, rf_len: I64,
     return p.kappa * dd * p.damage_per_cycle * c_rate_factor(p, k, c) * temperature_factor(p, k, temp_c)
 
 
-@nb.njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def _ua_at(i: int, x: float) -> float:
     """Ua at SoC x inside table cell i (linear between the nodes), V."""
     return UA_TABLE[i] + (UA_TABLE[i + 1] - UA_TABLE[i]) * (x * UA_CELLS - i)
@@ -278,7 +279,7 @@ SERIES_Z = 1e-2
 SERIES_Z_WIDE = 0.25
 
 
-@nb.njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def expm1_over_z(z: float) -> float:
     """expm1(z) / z, 1 at z = 0, to full precision (the series near 0 avoids cancellation and the division)."""
     a = abs(z)
@@ -292,7 +293,7 @@ def expm1_over_z(z: float) -> float:
     return math.expm1(z) / z
 
 
-@nb.njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def mean_exp_ua(lam: float, sa: float, sb: float) -> float:
     """Mean of exp(lam Ua(s)) over s between sa and sb (a point value when they are equal).
 
@@ -331,7 +332,7 @@ def mean_exp_ua(lam: float, sa: float, sb: float) -> float:
     return total / (hi - lo)
 
 
-@nb.njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def _lfp_temperature_terms(p: BatteryParams, temp_c: float) -> tuple[float, float, float]:
     """(exp(p2/T), p3/T, exp(p7/T) + exp(-p8/T)) at temp_c; precomputed in p at its constant temperature.
 
@@ -344,7 +345,7 @@ def _lfp_temperature_terms(p: BatteryParams, temp_c: float) -> tuple[float, floa
     return math.exp(c[1] / t_k), c[2] / t_k, math.exp(c[7] / t_k) + math.exp(-c[8] / t_k)
 
 
-@nb.njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def power_state_step(y0: float, dx: float, k: float, p: float) -> float:
     """Increment of a state on the trajectory y = k x^p over dx (BLAST-Lite's power-law state equation).
 
@@ -357,7 +358,7 @@ def power_state_step(y0: float, dx: float, k: float, p: float) -> float:
     return k * p * (y0 / k) ** ((p - 1.0) / p) * dx
 
 
-@nb.njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def _lfp_accumulate(p: BatteryParams, ch: F64, v: int, sa: float, sb: float, h: float,
                     temp_c: float) -> None:
     """Add a linear SoC ramp sa -> sb over h hours at temp_c to vehicle v's open chunk."""
@@ -375,7 +376,7 @@ def _lfp_accumulate(p: BatteryParams, ch: F64, v: int, sa: float, sb: float, h: 
     ch[v, CH_KTEMP] += h * exp_cyc
 
 
-@nb.njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def _lfp_close(p: BatteryParams, ch: F64, v: int, q_init: float, q_cal: float, q_cyc: float,
                q_kwh: float, e_kwh: float) -> tuple[float, float]:
     """Close vehicle v's chunk: one state update of both losses from its mean rates; open the next chunk.
@@ -410,7 +411,7 @@ def _lfp_close(p: BatteryParams, ch: F64, v: int, q_init: float, q_cal: float, q
     return q_cal, q_cyc
 
 
-@nb.njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def _lfp_advance(p: BatteryParams, st: BatteryState, v: int, de: float, dur_h: float, temp_c: float) -> None:
     """nrel_lfp_250ah: run a clipped constant-power segment (or rest, de = 0) through the chunks.
 
@@ -463,7 +464,7 @@ def _lfp_advance(p: BatteryParams, st: BatteryState, v: int, de: float, dur_h: f
     st.energy_kwh[v] = e
 
 
-@nb.njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def _reference_loss(
     p: BatteryParams, q: float, e: float, dw: float, dur_h: float, temp_c: float
 ) -> tuple[float, float]:
@@ -589,7 +590,7 @@ def idle(p: BatteryParams, st: BatteryState, v: int, dur_h: float, temp_c: float
     return q0 - q
 
 
-@nb.njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def max_charge_kw(p: BatteryParams, soc: float) -> float:
     """Vehicle (battery-side) charging limit at SoC under the CC-CV taper, kW (spec section 6).
 
@@ -616,7 +617,7 @@ def charge_power_kw(p: BatteryParams, port_kw: float, efficiency: float, soc: fl
     return min(efficiency * port_kw, max_charge_kw(p, soc))
 
 
-@nb.njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def charge_energy(p: BatteryParams, capacity_kwh: float, energy_kwh: float, p_batt_kw: float, dur_h: float,
                   target_soc: float) -> tuple[float, float]:
     """Energy a battery takes in dur_h at offered power p_batt_kw under the CC-CV taper (no state change).

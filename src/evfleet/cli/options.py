@@ -52,3 +52,12 @@ def parse_sets(items: Iterable[str], key: str = "PATH", example: str = "") -> di
             raise ConfigError(f"--set {item!r}: expected {key}=VALUE" + (f", e.g. {example}" if example else ""))
         out[k.strip()] = parse_value(v.strip())
     return out
+
+
+def compile_engine_first() -> None:
+    """Before a command simulates: compile the engine if numba's cache does not hold it, saying so on stderr."""
+    import sys
+
+    from evfleet.experiments.compile import ensure_compiled
+
+    ensure_compiled(lambda line: print(line, file=sys.stderr, flush=True))

@@ -123,8 +123,10 @@ def _plot(args: argparse.Namespace) -> int:
 
 
 def _reproduce(args: argparse.Namespace) -> int:
+    from evfleet.cli.options import compile_engine_first
     from evfleet.experiments.reproduce import reproduce_paper
 
+    compile_engine_first()
     paper = reproduce_paper(args.out, quick=args.quick, data_dir=args.data_dir, policy_path=args.policy,
                             train_policy=not args.no_train, train_steps=args.train_steps, workers=args.workers,
                             log=print)

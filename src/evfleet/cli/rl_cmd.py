@@ -60,6 +60,7 @@ def _overrides(pairs: list[str]) -> dict[str, Any]:
 
 
 def _train(args: argparse.Namespace) -> int:
+    from evfleet.cli.options import compile_engine_first
     from evfleet.config import load_scenario
     from evfleet.rl.train import train
 
@@ -67,6 +68,7 @@ def _train(args: argparse.Namespace) -> int:
     if args.set:
         scenario = scenario.with_overrides(_overrides(args.set))
     command = ["evfleet", "rl", "train", *sys.argv[3:]] if sys.argv[1:3] == ["rl", "train"] else None
+    compile_engine_first()
     res = train(
         scenario, out=args.out, timesteps=args.timesteps, seed=args.seed, n_envs=args.n_envs,
         policy=args.policy, log_dir=args.log_dir, data_dir=args.data_dir, progress_bar=not args.no_progress,
@@ -82,8 +84,10 @@ def _train(args: argparse.Namespace) -> int:
 
 
 def _evaluate(args: argparse.Namespace) -> int:
+    from evfleet.cli.options import compile_engine_first
     from evfleet.rl.train import REWARD_TERMS, evaluate
 
+    compile_engine_first()
     rows = evaluate(args.model, args.scenario, episodes=args.episodes, seed=args.seed, data_dir=args.data_dir)
     if args.json:
         for r in rows:

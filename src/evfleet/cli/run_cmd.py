@@ -40,7 +40,7 @@ def register(sub: Any) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from evfleet.cli.options import parse_sets
+    from evfleet.cli.options import compile_engine_first, parse_sets
     from evfleet.config import load_scenario
     from evfleet.errors import ConfigError
     from evfleet.experiments.runner import format_summary, resume_run, run_scenario
@@ -55,6 +55,7 @@ def _run(args: argparse.Namespace) -> int:
                 f"--resume DIR continues the run exactly as it was started (scenario, seed, policy and horizon from "
                 f"DIR/scenario.toml); {', '.join(ignored)} cannot be changed on resume. Start a new run instead."
             )
+        compile_engine_first()
         summary = resume_run(Path(args.resume), data_dir=args.data_dir, progress=progress)
         print(format_summary(summary))
         print(f"run directory: {args.resume}")
@@ -94,6 +95,7 @@ def _run(args: argparse.Namespace) -> int:
         sc = sc.with_overrides(over)
     if out is None:
         print("evfleet: no --out DIR given; results are not written", file=sys.stderr)
+    compile_engine_first()
     summary = run_scenario(sc, out, data_dir=args.data_dir, progress=progress, overwrite=args.overwrite)
     print(format_summary(summary))
     if out is not None:

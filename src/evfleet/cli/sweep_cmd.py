@@ -75,7 +75,7 @@ def with_sets(cfg: SweepConfig, sets: dict[str, Any]) -> SweepConfig:
 
 
 def _sweep(args: argparse.Namespace) -> int:
-    from evfleet.cli.options import parse_sets
+    from evfleet.cli.options import compile_engine_first, parse_sets
     from evfleet.config.sweep import load_sweep
     from evfleet.experiments.sweep import run_sweep
 
@@ -87,6 +87,7 @@ def _sweep(args: argparse.Namespace) -> int:
             print(f"{r.run_id}  {ov}")
         print(f"{len(runs)} runs", file=sys.stderr)
         return 0
+    compile_engine_first()  # once here, not in every worker at the same time
     with _executor(args) as ex:
         res = run_sweep(cfg, args.out, executor=ex, resume=args.resume, data_dir=args.data_dir,
                         progress=not args.quiet, source_text=Path(args.config).read_text(encoding="utf-8"))
@@ -106,11 +107,13 @@ def _sweep(args: argparse.Namespace) -> int:
 
 
 def _search(args: argparse.Namespace) -> int:
+    from evfleet.cli.options import compile_engine_first
     from evfleet.config.sweep import load_search
     from evfleet.experiments.search import run_search
 
     cfg = load_search(args.config)
     cfg.validate()
+    compile_engine_first()
     with _executor(args) as ex:
         res = run_search(cfg, args.out, executor=ex, resume=args.resume, data_dir=args.data_dir,
                          progress=not args.quiet, source_text=Path(args.config).read_text(encoding="utf-8"))

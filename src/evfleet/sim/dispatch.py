@@ -17,6 +17,7 @@ import numba as nb
 import numpy as np
 
 from evfleet.arrays import B8, F64, I32, I64
+from evfleet.jit import njit
 
 #: Cost given to a forbidden (too far) pair in the batch matrix; above any sum of real costs, so the
 #: matching first maximises the number of allowed pairs, then minimises their total cost.
@@ -149,7 +150,7 @@ def _debruijn_table() -> tuple[int, I64]:
 _DEBRUIJN, _DEBRUIJN_TABLE = _debruijn_table()
 
 
-@nb.njit(cache=True, inline="always")
+@njit(cache=True, _nrt=False)
 def _lowest_bit(x: int) -> int:
     """Position of the lowest set bit of a non-zero int64 (de Bruijn multiplication)."""
     lsb = x & -x
@@ -277,7 +278,7 @@ BOUND_MAX_VEHICLES = 256
 BOUND_SLACK_KWH = 1e-6
 
 
-@nb.njit(cache=True, inline="always")
+@njit(cache=True, _nrt=False)
 def _reach_zone(zx: ZoneIndex, v: int, cost: F64, held: B8,
                 max_cost: float) -> int:
     """Member v's zone when v is not held and its zone's cost is finite and within max_cost, else -1."""

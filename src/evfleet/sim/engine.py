@@ -44,6 +44,7 @@ from evfleet.sim.api import (
 )
 from evfleet.sim.dispatch import new_zone_index, visit_order
 from evfleet.sim.grid_events import resolve_grid_events
+from evfleet.sim.kernel_ref import KernelRef, kernel_ref
 from evfleet.sim.operations import REPOSITION_DEMAND, REPOSITION_NAMES
 from evfleet.sim.recorder import Recorder, Sink
 from evfleet.traffic.kernel import TravelKernel, time_bucket
@@ -161,13 +162,14 @@ class Simulator:
         rec_events = scenario.output.event_log if record_events is None else bool(record_events)
         self.record = bool(record)
         self.record_events = rec_events or keep_events or "events" in (sinks or {})
+        self._ref_of: KS.KernelState | None = None
         self.state: KS.KernelState = self._new_state()
-        K.index_idle(self.state)
+        K.index_idle(self.kernel_state)
         self._pol_off = np.zeros(KS.N_POL)
         self._native_orders = KS.new_order_arrays(n)
         self.recorder = Recorder(self, keep_events=keep_events, keep_jobs=keep_jobs, sinks=sinks)
         self._load_jobs_until(self.start_s + self.tick_s)
-        K.prepare(self.state)
+        K.prepare(self.kernel_state)
         self.view = SimView(self)
 
     def _build_fleet(self, soc0: float | npt.ArrayLike | None, soh0: float | npt.ArrayLike | None) -> None:
@@ -309,6 +311,14 @@ class Simulator:
         )
 
     # ------------------------------------------------------------------ state groups
+    @property
+    def kernel_state(self) -> KernelRef:
+        """`state` as the compiled kernels take it, by reference (built anew after a group was replaced)."""
+        if self._ref_of is not self.state:
+            self._ref = kernel_ref(self.state)
+            self._ref_of = self.state
+        return self._ref
+
     ctr: I64 = _in_state("counters.ctr", "Integer counters (C_* of evfleet.sim.state).")
     acc: F64 = _in_state("counters.acc", "Float accumulators (A_*).")
     hist: I64 = _in_state("counters.hist", "Seconds per fleet-power bin of HIST_BIN_KW.")
@@ -478,7 +488,7 @@ class Simulator:
                         f"vehicle {v}: serve job {j}: the vehicle is {status.name}; only IDLE, WAITING or CHARGING "
                         "vehicles can take a job (a vehicle on a job or driving finishes its leg first)"
                     )
-        K.apply_orders(self.state, KS.OrderArrays(
+        K.apply_orders(self.kernel_state, KS.OrderArrays(
             kind, job, np.asarray(orders.station, dtype=np.int64), np.asarray(orders.rate_kw, dtype=np.float64),
             np.asarray(orders.target_soc, dtype=np.float64),
         ))
@@ -567,7 +577,10 @@ class Simulator:
         while self.t_s < t_s:
             self._load_jobs_until(min(t_s, self.t_s + SECONDS_PER_DAY) + self.tick_s)
             pol = self._pol_off if native is None else self.native_policy_array(native, t_s)
-            code = K.advance(self.state, t_s, pol, self._native_orders)
+            code = K.advance(self.kernel_state, t_s, pol, self._native_orders)
+            while code == K.NEED_DECISION:
+                K.learned_decision(self.kernel_state, pol, self._native_orders)
+                code = K.advance(self.kernel_state, t_s, pol, self._native_orders)
             if code == K.NEED_FLUSH:
                 self.recorder.drain()
             elif code == K.NEED_GROW:  # a tick may log more events than the buffer holds: enlarge it
@@ -698,7 +711,7 @@ class Simulator:
             self.ctr[c] = 0
         if self._grid_schedule.t_s.size:  # the limit in force is a kernel constant, not saved state
             self.ep[KS.EP_GRID_LIMIT] = self._fleet_limit_in_force()
-        K.index_idle(self.state)
+        K.index_idle(self.kernel_state)
 
     def _fleet_limit_in_force(self) -> float:
         """The nominal fleet-wide limit (EP_GRID_NOM) under the grid schedule's fleet cap now, kW.

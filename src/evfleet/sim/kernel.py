@@ -195,6 +195,7 @@ from evfleet.fleet.state import (
     FleetBlocks,
 )
 from evfleet.fleet.status import VehicleStatus
+from evfleet.jit import njit as plain_njit
 from evfleet.sim.api import OrderKind
 from evfleet.sim.dispatch import (
     BOUND_MAX_VEHICLES,
@@ -210,6 +211,7 @@ from evfleet.sim.dispatch import (
     zone_remove,
 )
 from evfleet.sim.events import EventKind
+from evfleet.sim.kernel_ref import KernelRef
 from evfleet.sim.learned import network_decide
 from evfleet.sim.operations import (
     REPOSITION_DEMAND,
@@ -396,7 +398,6 @@ from evfleet.sim.state import (
     TS_STATUS,
     TS_T,
     TS_WAITING,
-    KernelState,
     OrderArrays,
 )
 from evfleet.traffic.kernel import sample_travel, time_bucket
@@ -419,7 +420,8 @@ def _drop_stale_cache() -> None:
     pkg = here.parents[1]
     deps = ("battery/kernel.py", "battery/state.py", "traffic/kernel.py", "charging/power.py",
             "charging/stations.py", "fleet/state.py", "fleet/status.py", "demand/jobs.py", "sim/api.py",
-            "sim/dispatch.py", "sim/events.py", "sim/operations.py", "sim/state.py", "units.py", "rng.py",
+            "sim/dispatch.py", "sim/events.py", "sim/operations.py", "sim/state.py", "sim/kernel_ref.py", "jit.py",
+            "units.py", "rng.py",
             "charging/schedule.py", "fleet/maintenance.py", "sim/learned.py")
     digest = hashlib.sha256()
     for rel in deps:
@@ -473,24 +475,24 @@ EV_SHIFT_END, EV_SHIFT_START = int(_EK.SHIFT_END), int(_EK.SHIFT_START)
 #: (perf). Functions that allocate (`_dispatch_batch`, `_allocate`, `np.median` in `_record_timeseries_row`) and
 #: the entry points called from Python keep it. A function compiled this way must not create an array.
 _NO_RC_OPTIONS: dict[str, Any] = {"cache": True, "_nrt": False}
-_no_rc = nb.njit(**_NO_RC_OPTIONS)
+_no_rc = plain_njit(**_NO_RC_OPTIONS)
 #: An explicit `_nrt=True` for the functions that allocate: a callee that does not set the option inherits
 #: its caller's, so without it a function called from a `_no_rc` one would lose the runtime it needs.
 _RC_OPTIONS: dict[str, Any] = {"cache": True, "_nrt": True}
-_rc = nb.njit(**_RC_OPTIONS)
+_rc = plain_njit(**_RC_OPTIONS)
 
 #: SoC within this of a target counts as reached (avoids endless sub-second top-ups from rounding).
 SOC_EPS = 1e-9
 
 #: Return codes of `advance`.
-DONE, NEED_FLUSH, NEED_GROW = 0, 1, 2
+DONE, NEED_FLUSH, NEED_GROW, NEED_DECISION = 0, 1, 2, 3
 
 # ----------------------------------------------------------------------------------------------------
 # small helpers
 
 
 @_no_rc
-def _log(ks: KernelState, t: float, v: int, kind: int, a: int, x: float) -> None:
+def _log(ks: KernelRef, t: float, v: int, kind: int, a: int, x: float) -> None:
     """Append an event-log row (when the event log is on)."""
     if ks.params.ep[EP_REC_EVENTS] == 0.0:
         return
@@ -546,7 +548,7 @@ def _heap_pop(ht: F64, hv: I64, ctr: I64) -> tuple[float, int]:
 
 
 @_no_rc
-def _push_event(ks: KernelState, v: int) -> None:
+def _push_event(ks: KernelRef, v: int) -> None:
     """Put vehicle v's next event on the tick heap."""
     _heap_push(ks.work.heap_t, ks.work.heap_v, ks.counters.ctr, ks.fleet.vf[VF_EVENT, v], v)
 
@@ -631,12 +633,12 @@ def _advance_to(vi: I64, vf: F64, sf: F64, acc: F64, bp: BatteryParams, bs: Batt
     _sync(vf, bp, bs, v)
 
 
-@nb.njit(cache=True, inline="always")
+@_no_rc
 def _moving(st: int) -> bool:
     return st == TO_PICKUP or st == WITH_PASSENGER or st == TO_CHARGER or st == REPOSITIONING
 
 
-@nb.njit(cache=True, inline="always")
+@_no_rc
 def _count_km(vf: F64, acc: F64, v: int, st: int, dk: float) -> None:
     """Add dk km driven in status st to the odometer, the fleet distance and its empty-km category."""
     vf[VF_ODO, v] += dk
@@ -653,7 +655,7 @@ def _count_km(vf: F64, acc: F64, v: int, st: int, dk: float) -> None:
 
 
 @_no_rc
-def _advance_vehicle(ks: KernelState, v: int, t: float) -> None:
+def _advance_vehicle(ks: KernelRef, v: int, t: float) -> None:
     """`_advance_to` on the state."""
     _advance_to(ks.fleet.vi, ks.fleet.vf, ks.stations.sf, ks.counters.acc, ks.bp, ks.bs, v, t)
 
@@ -663,7 +665,7 @@ def _advance_vehicle(ks: KernelState, v: int, t: float) -> None:
 
 
 @_no_rc
-def _idle_add(ks: KernelState, v: int) -> None:
+def _idle_add(ks: KernelRef, v: int) -> None:
     """Vehicle v becomes IDLE: into the idle list and its zone's set of the dispatch index (the only place)."""
     vi, ctr = ks.fleet.vi, ks.counters.ctr
     zone_add(ks.idle_zones, vi[VI_ZONE, v], v)
@@ -677,7 +679,7 @@ def _idle_add(ks: KernelState, v: int) -> None:
 
 
 @_no_rc
-def _note_join(ks: KernelState, v: int) -> None:
+def _note_join(ks: KernelRef, v: int) -> None:
     """Vehicle v joins the available set: the dispatch cache counts it as not offered and raises its bounds."""
     key = ks.work.dispatch_key
     if key[DK_JOINS] == 0:
@@ -691,7 +693,7 @@ def _note_join(ks: KernelState, v: int) -> None:
 
 
 @_no_rc
-def _drop_dispatch_cache(ks: KernelState) -> None:
+def _drop_dispatch_cache(ks: KernelRef) -> None:
     """Nothing of the dispatch cache holds (orders may have released held vehicles): Work's DISPATCH_KEY_NONE."""
     key = ks.work.dispatch_key
     for i in range(key.shape[0]):
@@ -699,7 +701,7 @@ def _drop_dispatch_cache(ks: KernelState) -> None:
 
 
 @_no_rc
-def _idle_remove(ks: KernelState, v: int) -> None:
+def _idle_remove(ks: KernelRef, v: int) -> None:
     """Vehicle v leaves IDLE: out of the idle list and the dispatch index."""
     vi, ctr = ks.fleet.vi, ks.counters.ctr
     zone_remove(ks.idle_zones, v)
@@ -716,7 +718,7 @@ def _idle_remove(ks: KernelState, v: int) -> None:
 
 
 @nb.njit(cache=True)
-def index_idle(ks: KernelState) -> None:
+def index_idle(ks: KernelRef) -> None:
     """Rebuild the dispatch index from the idle list (at the start and after a checkpoint is loaded)."""
     vi = ks.fleet.vi
     zx = ks.idle_zones
@@ -734,7 +736,7 @@ def index_idle(ks: KernelState) -> None:
 
 
 @_no_rc
-def _start_leg(ks: KernelState, v: int, t: float, dest: int, status: int, dur_s: float, dist_km: float) -> None:
+def _start_leg(ks: KernelRef, v: int, t: float, dest: int, status: int, dur_s: float, dist_km: float) -> None:
     vi, vb, vf = ks.fleet
     bs = ks.bs
     _idle_remove(ks, v)
@@ -757,7 +759,7 @@ def _start_leg(ks: KernelState, v: int, t: float, dest: int, status: int, dur_s:
 
 
 @_no_rc
-def _drive_to(ks: KernelState, v: int, t: float, dest: int, status: int, b: int, event: int, arg: int) -> None:
+def _drive_to(ks: KernelRef, v: int, t: float, dest: int, status: int, b: int, event: int, arg: int) -> None:
     """Start a leg of vehicle v in `status` to zone `dest`, its travel drawn in bucket b, and log `event` (arg)."""
     vi, vb, vf = ks.fleet
     dur, dist = sample_travel(ks.tk, vi[VI_ZONE, v], dest, b, ks.rng)
@@ -766,7 +768,7 @@ def _drive_to(ks: KernelState, v: int, t: float, dest: int, status: int, b: int,
 
 
 @_no_rc
-def _depart_pickup(ks: KernelState, v: int, j: int, t: float) -> None:
+def _depart_pickup(ks: KernelRef, v: int, j: int, t: float) -> None:
     vi, vb, vf = ks.fleet
     ji = ks.jobs.ji
     c = j - ks.counters.ctr[C_JOB_BASE]
@@ -779,7 +781,7 @@ def _depart_pickup(ks: KernelState, v: int, j: int, t: float) -> None:
 
 
 @_no_rc
-def _depart_charger(ks: KernelState, v: int, s: int, t: float) -> None:
+def _depart_charger(ks: KernelRef, v: int, s: int, t: float) -> None:
     vi, vb, vf = ks.fleet
     si = ks.stations.si
     b = time_bucket(ks.tk, t, int(ks.params.ep[EP_WEEKDAY]))
@@ -795,7 +797,7 @@ def _depart_charger(ks: KernelState, v: int, s: int, t: float) -> None:
 
 
 @_no_rc
-def _become_idle(ks: KernelState, v: int, t: float) -> None:
+def _become_idle(ks: KernelRef, v: int, t: float) -> None:
     vi, vb, vf = ks.fleet
     ep = ks.params.ep
     ctr = ks.counters.ctr
@@ -908,7 +910,7 @@ def _discharge_plan(vi: I64, vf: F64, sf: F64, acc: F64, bs: BatteryState, v: in
 
 
 @_no_rc
-def _plan(ks: KernelState, v: int, t: float, t_end: float) -> None:
+def _plan(ks: KernelRef, v: int, t: float, t_end: float) -> None:
     """Plan v's charging or discharging over [t, t_end)."""
     vi, vb, vf = ks.fleet
     if vb[VB_DISCHARGE, v]:
@@ -918,7 +920,7 @@ def _plan(ks: KernelState, v: int, t: float, t_end: float) -> None:
 
 
 @_no_rc
-def _plug(ks: KernelState, v: int, s: int, p: int, t: float, in_tick: bool, t_end: float) -> None:
+def _plug(ks: KernelRef, v: int, s: int, p: int, t: float, in_tick: bool, t_end: float) -> None:
     vi, _, vf = ks.fleet
     si, sf, pv, _ = ks.stations
     ctr, acc, _ = ks.counters
@@ -978,7 +980,7 @@ def _dequeue(si: I64, qu: I64, s: int, v: int) -> None:
 
 
 @_no_rc
-def _take_queue_head(ks: KernelState, s: int, t: float) -> int:
+def _take_queue_head(ks: KernelRef, s: int, t: float) -> int:
     """The first vehicle queued at station s leaves the queue at t (battery advanced to t); returns it."""
     si, _, _, qu = ks.stations
     w = qu[s, 0]
@@ -988,7 +990,7 @@ def _take_queue_head(ks: KernelState, s: int, t: float) -> int:
 
 
 @_no_rc
-def _unplug(ks: KernelState, v: int, t: float, in_tick: bool, t_end: float) -> None:
+def _unplug(ks: KernelRef, v: int, t: float, in_tick: bool, t_end: float) -> None:
     """End v's session at t (its battery already advanced to t); give the port to the queue head."""
     vi, _, vf = ks.fleet
     si, sf, pv, _ = ks.stations
@@ -1024,7 +1026,7 @@ def _unplug(ks: KernelState, v: int, t: float, in_tick: bool, t_end: float) -> N
 
 
 @_no_rc
-def _strand(ks: KernelState, v: int, t: float) -> None:
+def _strand(ks: KernelRef, v: int, t: float) -> None:
     """Vehicle v's battery reaches 0 kWh at t mid-leg: the rest of its energy is spent, it enters RECOVERY."""
     vi, vb, vf = ks.fleet
     ji = ks.jobs.ji
@@ -1074,7 +1076,7 @@ def _strand(ks: KernelState, v: int, t: float) -> None:
 
 
 @_no_rc
-def _recover(ks: KernelState, v: int, t: float) -> None:
+def _recover(ks: KernelRef, v: int, t: float) -> None:
     vi, _, vf = ks.fleet
     acc = ks.counters.acc
     bp, bs = ks.bp, ks.bs
@@ -1091,7 +1093,7 @@ def _recover(ks: KernelState, v: int, t: float) -> None:
 
 
 @_no_rc
-def _leg_done(ks: KernelState, v: int, t: float) -> None:
+def _leg_done(ks: KernelRef, v: int, t: float) -> None:
     """After a drop-off or a repositioning move: a deferred charge order, the event rule, or IDLE."""
     vi, vb, vf = ks.fleet
     pol = ks.ops.pol
@@ -1111,7 +1113,7 @@ def _leg_done(ks: KernelState, v: int, t: float) -> None:
 
 
 @_no_rc
-def _on_event(ks: KernelState, v: int, t: float, t_end: float) -> None:
+def _on_event(ks: KernelRef, v: int, t: float, t_end: float) -> None:
     vi, vb, vf = ks.fleet
     si, sf, pv, qu = ks.stations
     ji, jf = ks.jobs
@@ -1203,7 +1205,7 @@ def _on_event(ks: KernelState, v: int, t: float, t_end: float) -> None:
 
 
 @_no_rc
-def _prepare_boundary(ks: KernelState, t: int) -> None:
+def _prepare_boundary(ks: KernelRef, t: int) -> None:
     """Make the state consistent for tick boundary t: visible jobs, rejections, station limits."""
     sf = ks.stations.sf
     ji = ks.jobs.ji
@@ -1267,7 +1269,7 @@ def _any_up(si: I64) -> bool:
 
 
 @_no_rc
-def _nearest_up(ks: KernelState, s: int, z: int, b: int) -> int:
+def _nearest_up(ks: KernelRef, s: int, z: int, b: int) -> int:
     """Station s if it is up, else the nearest station that is up (expected time, ties lower index), else s."""
     si = ks.stations.si
     if si[SI_DOWN, s] == 0:
@@ -1283,7 +1285,7 @@ def _nearest_up(ks: KernelState, s: int, z: int, b: int) -> int:
 
 
 @_no_rc
-def _apply_downtime(ks: KernelState, t: int) -> None:
+def _apply_downtime(ks: KernelRef, t: int) -> None:
     """At a tick start, vehicles at a down station leave for the nearest one up; one back up fills its ports.
 
     Queued vehicles go first, in queue order, then plugged ones in port order. At a station that is up,
@@ -1319,7 +1321,7 @@ def _apply_downtime(ks: KernelState, t: int) -> None:
 
 
 @_no_rc
-def _move_off_failed_ports(ks: KernelState, s: int, t: float) -> None:
+def _move_off_failed_ports(ks: KernelRef, s: int, t: float) -> None:
     """Vehicles plugged into station s's failed ports are unplugged and queue at its front, in port order."""
     vi, _, vf = ks.fleet
     si, _, pv, qu = ks.stations
@@ -1360,7 +1362,7 @@ def _maint_request(vb: B8, vf: F64, v: int, dur_s: float, reason: int) -> None:
 
 
 @_no_rc
-def _maint_due(ks: KernelState, v: int) -> bool:
+def _maint_due(ks: KernelRef, v: int) -> bool:
     """Whether v is due for maintenance (first applying the odometer rule to its odometer now)."""
     vb, vf = ks.fleet.vb, ks.fleet.vf
     if vf[VF_ODO, v] >= vf[VF_MAINT_NEXT_KM, v]:
@@ -1372,7 +1374,7 @@ def _maint_due(ks: KernelState, v: int) -> bool:
 
 
 @_no_rc
-def _out_of_service(ks: KernelState, v: int, until: float) -> None:
+def _out_of_service(ks: KernelRef, v: int, until: float) -> None:
     """Vehicle v (just freed, as `_become_idle` leaves it) is out of service (MAINTENANCE) until `until`."""
     vi, vb, vf = ks.fleet
     _idle_remove(ks, v)
@@ -1385,7 +1387,7 @@ def _out_of_service(ks: KernelState, v: int, until: float) -> None:
 
 
 @_no_rc
-def _enter_maintenance(ks: KernelState, v: int, t: float) -> None:
+def _enter_maintenance(ks: KernelRef, v: int, t: float) -> None:
     """Due vehicle v (just freed, as `_become_idle` leaves it) goes out of service until t + its duration."""
     vb, vf = ks.fleet.vb, ks.fleet.vf
     _out_of_service(ks, v, t + vf[VF_MAINT_DUE_S, v])
@@ -1396,7 +1398,7 @@ def _enter_maintenance(ks: KernelState, v: int, t: float) -> None:
 
 
 @_no_rc
-def _end_maintenance(ks: KernelState, v: int, t: float) -> None:
+def _end_maintenance(ks: KernelRef, v: int, t: float) -> None:
     vf = ks.fleet.vf
     if ks.fleet.vb[VB_OFF_SHIFT, v]:
         _end_off_shift(ks, v, t)
@@ -1407,7 +1409,7 @@ def _end_maintenance(ks: KernelState, v: int, t: float) -> None:
 
 
 @_no_rc
-def _apply_vehicle_downtime(ks: KernelState, t: int) -> None:
+def _apply_vehicle_downtime(ks: KernelRef, t: int) -> None:
     """At a tick start: the requests due by t, then due vehicles that are free enough go out of service."""
     vi, vb, _ = ks.fleet
     si, _, _, qu = ks.stations
@@ -1448,7 +1450,7 @@ def _apply_vehicle_downtime(ks: KernelState, t: int) -> None:
 
 
 @_no_rc
-def _enter_off_shift(ks: KernelState, v: int, t: float) -> None:
+def _enter_off_shift(ks: KernelRef, v: int, t: float) -> None:
     """Vehicle v (just freed, as `_become_idle` leaves it) goes off shift until its shift_until time."""
     vb, vf = ks.fleet.vb, ks.fleet.vf
     _out_of_service(ks, v, vf[VF_SHIFT_UNTIL, v])
@@ -1460,7 +1462,7 @@ def _enter_off_shift(ks: KernelState, v: int, t: float) -> None:
 
 
 @_no_rc
-def _end_off_shift(ks: KernelState, v: int, t: float) -> None:
+def _end_off_shift(ks: KernelRef, v: int, t: float) -> None:
     vb, vf = ks.fleet.vb, ks.fleet.vf
     vb[VB_OFF_SHIFT, v] = False
     vf[VF_OFF_S, v] += t - vf[VF_OFF_START, v]
@@ -1469,7 +1471,7 @@ def _end_off_shift(ks: KernelState, v: int, t: float) -> None:
 
 
 @_no_rc
-def _dispatch(ks: KernelState, t: int) -> None:
+def _dispatch(ks: KernelRef, t: int) -> None:
     """Dispatch at a tick boundary: nearest-vehicle (jobs in release order) or the batch matching."""
     if ks.params.ep[EP_DISPATCH] == 0.0:
         ji = ks.jobs.ji
@@ -1504,7 +1506,7 @@ def _dispatch(ks: KernelState, t: int) -> None:
 
 
 @_no_rc
-def _nearest_idle(ks: KernelState, j: int, b: int) -> int:
+def _nearest_idle(ks: KernelRef, j: int, b: int) -> int:
     """The available (IDLE, not held) vehicle nearest to job j's pickup in bucket b, or -1 (evfleet.sim.dispatch).
 
     The least expected travel time within `max_pickup_s` among vehicles passing the range check (on
@@ -1549,7 +1551,7 @@ def _nearest_idle(ks: KernelState, j: int, b: int) -> int:
 
 
 @_rc
-def _dispatch_batch(ks: KernelState, t: int) -> None:
+def _dispatch_batch(ks: KernelRef, t: int) -> None:
     """Min-cost assignment of the waiting jobs to the available vehicles (forbidden: too far or short of range)."""
     vi, vb, _ = ks.fleet
     ji, jf = ks.jobs
@@ -1605,7 +1607,7 @@ def _dispatch_batch(ks: KernelState, t: int) -> None:
             _depart_pickup(ks, v, jobs[jj], ft)
 
 
-@nb.njit(cache=True, inline="always")
+@_no_rc
 def _has_range(bs: BatteryState, bp: BatteryParams, rk: F64, jf: F64, b: int, z: int, pz: int,
                v: int, c: int) -> bool:
     """Range check of dispatch: v's energy covers the pickup drive (`ops.range_km`) plus job column c's need."""
@@ -1614,7 +1616,7 @@ def _has_range(bs: BatteryState, bp: BatteryParams, rk: F64, jf: F64, b: int, z:
 
 
 @_no_rc
-def _release_job(ks: KernelState, j: int, t: float) -> None:
+def _release_job(ks: KernelRef, j: int, t: float) -> None:
     """Job j is released at t (mid-tick): it goes to the nearest available vehicle, if any (ties: lower index)."""
     ctr = ks.counters.ctr
     ctr[C_RELEASED] = j + 1
@@ -1630,7 +1632,7 @@ def _release_job(ks: KernelState, j: int, t: float) -> None:
 
 
 @_no_rc
-def _take_waiting(ks: KernelState, v: int, t: float) -> None:
+def _take_waiting(ks: KernelRef, v: int, t: float) -> None:
     """Vehicle v became available at t (mid-tick): it takes the oldest waiting job it can reach in time.
 
     Every waiting job had no reachable available vehicle before, so this is the job-centric
@@ -1660,7 +1662,7 @@ def _take_waiting(ks: KernelState, v: int, t: float) -> None:
 
 
 @_no_rc
-def _try_reposition(ks: KernelState, v: int, t: float) -> None:
+def _try_reposition(ks: KernelRef, v: int, t: float) -> None:
     """IDLE vehicle v (no job found) drives to the repositioning rule's target, energy permitting.
 
     Its energy must cover the drive there and on to the target's nearest station plus the reserve
@@ -1698,7 +1700,7 @@ def _try_reposition(ks: KernelState, v: int, t: float) -> None:
 
 
 @_no_rc
-def _allocate(ks: KernelState, t0: float, t1: float) -> None:
+def _allocate(ks: KernelRef, t0: float, t1: float) -> None:
     """Share the tick's charging power (`allocate_into`, in the scratch rows of `ks.work`) and plan each plug."""
     vi, vb, vf = ks.fleet
     sf = ks.stations.sf
@@ -1778,7 +1780,7 @@ def _check_limits(sf: F64, ep: F64, acc: F64) -> None:
 
 
 @_no_rc
-def sync_all(ks: KernelState, t: float) -> None:
+def sync_all(ks: KernelRef, t: float) -> None:
     """Advance every battery to t (before a decision or a recorded snapshot)."""
     vi, _, vf = ks.fleet
     sf = ks.stations.sf
@@ -1788,7 +1790,7 @@ def sync_all(ks: KernelState, t: float) -> None:
 
 
 @_no_rc
-def _record_power(ks: KernelState, grid_kwh: float) -> None:
+def _record_power(ks: KernelRef, grid_kwh: float) -> None:
     """Peaks, time above delta, excess energy and the power histogram of the tick that just ended."""
     ep = ks.params.ep
     ctr, acc, hist = ks.counters
@@ -1815,7 +1817,7 @@ def _record_power(ks: KernelState, grid_kwh: float) -> None:
 
 
 @_rc
-def _record_timeseries_row(ks: KernelState, t1: int) -> None:
+def _record_timeseries_row(ks: KernelRef, t1: int) -> None:
     """A fleet time-series row for the interval ending at t1 (means over its ticks)."""
     vi, _, vf = ks.fleet
     sf = ks.stations.sf
@@ -1855,7 +1857,7 @@ def _record_timeseries_row(ks: KernelState, t1: int) -> None:
 
 
 @_no_rc
-def _record_daily_rows(ks: KernelState, t1: int) -> None:
+def _record_daily_rows(ks: KernelRef, t1: int) -> None:
     """One row per vehicle for the day ending at t1."""
     vi, vb, vf = ks.fleet
     ctr = ks.counters.ctr
@@ -1888,7 +1890,7 @@ def _record_daily_rows(ks: KernelState, t1: int) -> None:
 
 
 @_no_rc
-def _record_tick(ks: KernelState, grid_kwh: float, t1: int) -> None:
+def _record_tick(ks: KernelRef, grid_kwh: float, t1: int) -> None:
     ep = ks.params.ep
     _record_power(ks, grid_kwh)
     if ep[EP_RECORD] == 0.0:
@@ -1904,7 +1906,7 @@ def _record_tick(ks: KernelState, grid_kwh: float, t1: int) -> None:
 
 
 @_no_rc
-def tick(ks: KernelState) -> None:
+def tick(ks: KernelRef) -> None:
     """Simulate one tick [t0, t0 + tick_s) from a prepared boundary t0 = ctr[C_T] (see the module docstring)."""
     vi, vb, vf = ks.fleet
     sf = ks.stations.sf
@@ -1979,7 +1981,7 @@ def tick(ks: KernelState) -> None:
 
 
 @_no_rc
-def _buffers_code(ks: KernelState) -> int:
+def _buffers_code(ks: KernelRef) -> int:
     """DONE when every record buffer has room for the next tick, else NEED_FLUSH or NEED_GROW.
 
     NEED_GROW: the event buffer is empty and still smaller than the events the tick may log.
@@ -2007,7 +2009,7 @@ def _buffers_code(ks: KernelState) -> int:
 
 
 @nb.njit(cache=True)
-def advance(ks: KernelState, t_end: int, pol: F64, orders: OrderArrays) -> int:
+def advance(ks: KernelRef, t_end: int, pol: F64, orders: OrderArrays) -> int:
     """Run ticks until ctr[C_T] >= t_end, then advance every battery to it.
 
     With `pol[POL_ON]`, a compiled policy (a threshold rule, or a learned network: evfleet.sim.learned)
@@ -2015,7 +2017,9 @@ def advance(ks: KernelState, t_end: int, pol: F64, orders: OrderArrays) -> int:
     Python loop `apply_orders(decide(view)); advance_until(next decision)` would. Returns NEED_FLUSH
     early, at a boundary, when a buffer is nearly full or more jobs must be loaded (NEED_GROW: the event
     buffer must be enlarged), or when a price rule's per-decision table ends (POL_TAB_END: the engine
-    builds the next one).
+    builds the next one). A learned network decides outside it: at its decision times `advance` returns
+    NEED_DECISION, the engine calls `learned_decision`, then `advance` again (so the network is compiled
+    only for the runs that use it).
     """
     ctr = ks.counters.ctr
     tick_s = int(ks.params.ep[EP_TICK])
@@ -2034,19 +2038,18 @@ def advance(ks: KernelState, t_end: int, pol: F64, orders: OrderArrays) -> int:
             return NEED_FLUSH
         t = ctr[C_T]
         if native and (t - start) % interval == 0 and ctr[C_LAST_DECISION] != t:
+            if pol[POL_KIND] == POLICY_NETWORK:
+                return NEED_DECISION
             ctr[C_LAST_DECISION] = t
             sync_all(ks, float(t))
-            if pol[POL_KIND] == POLICY_NETWORK:
-                network_decide(ks, pol, t, orders)
-            else:
-                _native_decide(ks.fleet, pol, t, orders)
+            _native_decide(ks.fleet, pol, t, orders)
             _apply_orders(ks, orders)
         tick(ks)
     sync_all(ks, float(ctr[C_T]))
     return DONE
 
 
-@nb.njit(cache=True, inline="always")
+@_no_rc
 def _in_window(pol: F64, t: float) -> bool:
     """Whether t lies in the native policy's daily window (always, without one)."""
     ws = pol[POL_WSTART]
@@ -2057,7 +2060,7 @@ def _in_window(pol: F64, t: float) -> bool:
     return (ws <= h < we) if ws <= we else (h >= ws or h < we)
 
 
-@nb.njit(cache=True, inline="always")
+@_no_rc
 def _rule_wants(pol: F64, st: int, soc: float) -> bool:
     """The threshold / uncontrolled rule for a free vehicle in status st at soc: charge?"""
     need = st != RECOVERY and st != RETIRED and soc < pol[POL_LOW]
@@ -2073,7 +2076,7 @@ def _rule_charges(pol: F64, t: float, st: int, soc: float, short: bool) -> bool:
 
 
 @_no_rc
-def _short_of_range(ks: KernelState, v: int) -> bool:
+def _short_of_range(ks: KernelRef, v: int) -> bool:
     """policy.min_range_km: v's km left after the reserve and the drive to its nearest station is below it."""
     ep = ks.params.ep
     km = ((ks.bs.energy_kwh[v] - ep[EP_RESERVE_KWH]) / ks.bp.consumption_kwh_per_km
@@ -2114,7 +2117,7 @@ def _native_decide(fleet: FleetBlocks, pol: F64, t: int, orders: OrderArrays) ->
         _v2g_decide(fleet, pol, t, orders)
 
 
-@nb.njit(cache=True, inline="always")
+@_no_rc
 def _table_row(pol: F64, t: float) -> int:
     """Offset in `pol` of the price rules' table row of decision time t."""
     return N_POL + int((t - pol[POL_TAB_T0]) // pol[POL_INTERVAL]) * int(pol[POL_ROW])
@@ -2178,19 +2181,29 @@ def _price_aware_decide(fleet: FleetBlocks, pol: F64, t: int, orders: OrderArray
 
 
 @nb.njit(cache=True)
-def prepare(ks: KernelState) -> None:
+def learned_decision(ks: KernelRef, pol: F64, orders: OrderArrays) -> None:
+    """The learned network's decision at the current time (`advance` returned NEED_DECISION): its orders, applied."""
+    t = ks.counters.ctr[C_T]
+    ks.counters.ctr[C_LAST_DECISION] = t
+    sync_all(ks, float(t))
+    network_decide(ks, pol, t, orders)
+    _apply_orders(ks, orders)
+
+
+@nb.njit(cache=True)
+def prepare(ks: KernelRef) -> None:
     """Prepare the boundary at the current time (call once at the start, after loading jobs)."""
     _prepare_boundary(ks, ks.counters.ctr[C_T])
 
 
 @nb.njit(cache=True)
-def apply_orders(ks: KernelState, orders: OrderArrays) -> None:
+def apply_orders(ks: KernelRef, orders: OrderArrays) -> None:
     """Apply validated orders at the current boundary, in vehicle index order (rules: evfleet.sim.api)."""
     _apply_orders(ks, orders)
 
 
 @_no_rc
-def _apply_orders(ks: KernelState, orders: OrderArrays) -> None:
+def _apply_orders(ks: KernelRef, orders: OrderArrays) -> None:
     vi, vb, vf = ks.fleet
     si, _, _, qu = ks.stations
     ctr = ks.counters.ctr

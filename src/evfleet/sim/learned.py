@@ -28,6 +28,7 @@ from evfleet.demand.jobs import JobState
 from evfleet.fleet.state import VB_HELD, VB_PENDING, VF_BUSY, VF_POWER, VF_SOC, VF_SOH, VI_STATUS, VI_ZONE
 from evfleet.fleet.status import VehicleStatus
 from evfleet.sim.api import OrderKind
+from evfleet.sim.kernel_ref import KernelRef
 from evfleet.sim.state import (
     C_HEAD,
     C_JOB_BASE,
@@ -36,7 +37,6 @@ from evfleet.sim.state import (
     EP_WEEKDAY,
     JI_STATE,
     N_POL,
-    KernelState,
     OrderArrays,
 )
 from evfleet.traffic.kernel import time_bucket
@@ -163,7 +163,7 @@ def actions(net: F64, veh: F64, glob: F64) -> F32:
 
 
 @nb.njit(cache=True)
-def observe(ks: KernelState, t: int) -> tuple[F64, F64]:
+def observe(ks: KernelRef, t: int) -> tuple[F64, F64]:
     """`PerVehicleEncoder.encode` of the kernel state at time t: (per-vehicle rows (n, fv), context (g,)).
 
     Values are rounded to float32 as the encoder's are. Call after `sync_all` at t.
@@ -218,7 +218,7 @@ def observe(ks: KernelState, t: int) -> tuple[F64, F64]:
 
 
 @nb.njit(cache=True)
-def network_decide(ks: KernelState, pol: F64, t: int, orders: OrderArrays) -> None:
+def network_decide(ks: KernelRef, pol: F64, t: int, orders: OrderArrays) -> None:
     """The orders of the packed network in `pol[N_POL:]` at time t (those of `action_orders(decode_action)`).
 
     A vehicle whose rescaled charge value (a + 1) / 2 exceeds 0.5 gets CHARGE (nearest station, until told)

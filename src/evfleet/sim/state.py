@@ -1,7 +1,8 @@
 """The compiled engine's state, named: groups of plain arrays (numba-friendly NamedTuples) and their layouts.
 
-`KernelState` is what every kernel of `evfleet.sim.kernel` takes; the Simulator builds it and replaces a
-group when one of its arrays is reallocated (jobs grow, the event buffer grows). Groups:
+`KernelState` is the state the Simulator builds, reads and checkpoints; it replaces a group when one of its
+arrays is reallocated (jobs grow, the event buffer grows). The compiled kernels of `evfleet.sim.kernel` take
+it by reference, as a `evfleet.sim.kernel_ref.KernelRef` holding the same groups. Groups:
 
 - `fleet` (`FleetBlocks`, rows `VI_*`/`VB_*`/`VF_*` of `evfleet.fleet.state`): per-vehicle state;
 - `stations` (`StationBlocks`, rows `SI_*`/`SF_*` of `evfleet.charging.stations`): ports, queues, power;

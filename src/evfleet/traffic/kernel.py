@@ -30,6 +30,7 @@ import numba as nb
 import numpy as np
 
 from evfleet.arrays import F64, I32, I64, U64
+from evfleet.jit import njit
 from evfleet.rng import next_double
 from evfleet.units import DAYS_PER_YEAR, SECONDS_PER_DAY, SECONDS_PER_HOUR
 
@@ -85,7 +86,7 @@ class TravelKernel(NamedTuple):
     support: F64
 
 
-@nb.njit(cache=True, inline="always")
+@njit(cache=True, _nrt=False)
 def time_bucket(k: TravelKernel, t_s: float, start_weekday: int) -> int:
     """Time bucket of sim time `t_s` (s since midnight of a day with weekday `start_weekday`, 0 = Monday).
 
@@ -132,21 +133,21 @@ NORMAL_VARIANCE = float(
 )
 
 
-@nb.njit(cache=True, inline="always")
+@njit(cache=True, _nrt=False)
 def _std_normal(rng_state: U64) -> float:
     x = next_double(rng_state) * NORMAL_TABLE_SIZE
     i = int(x)
     return _NORMAL_Q[i] + (_NORMAL_Q[i + 1] - _NORMAL_Q[i]) * (x - i)
 
 
-@nb.njit(cache=True, inline="always")
+@njit(cache=True, _nrt=False)
 def _normal_pair(rng_state: U64) -> tuple[float, float]:
     """Two independent (truncated, see NORMAL_TABLE_SIZE) standard normals from two uniforms."""
     z1 = _std_normal(rng_state)
     return z1, _std_normal(rng_state)
 
 
-@nb.njit(cache=True, inline="always")
+@njit(cache=True, _nrt=False)
 def _draw(
     params: F64, support: F64, d: int, rng_state: U64
 ) -> tuple[float, float]:
@@ -182,7 +183,7 @@ def _sample_path(
     return dur * params[scale, 0], dist * params[scale, 1]
 
 
-@nb.njit(cache=True, inline="always")
+@njit(cache=True, _nrt=False)
 def sample_travel(
     k: TravelKernel, oi: int, di: int, b: int, rng_state: U64
 ) -> tuple[float, float]:
