@@ -1,9 +1,11 @@
-"""Engine compile time: a 1-day demo run from an empty numba cache, then the same run warm, in one run.
+"""Engine compile time: a 1-day demo run from an empty numba cache, serially and as `evfleet compile` does it.
 
 Each run is a fresh subprocess with `NUMBA_CACHE_DIR` (and `XDG_CACHE_HOME`, the traffic-fit cache) in a new
-folder, so the first compiles the whole engine and the second loads it from that cache. The cold run prints
-numba's own timers of its slowest compiled functions (dispatcher metadata, per signature; a function's timer
-includes the callees compiled inside it) and the number of specialisations compiled.
+folder. First the run compiles the whole engine itself, in one process: it prints numba's own timers of the
+slowest compiled functions (dispatcher metadata, per signature; a function's time includes the callees
+compiled inside it) and the number of specialisations. Then, in another empty cache, `compile_engine` (two
+processes where there are two cores) followed by the same run, and that run again warm: the baseline the
+compile costs are measured against.
 
 Usage: python benchmarks/bench_compile.py [--top 10] [--days 1]
 """
@@ -21,6 +23,9 @@ import time
 CHILD = r"""
 import json, sys, time
 t0 = time.perf_counter()
+if sys.argv[2] == "ahead":
+    from evfleet.experiments.compile import compile_engine
+    compile_engine()
 from evfleet.config import load_builtin
 from evfleet.experiments.runner import prepare, run_scenario
 sc = load_builtin("demo").with_overrides({"clock.horizon_days": float(sys.argv[1])})
@@ -47,10 +52,10 @@ print(json.dumps({"import_prepare_s": t1 - t0, "run_s": t2 - t1, "n_sigs": n_sig
 """
 
 
-def child_run(days: float, cache: str) -> tuple[float, dict[str, object]]:
+def child_run(days: float, cache: str, mode: str = "run") -> tuple[float, dict[str, object]]:
     env = dict(os.environ, NUMBA_CACHE_DIR=os.path.join(cache, "numba"), XDG_CACHE_HOME=os.path.join(cache, "xdg"))
     t0 = time.perf_counter()
-    out = subprocess.run([sys.executable, "-c", CHILD, str(days)], env=env, capture_output=True, text=True)
+    out = subprocess.run([sys.executable, "-c", CHILD, str(days), mode], env=env, capture_output=True, text=True)
     wall = time.perf_counter() - t0
     if out.returncode:
         sys.exit(f"the run failed (exit {out.returncode}):\n{out.stderr[-4000:]}")
@@ -65,10 +70,14 @@ def main() -> None:
     with tempfile.TemporaryDirectory(prefix="evfleet-compile-") as cache:
         cold, info = child_run(a.days, cache)
         report_cold(cold, info, a.top)
+    with tempfile.TemporaryDirectory(prefix="evfleet-compile-") as cache:
+        ahead, _ = child_run(a.days, cache, "ahead")
         warm, winfo = child_run(a.days, cache)
+    print(f"compile_engine then the run (empty cache): {ahead:.1f} s wall")
     print(f"warm (cached):      {warm:.1f} s wall (import+prepare {winfo['import_prepare_s']:.1f} s, "
           f"run {winfo['run_s']:.1f} s)")
-    print(f"compile cost: {cold - warm:.1f} s (cold / warm = {cold / warm:.1f}x)")
+    print(f"compile cost: serial {cold - warm:.1f} s, compile_engine {ahead - warm:.1f} s "
+          f"(cold / warm = {cold / warm:.1f}x and {ahead / warm:.1f}x)")
 
 
 def report_cold(cold: float, info: dict[str, object], top: int) -> None:

@@ -1,4 +1,9 @@
-"""Shared test fixtures: the real data folder `../shared/data` (skipped cleanly when absent)."""
+"""Shared test fixtures: the real data folder `../shared/data` (skipped cleanly when absent).
+
+A session that collects tests compiles the engine first when numba's cache does not hold it (a fresh clone,
+an edited kernel), in two processes (`evfleet.experiments.compile`), instead of serially inside the first
+test that runs a simulation.
+"""
 
 from __future__ import annotations
 
@@ -9,6 +14,17 @@ from pathlib import Path
 import pytest
 
 SHARED_DATA = Path(os.environ.get("EVFLEET_TEST_DATA", Path(__file__).resolve().parents[2] / "shared" / "data"))
+
+
+def pytest_collection_finish(session: pytest.Session) -> None:
+    """Compile the engine ahead when tests were collected and the cache is cold (the first run says so)."""
+    if not session.items or session.config.option.collectonly:
+        return
+    from evfleet.experiments.compile import compile_engine, engine_cached, first_run_notice
+
+    if not engine_cached():
+        print(f"\n{first_run_notice()}", flush=True)
+        print(f"compiled in {compile_engine():.0f} s", flush=True)
 
 
 @pytest.fixture(scope="session")

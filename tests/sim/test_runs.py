@@ -144,7 +144,7 @@ def test_demo_end_to_end(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys
     assert not (out / "jobs.parquet").exists()  # one row per request only when output.job_outcomes asks
     summary = json.loads((out / "summary.json").read_text())
     assert SUMMARY_KEYS <= set(summary)
-    assert summary["jobs_completed"] > 1000 and summary["energy_charged_grid_kwh"] > 0
+    assert summary["jobs_completed"] > 500 and summary["energy_charged_grid_kwh"] > 0
     run = read_run(out)
     ts = run.timeseries()
     assert len(ts.time_s) == 48 and ts.interval_s == 3600

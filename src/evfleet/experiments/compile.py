@@ -32,7 +32,7 @@ COMPILE_ESTIMATE_S = {2: 40, 1: 75}
 
 def engine_cached() -> bool:
     """Whether numba's cache holds the compiled engine for these sources (so a run starts at once)."""
-    if nb.config.DISABLE_JIT:
+    if getattr(nb.config, "DISABLE_JIT", False):
         return True  # nothing is compiled
     try:
         entries: tuple[Any, ...] = (K.advance, K.prepare, K.index_idle)
