@@ -86,8 +86,9 @@ vehicle that ends a trip or a move with no deferred charge order applies the pol
 low_soc, or with policy.min_range_km its km left after the reserve and `ops.station_km` of its zone below
 that: to the nearest station at the policy's rate and target) instead of becoming IDLE.
 
-State: every kernel takes the run's `KernelState` (`evfleet.sim.state`), a NamedTuple of groups of plain
-arrays, so a call names what it passes and a row index names what it reads:
+State: every kernel takes the run's state by reference, a `KernelRef` (`evfleet.sim.kernel_ref`: the
+groups of `evfleet.sim.state.KernelState`, one pointer wide, so every signature stays small and compiles
+fast), so a call names what it passes and a row index names what it reads:
 
 - `ks.fleet` (vi, vb, vf: rows VI_*, VB_*, VF_* of `evfleet.fleet.state`), `ks.stations` (si, sf, port,
   queue: rows SI_*, SF_* of `evfleet.charging.stations`), `ks.jobs` (ji, jf: rows JI_*, JF_*);
@@ -405,11 +406,11 @@ from evfleet.units import SECONDS_PER_DAY, SECONDS_PER_HOUR
 
 
 def _drop_stale_cache() -> None:
-    """Drop this module's numba cache when a module it compiles in changed since the cache was written.
+    """Drop this module's (and `learned`'s) numba cache when a module they compile in changed since.
 
-    Numba keys its on-disk cache on this file alone, but these kernels inline compiled code of other
-    modules (battery, traffic, charging, fleet layout); in a development checkout a change there would
-    otherwise leave a stale (or, after a layout change, crashing) cache.
+    Numba keys a function's on-disk cache on its own file alone, but these kernels link compiled code of
+    other modules (battery, traffic, charging, fleet layout); in a development checkout a change there
+    would otherwise leave a stale (or, after a layout change, crashing) cache.
     """
     import hashlib
     from pathlib import Path
@@ -421,8 +422,7 @@ def _drop_stale_cache() -> None:
     deps = ("battery/kernel.py", "battery/state.py", "traffic/kernel.py", "charging/power.py",
             "charging/stations.py", "fleet/state.py", "fleet/status.py", "demand/jobs.py", "sim/api.py",
             "sim/dispatch.py", "sim/events.py", "sim/operations.py", "sim/state.py", "sim/kernel_ref.py", "jit.py",
-            "units.py", "rng.py",
-            "charging/schedule.py", "fleet/maintenance.py", "sim/learned.py")
+            "units.py", "rng.py", "charging/schedule.py", "fleet/maintenance.py", "sim/learned.py")
     digest = hashlib.sha256()
     for rel in deps:
         try:
@@ -437,7 +437,7 @@ def _drop_stale_cache() -> None:
     except OSError:
         pass
     try:
-        for f in cache.glob("kernel.*.nb[ic]"):
+        for f in [*cache.glob("kernel.*.nb[ic]"), *cache.glob("learned.*.nb[ic]")]:
             f.unlink(missing_ok=True)
         cache.mkdir(exist_ok=True)
         stamp.write_text(digest.hexdigest())
