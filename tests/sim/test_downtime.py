@@ -11,7 +11,7 @@ import pytest
 from test_parity import assert_same, run_both
 
 from conftest import base_scenario
-from evfleet.config.grid_events import DowntimeConfig, read_outages
+from evfleet.config.grid_events import read_outages
 from evfleet.errors import ConfigError
 from evfleet.fleet.status import VehicleStatus
 from evfleet.policies import EightyTwentyPolicy, ThresholdPolicy
@@ -149,9 +149,9 @@ def test_downtime_config_is_validated_naming_the_field(tmp_path: Path) -> None:
     with pytest.raises(ConfigError, match=r"row 2: ports = '1.5' must be a whole number"):
         read_outages(str(f))
     with pytest.raises(ConfigError, match=r"downtime\.vehicle_every_km = -5\.0 is out of range"):
-        DowntimeConfig(vehicle_every_km=-5.0)
+        base_scenario(**{"downtime.vehicle_every_km": -5.0})
     with pytest.raises(ConfigError, match=r"downtime\.vehicle_service_h = 0\.0 is out of range"):
-        DowntimeConfig(vehicle_service_h=0.0)
+        base_scenario(**{"downtime.vehicle_service_h": 0.0})
     with pytest.raises(ConfigError, match=r"ports = 3 is more than station 'a' has \(2\)"):
         base_scenario(**{"downtime.outages": [{"station": "a", "start_s": 0, "end_s": 60, "ports": 3}]})
     with pytest.raises(ConfigError, match="ports = 0 is out of range"):

@@ -114,14 +114,14 @@ def test_shift_schedule_windows() -> None:
 
 def test_shifts_config_is_validated_naming_the_field() -> None:
     """Bad shift settings are errors that name the field and value."""
-    with pytest.raises(ConfigError, match=r"shifts\.schedule\.start_h = 24\.0 is out of range"):
-        Shift(start_h=24.0, length_h=10.0)
-    with pytest.raises(ConfigError, match=r"shifts\.schedule\.length_h = 0\.0 is out of range"):
-        Shift(start_h=6.0, length_h=0.0)
+    with pytest.raises(ConfigError, match=r"shifts\.schedule\[0\]\.start_h = 24\.0 is out of range"):
+        base_scenario(shifts={"schedule": [{"start_h": 24.0, "length_h": 10.0}]})
+    with pytest.raises(ConfigError, match=r"shifts\.schedule\[1\]\.length_h = 0\.0 is out of range"):
+        base_scenario(shifts={"schedule": [{"start_h": 0.0, "length_h": 6.0}, {"start_h": 6.0, "length_h": 0.0}]})
     with pytest.raises(ConfigError, match=r"shifts\.schedule: give at least one shift"):
         ShiftsConfig()
     with pytest.raises(ConfigError, match=r"shifts\.handover_min = -1\.0 is out of range"):
-        ShiftsConfig(schedule=(Shift(start_h=0.0, length_h=24.0),), handover_min=-1.0)
+        base_scenario(shifts={"schedule": [{"start_h": 0.0, "length_h": 24.0}], "handover_min": -1.0})
     two = ({"start_h": 6.0, "length_h": 12.0}, {"start_h": 18.0, "length_h": 12.0})
     with pytest.raises(ConfigError, match=r"shifts\.groups = \[3, 4\] sums to 7, but fleet\.size = 8"):
         base_scenario(shifts={"schedule": list(two), "assign": "groups", "groups": [3, 4]})

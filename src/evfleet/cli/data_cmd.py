@@ -8,7 +8,7 @@ import json
 import sys
 from typing import Any
 
-from evfleet.cli.options import add_group
+from evfleet.cli.options import add_group, at_least, positive
 from evfleet.config.cities import CITY_NAMES
 
 
@@ -45,7 +45,7 @@ def register(sub: Any) -> None:
     chi = dlsub.add_parser("chicago", help="Chicago taxi trips starting in [--start, --end) via the Socrata API")
     chi.add_argument("--start", required=True, type=_date, metavar="YYYY-MM-DD")
     chi.add_argument("--end", required=True, type=_date, metavar="YYYY-MM-DD", help="exclusive")
-    chi.add_argument("--page-rows", type=int, default=50_000, help="rows per API request ($limit)")
+    chi.add_argument("--page-rows", type=at_least(1), default=50_000, help="rows per API request ($limit)")
     chi.add_argument("--base-url", help="portal host (default $EVFLEET_CHICAGO_BASE_URL or the official one)")
     _common_download(chi)
     chi.set_defaults(func=_download_chicago)
@@ -60,8 +60,8 @@ def register(sub: Any) -> None:
 
 def _common_download(p: argparse.ArgumentParser) -> None:
     p.add_argument("--cache", metavar="DIR", help="cache root (default: the evfleet cache dir / data)")
-    p.add_argument("--retries", type=int, default=3, help="resumes after a dropped connection (default 3)")
-    p.add_argument("--timeout", type=float, default=60.0, help="socket timeout per request, s")
+    p.add_argument("--retries", type=at_least(0), default=3, help="resumes after a dropped connection (default 3)")
+    p.add_argument("--timeout", type=positive, default=60.0, help="socket timeout per request, s")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import argparse
+import math
 import tomllib
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from typing import Any
 
 from evfleet.errors import ConfigError
@@ -17,6 +19,44 @@ def add_group(sub: Any, name: str, help_text: str, dest: str, metavar: str = "AC
     """
     group = sub.add_parser(name, help=help_text)
     return group.add_subparsers(dest=dest, metavar=metavar, required=True)
+
+
+def at_least(lo: int) -> Callable[[str], int]:
+    """An argparse `type` for a whole number >= `lo`; argparse's error names the option.
+
+    >>> at_least(1)("3")
+    3
+    >>> at_least(1)("0")
+    Traceback (most recent call last):
+    ...
+    argparse.ArgumentTypeError: must be a whole number of at least 1, got '0'
+    """
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            value = lo - 1
+        if value < lo:
+            raise argparse.ArgumentTypeError(f"must be a whole number of at least {lo}, got {text!r}")
+        return value
+
+    parse.__name__ = f"whole number >= {lo}"
+    return parse
+
+
+def positive(text: str) -> float:
+    """An argparse `type` for a finite number > 0 (a timeout, a horizon); argparse's error names the option.
+
+    >>> positive("2.5")
+    2.5
+    """
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"must be a finite number above 0, got {text!r}")
+    return value
 
 
 def parse_value(text: str) -> Any:

@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from evfleet.cli.options import add_group
+from evfleet.cli.options import add_group, at_least
 from evfleet.experiments.figures import FIGURE_NAMES
 
 
@@ -52,9 +52,9 @@ def register(sub: Any) -> None:
                                                        "bundled one if any, else one trained here)")
     paper.add_argument("--no-train", action="store_true",
                        help="without --policy, do not train one: run the 80-20 baseline only")
-    paper.add_argument("--train-steps", type=int, metavar="N",
+    paper.add_argument("--train-steps", type=at_least(1), metavar="N",
                        help="PPO steps when training the learned policy (default: the paper's 10000; 512 quick)")
-    paper.add_argument("--workers", type=int, default=None, metavar="N",
+    paper.add_argument("--workers", type=at_least(0), default=None, metavar="N",
                        help="parallel runs (default: one per core; 0 = in this process)")
     paper.set_defaults(func=_reproduce)
 

@@ -7,7 +7,7 @@ import json
 import sys
 from typing import Any
 
-from evfleet.cli.options import add_group
+from evfleet.cli.options import add_group, at_least
 
 
 def register(sub: Any) -> None:
@@ -21,10 +21,11 @@ def register(sub: Any) -> None:
         "The model archive records the command, seed, timesteps and library versions.",
     )
     tr.add_argument("--scenario", required=True, help="built-in name (paper-nyc, demo, ...) or TOML file")
-    tr.add_argument("--timesteps", type=int, default=10_000, help="environment steps (default 10000, the paper's)")
+    tr.add_argument("--timesteps", type=at_least(1), default=10_000,
+                    help="environment steps (default 10000, the paper's)")
     tr.add_argument("--out", required=True, help="model file to write (.zip)")
-    tr.add_argument("--seed", type=int, default=0, help="seed of PPO and the environments (default 0)")
-    tr.add_argument("--n-envs", type=int, default=1, help="parallel environments (worker processes when > 1)")
+    tr.add_argument("--seed", type=at_least(0), default=0, help="seed of PPO and the environments (default 0)")
+    tr.add_argument("--n-envs", type=at_least(1), default=1, help="parallel environments (worker processes when > 1)")
     tr.add_argument("--log-dir", help="write progress.csv, TensorBoard events and episodes.csv here")
     tr.add_argument(
         "--policy", choices=("flat", "per-vehicle"), default="flat",
@@ -42,8 +43,8 @@ def register(sub: Any) -> None:
     ev = rsub.add_parser("evaluate", help="run a model's deterministic policy on env episodes; print reward terms")
     ev.add_argument("--model", required=True, help="MODEL.zip from `evfleet rl train`")
     ev.add_argument("--scenario", help="scenario (default: the one the model was trained on)")
-    ev.add_argument("--episodes", type=int, default=5, help="episodes (seeds seed, seed + 1, ...; default 5)")
-    ev.add_argument("--seed", type=int, default=0, help="first episode seed (default 0)")
+    ev.add_argument("--episodes", type=at_least(1), default=5, help="episodes (seeds seed, seed + 1, ...; default 5)")
+    ev.add_argument("--seed", type=at_least(0), default=0, help="first episode seed (default 0)")
     ev.add_argument("--data-dir", help="root of the trip data")
     ev.add_argument("--json", action="store_true", help="print one JSON object per episode")
     ev.set_defaults(func=_evaluate)

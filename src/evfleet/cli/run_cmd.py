@@ -7,6 +7,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from evfleet.cli.options import at_least, positive
+
 
 def register(sub: Any) -> None:
     """Add the `run` subcommand."""
@@ -19,17 +21,17 @@ def register(sub: Any) -> None:
     p.add_argument("scenario_pos", nargs="?", metavar="SCENARIO", help="built-in scenario name or TOML file")
     p.add_argument("--scenario", dest="scenario_opt", metavar="NAME", help="built-in scenario name or TOML file")
     p.add_argument("--out", metavar="DIR", help="run directory to write")
-    p.add_argument("--years", type=float, help="override the horizon, years of 365 days")
-    p.add_argument("--days", type=float, help="override the horizon, days")
+    p.add_argument("--years", type=positive, help="override the horizon, years of 365 days")
+    p.add_argument("--days", type=positive, help="override the horizon, days")
     p.add_argument("--policy", metavar="NAME",
                    help="eighty-twenty, threshold, uncontrolled, module:Class or ppo:PATH.zip")
     p.add_argument("--dispatch", choices=["nearest-vehicle", "batch"], help="override policy.dispatch")
-    p.add_argument("--seed", type=int, help="override the scenario seed")
+    p.add_argument("--seed", type=at_least(0), help="override the scenario seed")
     p.add_argument("--data-dir", metavar="DIR", help="root of the trip data (default: $EVFLEET_DATA or the cache)")
-    p.add_argument("--tick", type=int, metavar="S", help="override clock.tick_s")
+    p.add_argument("--tick", type=at_least(1), metavar="S", help="override clock.tick_s")
     p.add_argument("--set", action="append", default=[], metavar="PATH=VALUE",
                    help="override any scenario field, e.g. --set grid.limit_kw=300 (TOML value syntax)")
-    p.add_argument("--checkpoint-every", type=float, metavar="DAYS", help="write a resumable checkpoint this often")
+    p.add_argument("--checkpoint-every", type=positive, metavar="DAYS", help="write a resumable checkpoint this often")
     p.add_argument("--resume", metavar="DIR", help="continue an interrupted run from its last checkpoint (with its "
                    "own scenario, seed, policy and horizon: only --data-dir and --no-progress may be given)")
     p.add_argument("--overwrite", action="store_true",

@@ -8,6 +8,8 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from evfleet.cli.options import at_least
+
 if TYPE_CHECKING:
     from evfleet.config.sweep import SweepConfig
 
@@ -19,7 +21,7 @@ def _parser(sub: Any, what: str, file_metavar: str, help_text: str, description:
     p.add_argument("--out", required=True, metavar="DIR", help=f"the {what} directory (new or empty)")
     p.add_argument("--resume", action="store_true",
                    help=f"continue the {what} in --out: keep runs complete on disk, rerun missing or failed ones")
-    p.add_argument("--workers", type=int, default=None, metavar="N",
+    p.add_argument("--workers", type=at_least(0), default=None, metavar="N",
                    help="local worker processes (default: all cores; 0 = run in this process)")
     p.add_argument("--ray-address", default=None, metavar="ADDR|auto",
                    help="run on the Ray cluster at ADDR ('auto' = the local cluster); needs evfleet[distributed]")
@@ -51,8 +53,6 @@ def _executor(args: argparse.Namespace) -> Any:
 
     if args.ray_address and args.workers is not None:
         raise ConfigError("--workers and --ray-address cannot be combined: Ray decides how many runs go at once")
-    if args.workers is not None and args.workers < 0:
-        raise ConfigError(f"--workers {args.workers} must be 0 or more")
     return make_executor(args.workers, args.ray_address)
 
 

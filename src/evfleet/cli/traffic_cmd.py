@@ -9,7 +9,7 @@ import tomllib
 from pathlib import Path
 from typing import Any
 
-from evfleet.cli.options import add_group
+from evfleet.cli.options import add_group, at_least
 from evfleet.config.cities import CITY_NAMES
 
 
@@ -31,12 +31,12 @@ def register(sub: Any) -> None:
     ev.add_argument("trips", nargs="+", help="held-out trip file(s)")
     ev.add_argument("--json", action="store_true", help="print the full report as JSON")
     ev.add_argument("--plot", metavar="DIR", help="write observed-vs-sampled plots of the busiest pairs here")
-    ev.add_argument("--min-trips", type=int, default=30, help="trips a pair needs for a per-pair KS (30)")
-    ev.add_argument("--min-cell-trips", type=int, default=10,
+    ev.add_argument("--min-trips", type=at_least(1), default=30, help="trips a pair needs for a per-pair KS (30)")
+    ev.add_argument("--min-cell-trips", type=at_least(1), default=10,
                     help="trips a (pair, bucket) cell needs for the expected-duration error (10)")
-    ev.add_argument("--samples-per-trip", type=int, default=10, help="model draws per held-out trip (10)")
-    ev.add_argument("--plot-pairs", type=int, default=12, help="busiest pairs to plot (12)")
-    ev.add_argument("--seed", type=int, default=0, help="seed of the draws (0)")
+    ev.add_argument("--samples-per-trip", type=at_least(1), default=10, help="model draws per held-out trip (10)")
+    ev.add_argument("--plot-pairs", type=at_least(1), default=12, help="busiest pairs to plot (12)")
+    ev.add_argument("--seed", type=at_least(0), default=0, help="seed of the draws (0)")
     ev.set_defaults(func=_evaluate)
 
     info = tsub.add_parser("info", help="print a model file's fit report and settings")

@@ -53,9 +53,15 @@ def check_range(
 
 
 def bounded(
-    default: T, lo: float | None = None, hi: float | None = None, *, lo_open: bool = False, hi_open: bool = False
-) -> T:
+    default: Any = dataclasses.MISSING, lo: float | None = None, hi: float | None = None, *, lo_open: bool = False,
+    hi_open: bool = False,
+) -> Any:
     """A dataclass field with its default and the range `check_bounds` enforces (the arguments of `check_range`).
+
+    Every numeric field of a config section is declared this way (a test walks the Scenario to hold it), so a
+    field's range is written once, beside its default. For a tuple field the range holds for each item. Leave
+    `default` out for a required field. A range that depends on another field is checked again in
+    `__post_init__` with `check_range`.
 
     >>> @dataclasses.dataclass(frozen=True)
     ... class Demo:
@@ -71,11 +77,23 @@ def bounded(
 
 
 def check_bounds(config: Any) -> None:
-    """`check_range` on every field of a config dataclass declared with `bounded`, in field order."""
+    """`check_range` on every field of a config dataclass declared with `bounded`, in field order.
+
+    Fields declared otherwise are still refused when they hold NaN or infinity (a float, or a float item of a
+    tuple): no setting of evfleet means anything as NaN, and "no limit" is spelt None, never inf.
+    """
     for f in dataclasses.fields(config):
-        if "range" in f.metadata:
-            lo, hi, lo_open, hi_open = f.metadata["range"]
-            check_range(f.name, getattr(config, f.name), lo, hi, lo_open=lo_open, hi_open=hi_open)
+        value = getattr(config, f.name)
+        items = list(enumerate(value)) if isinstance(value, tuple) else [(None, value)]
+        for i, v in items:
+            name = f.name if i is None else f"{f.name}[{i}]"
+            if isinstance(v, bool) or not isinstance(v, int | float):
+                continue
+            if "range" in f.metadata:
+                lo, hi, lo_open, hi_open = f.metadata["range"]
+                check_range(name, v, lo, hi, lo_open=lo_open, hi_open=hi_open)
+            else:
+                check_range(name, v)
 
 
 def check_choice(field: str, value: str, choices: Sequence[str]) -> None:

@@ -56,11 +56,11 @@ class BatteryConfig:
     l_eol: float = bounded(0.20, 0.0, 1.0, lo_open=True)
     cycle_aging_scale: float = bounded(1.0, 0.0, 100.0)
     c_clamp_lo_per_h: float = bounded(0.5, 0.0, None, lo_open=True)
-    c_clamp_hi_per_h: float = 3.0
+    c_clamp_hi_per_h: float = bounded(3.0, 0.0, None, lo_open=True)
     c_ref_per_h: float = bounded(0.5, 0.0, None, lo_open=True)
     temp_mode: Literal["celsius", "kelvin", "off"] = "celsius"
-    t_clamp_lo_c: float = 15.0
-    t_clamp_hi_c: float = 35.0
+    t_clamp_lo_c: float = bounded(15.0, -60.0, 80.0)
+    t_clamp_hi_c: float = bounded(35.0, -60.0, 80.0)
     t_ref_c: float = bounded(25.0, -60.0, 80.0)
     kernel_var: Literal["soc", "dod_from_full"] = "soc"
     calendar: bool = False

@@ -29,7 +29,7 @@ class StationConfig:
     """
 
     name: str = ""
-    zone: int
+    zone: int = bounded(lo=0)
     ports: int = bounded(10, 1, 10_000)
     port_max_kw: float = bounded(50.0, 0.0, 2000.0, lo_open=True)
     max_kw: float = bounded(500.0, 0.0, None, lo_open=True)
@@ -58,8 +58,8 @@ class GridConfig:
 
     limit_kw: float | None = bounded(None, 0.0, None, lo_open=True)
     sharing: Literal["proportional", "fifo"] = "proportional"
-    headroom_hours: tuple[float, ...] = ()
-    headroom_factors: tuple[float, ...] = ()
+    headroom_hours: tuple[float, ...] = bounded((), 0.0, 24.0, hi_open=True)
+    headroom_factors: tuple[float, ...] = bounded((), 0.0, 1.0, lo_open=True)
     tolerance_kw: float = bounded(1e-6, 0.0, 1.0)
 
     def __post_init__(self) -> None:

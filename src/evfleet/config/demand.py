@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import datetime as dt
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -35,13 +36,17 @@ class SyntheticCityConfig:
     speed_kmh_offpeak: float = bounded(30.0, 1.0, 200.0)
     speed_kmh_peak: float = bounded(18.0, 1.0, 200.0)
     gravity_decay_per_km: float = bounded(0.25, 0.0, 10.0)
-    base_fare: float = 3.0
-    fare_per_km: float = 1.75
-    fare_per_min: float = 0.35
+    base_fare: float = bounded(3.0, 0.0, 1000.0)
+    fare_per_km: float = bounded(1.75, 0.0, 100.0)
+    fare_per_min: float = bounded(0.35, 0.0, 100.0)
     start_date: str = "2024-01-01"
 
     def __post_init__(self) -> None:
         check_bounds(self)
+        try:
+            dt.date.fromisoformat(self.start_date)
+        except ValueError as exc:
+            raise ConfigError(f"start_date = {self.start_date!r} is not a date (YYYY-MM-DD): {exc}") from None
 
 
 @dataclass(frozen=True, kw_only=True)

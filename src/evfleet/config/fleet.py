@@ -49,7 +49,7 @@ class FleetConfig:
 
     size: int = bounded(50, 1, 1_000_000)
     vehicle: VehicleConfig = field(default_factory=VehicleConfig)
-    depot_zones: tuple[int, ...] = ()
+    depot_zones: tuple[int, ...] = bounded((), 0, None)
     initial_soc: float = bounded(0.8, 0.0, 1.0)
     initial_soh: float = bounded(1.0, 0.0, 1.0, lo_open=True)
     recovery_s: int = bounded(SECONDS_PER_DAY, 0, 30 * SECONDS_PER_DAY)

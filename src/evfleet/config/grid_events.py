@@ -41,8 +41,8 @@ class DemandResponseEvent:
         notice_s: how long before `start_s` the event is announced (shown to policies), s.
     """
 
-    start_s: int
-    end_s: int
+    start_s: int = bounded(lo=0)
+    end_s: int = bounded(lo=0)
     station: str
     cap_kw: float | None = bounded(None, 0.0, None)
     reduction: float | None = bounded(None, 0.0, 1.0)
@@ -88,8 +88,8 @@ class OutageWindow:
     """A scheduled outage over [start_s, end_s), sim s: the whole station, or `ports` of its ports."""
 
     station: str
-    start_s: int
-    end_s: int
+    start_s: int = bounded(lo=0)
+    end_s: int = bounded(lo=0)
     ports: int | None = bounded(None, 1, None)
 
     def __post_init__(self) -> None:
@@ -131,20 +131,18 @@ class DowntimeConfig:
 
     path: str | None = None
     outages: tuple[OutageWindow, ...] = ()
-    station_mtbf_days: float | None = None
-    station_mttr_h: float = 24.0
-    port_mtbf_days: float | None = None
-    port_mttr_h: float = 24.0
-    vehicle_every_days: float | None = None
-    vehicle_every_km: float | None = None
-    vehicle_service_h: float = 8.0
-    vehicle_mtbf_days: float | None = None
-    vehicle_mttr_h: float = 24.0
+    station_mtbf_days: float | None = bounded(None, 0.0, None, lo_open=True)
+    station_mttr_h: float = bounded(24.0, 0.0, None, lo_open=True)
+    port_mtbf_days: float | None = bounded(None, 0.0, None, lo_open=True)
+    port_mttr_h: float = bounded(24.0, 0.0, None, lo_open=True)
+    vehicle_every_days: float | None = bounded(None, 0.0, None, lo_open=True)
+    vehicle_every_km: float | None = bounded(None, 0.0, None, lo_open=True)
+    vehicle_service_h: float = bounded(8.0, 0.0, None, lo_open=True)
+    vehicle_mtbf_days: float | None = bounded(None, 0.0, None, lo_open=True)
+    vehicle_mttr_h: float = bounded(24.0, 0.0, None, lo_open=True)
 
     def __post_init__(self) -> None:
-        for name in ("station_mtbf_days", "station_mttr_h", "port_mtbf_days", "port_mttr_h", "vehicle_every_days",
-                     "vehicle_every_km", "vehicle_service_h", "vehicle_mtbf_days", "vehicle_mttr_h"):
-            check_range(f"downtime.{name}", getattr(self, name), 0.0, None, lo_open=True)
+        check_bounds(self)
 
     @property
     def vehicle_rules(self) -> bool:

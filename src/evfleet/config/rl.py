@@ -64,9 +64,9 @@ class RLConfig:
     reward_life_jobs: float | None = bounded(None, 0.0, None)
     episode_steps: int = bounded(168, 1, None)
     initial_soh_lo: float = bounded(0.8, 0.0, 1.0, lo_open=True)
-    initial_soh_hi: float = 1.0
+    initial_soh_hi: float = bounded(1.0, 0.0, 1.0, lo_open=True)
     initial_soc_lo: float = bounded(0.2, 0.0, 1.0)
-    initial_soc_hi: float = 1.0
+    initial_soc_hi: float = bounded(1.0, 0.0, 1.0)
     obs_time: bool = False
     obs_waiting_jobs: bool = False
     obs_free_ports: bool = False

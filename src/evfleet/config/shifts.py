@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal
 
-from evfleet.config.base import check_range
+from evfleet.config.base import bounded, check_bounds
 from evfleet.errors import ConfigError
 
 
@@ -18,12 +18,11 @@ class Shift:
         length_h: length of the shift, hours, (0, 24].
     """
 
-    start_h: float
-    length_h: float
+    start_h: float = bounded(lo=0.0, hi=24.0, hi_open=True)
+    length_h: float = bounded(lo=0.0, hi=24.0, lo_open=True)
 
     def __post_init__(self) -> None:
-        check_range("shifts.schedule.start_h", self.start_h, 0.0, 24.0, hi_open=True)
-        check_range("shifts.schedule.length_h", self.length_h, 0.0, 24.0, lo_open=True)
+        check_bounds(self)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -51,19 +50,17 @@ class ShiftsConfig:
     mode: Literal["parked", "handover"] = "parked"
     schedule: tuple[Shift, ...] = ()
     assign: Literal["round-robin", "groups"] = "round-robin"
-    groups: tuple[int, ...] = ()
-    handover_min: float = 0.0
+    groups: tuple[int, ...] = bounded((), 0, None)
+    handover_min: float = bounded(0.0, 0.0, 24.0 * 60.0, hi_open=True)
 
     def __post_init__(self) -> None:
         if not self.schedule:
             raise ConfigError("shifts.schedule: give at least one shift ({ start_h = ..., length_h = ... })")
-        check_range("shifts.handover_min", self.handover_min, 0.0, 24.0 * 60.0, hi_open=True)
+        check_bounds(self)
         if self.assign == "groups":
             if len(self.groups) != len(self.schedule):
                 raise ConfigError(f"shifts.groups = {list(self.groups)}: give one vehicle count per shift "
                                   f"({len(self.schedule)} shifts)")
-            for g in self.groups:
-                check_range("shifts.groups", g, 0, None)
         elif self.groups:
             raise ConfigError(f"shifts.groups = {list(self.groups)} needs shifts.assign = \"groups\"")
         if self.mode == "handover":

@@ -30,6 +30,13 @@ class ClockConfig:
             raise ConfigError(
                 f"decision_interval_s = {self.decision_interval_s} must be a multiple of tick_s = {self.tick_s}"
             )
+        if self.horizon_s % self.tick_s:  # the engine would stop at the last whole tick, short of the horizon
+            below = self.horizon_s // self.tick_s * self.tick_s
+            raise ConfigError(
+                f"horizon_days = {self.horizon_days!r} ({self.horizon_s} s) is not a whole number of ticks of "
+                f"tick_s = {self.tick_s} s: use {below / SECONDS_PER_DAY!r} or "
+                f"{(below + self.tick_s) / SECONDS_PER_DAY!r} days, or a tick that divides the horizon"
+            )
 
     @property
     def horizon_s(self) -> int:
@@ -65,18 +72,18 @@ class LPConfig:
     """
 
     horizon_h: int = bounded(12, 1, SECONDS_PER_WEEK // SECONDS_PER_HOUR)  # at most a week
-    step_h: int = 2
-    replan_every_h: int = 2
-    soc_high: float = 0.8
+    step_h: int = bounded(2, 1, SECONDS_PER_WEEK // SECONDS_PER_HOUR)
+    replan_every_h: int = bounded(2, 1, SECONDS_PER_WEEK // SECONDS_PER_HOUR)
+    soc_high: float = bounded(0.8, 0.0, 1.0)
     soc_reserve: float = bounded(0.4, 0.0, 1.0)
-    soc_max: float = 0.9
-    degradation_cost_vehicle_h: float = 2400.0
-    peak_cost_vehicle_h_per_kw: float = 1.0
-    peak_free_kw: float = 450.0
+    soc_max: float = bounded(0.9, 0.0, 1.0)
+    degradation_cost_vehicle_h: float = bounded(2400.0, 0.0, None)
+    peak_cost_vehicle_h_per_kw: float = bounded(1.0, 0.0, None)
+    peak_free_kw: float = bounded(450.0, 0.0, None)
     peak_cap_kw: float | None = bounded(None, 0.0, None, lo_open=True)
-    reserve_cost_vehicle_h: float = 5.0
+    reserve_cost_vehicle_h: float = bounded(5.0, 0.0, None)
     demand_margin: float = bounded(1.2, 0.0, None)
-    min_session_kwh: float = 10.0
+    min_session_kwh: float = bounded(10.0, 0.0, None)
     rate: Literal["fast", "spread"] = "fast"
     forecast_weight: float = bounded(0.5, 0.0, 1.0, lo_open=True)
 
@@ -160,9 +167,9 @@ class ValleyLPConfig:
     """
 
     horizon_h: int = bounded(24, 2, SECONDS_PER_WEEK // SECONDS_PER_HOUR)
-    replan_every_h: int = 1
+    replan_every_h: int = bounded(1, 1, SECONDS_PER_WEEK // SECONDS_PER_HOUR)
     soc_floor: float = bounded(0.3, 0.0, 1.0)
-    soc_high: float = 0.8
+    soc_high: float = bounded(0.8, 0.0, 1.0)
     peak_free_kw: float = bounded(0.0, 0.0, None)
     peak_cost_vehicle_h_per_kw: float = bounded(0.05, 0.0, None)
     peak_cap_kw: float | None = bounded(None, 0.0, None, lo_open=True)
@@ -238,7 +245,7 @@ class PolicyConfig:
     name: str = "eighty-twenty"
     dispatch: Literal["nearest-vehicle", "batch"] = "nearest-vehicle"
     low_soc: float = bounded(0.2, 0.0, 1.0)
-    high_soc: float = 0.8
+    high_soc: float = bounded(0.8, 0.0, 1.0)
     rate_kw: float | None = bounded(None, 0.0, None, lo_open=True)
     window_start_h: float | None = bounded(None, 0.0, float(HOURS_PER_DAY))
     window_end_h: float | None = bounded(None, 0.0, float(HOURS_PER_DAY))
@@ -246,7 +253,7 @@ class PolicyConfig:
     range_check: bool = True
     reserve_kwh: float = bounded(3.0, 0.0, None)
     fleet_cap_kw: float | None = bounded(None, 0.0, None, lo_open=True)
-    fleet_cap_profile_kw: tuple[float, ...] = ()
+    fleet_cap_profile_kw: tuple[float, ...] = bounded((), 0.0, None, lo_open=True)
     lp: LPConfig = field(default_factory=LPConfig)
     valley: ValleyLPConfig = field(default_factory=ValleyLPConfig)
     cap: CapLPConfig = field(default_factory=CapLPConfig)
@@ -254,7 +261,7 @@ class PolicyConfig:
     event_decisions: bool = False
     min_range_km: float | None = bounded(None, 0.0, None)
     reposition: Literal["none", "demand-seeking", "return-to-stand"] = "none"
-    stands: tuple[int, ...] = ()
+    stands: tuple[int, ...] = bounded((), 0, None)
     reposition_max_s: float = bounded(900.0, 0.0, None, lo_open=True)
     reposition_lookahead_s: float = bounded(3600.0, 0.0, None, lo_open=True)
 

@@ -42,7 +42,7 @@ class TrafficConfig:
 
     model_path: str | None = None
     cache_dir: str | None = None
-    tod_bucket_hours: tuple[int, ...] = (0, 6, 10, 16, 20)
+    tod_bucket_hours: tuple[int, ...] = bounded((0, 6, 10, 16, 20), 0, 23)
     split_weekend: bool = True
     split_season: bool = False
     min_trips_per_bucket: int = bounded(10, 1, None)
@@ -53,11 +53,11 @@ class TrafficConfig:
     bandwidth_prior_trips: float = bounded(5.0, 0.0, None)
     min_log_bandwidth: float = bounded(0.02, 0.0, 1.0, lo_open=True)
     min_speed_kmh: float = bounded(1.0, 0.0, None)
-    max_speed_kmh: float = 120.0
+    max_speed_kmh: float = bounded(120.0, 0.0, 1000.0, lo_open=True)
     min_duration_s: float = bounded(30.0, 0.0, None, lo_open=True)
-    max_duration_s: float = 4.0 * SECONDS_PER_HOUR
+    max_duration_s: float = bounded(4.0 * SECONDS_PER_HOUR, 0.0, 7 * 24 * SECONDS_PER_HOUR, lo_open=True)
     min_distance_km: float = bounded(0.05, 0.0, None, lo_open=True)
-    max_distance_km: float = 300.0
+    max_distance_km: float = bounded(300.0, 0.0, 10_000.0, lo_open=True)
     calibrate_paths: bool = True
     calibration_min_trips: int = bounded(10, 1, None)
     calibration_pairs: int = bounded(300, 1, 100_000)

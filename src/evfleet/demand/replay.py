@@ -27,7 +27,7 @@ import pyarrow.compute as pc
 from evfleet.arrays import B8, F64, I32, I64
 from evfleet.config.demand import DemandConfig
 from evfleet.data.schema import get_metadata
-from evfleet.errors import DataError
+from evfleet.errors import ConfigError, DataError
 from evfleet.units import SECONDS_PER_DAY
 
 _DEMAND_STREAM_KEY = 0  # evfleet.rng.STREAMS.index("demand")
@@ -118,6 +118,13 @@ class TripReplay:
         self.fares_missing = int(np.isnan(fare).sum())
         self._fare = np.nan_to_num(fare, nan=0.0)
         self._cache: dict[int, tuple[I64, I64]] = {}
+        if self.trips_per_period == 0:
+            raise DataError(f"demand table has no trips inside its {self.period_days}-day period to replay")
+        if self._cycle_order(0)[0].size == 0:  # the run needs jobs (its depots are drawn from their pickups)
+            raise ConfigError(
+                f"demand.share = {cfg.share!r} keeps none of the {self.trips_per_period:,} trips of the "
+                f"{self.period_days}-day demand period; use demand.share >= {1 / self.trips_per_period:.3g}"
+            )
 
     @property
     def trips_per_period(self) -> int:

@@ -260,6 +260,32 @@ def claim_run_dir(out_dir: Path, *, overwrite: bool) -> None:
     clear_run_files(out_dir)
 
 
+def check_scenario(scenario: Scenario, data_dir: str | os.PathLike[str] | None = None) -> Simulator:
+    """Every check `run_scenario` makes before it simulates, with nothing written (`evfleet scenario validate`).
+
+    It reads the demand, fits or loads the travel model, places the stations, builds the policy and the
+    Simulator: a scenario that passes cannot fail later for a reason of its config or its inputs.
+
+    Returns:
+        The Simulator at time 0, for a description of what the run would simulate.
+    """
+    return _set_up(scenario, None, data_dir, None, None)[5]
+
+
+def _set_up(scenario: Scenario, out_dir: Path | None, data_dir: str | os.PathLike[str] | None,
+            context: RunContext | None, policy: Policy | None
+            ) -> tuple[Scenario, RunContext, TripReplay, Policy, RunStreams, Simulator]:
+    """The run's inputs, policy and Simulator, checked in the order a run needs them."""
+    station_tariff_tables(scenario)  # a bad tariff fails now, not after the simulation
+    ctx = context if context is not None else prepare(scenario, data_dir)
+    scenario = resolve_stations(scenario, ctx)
+    replay = ctx.replay(scenario)
+    pol = _resolve_policy(scenario, policy)
+    streams = RunStreams(scenario, out_dir)
+    sim = Simulator(scenario, replay, ctx.travel, keep_jobs=False, sinks=streams.sinks())
+    return scenario, ctx, replay, pol, streams, sim
+
+
 def _run_scenario(
     scenario: Scenario,
     out_dir: Path | None,
@@ -269,13 +295,7 @@ def _run_scenario(
     policy: Policy | None,
 ) -> dict[str, Any]:
     t_wall = time.perf_counter()
-    station_tariff_tables(scenario)  # a bad tariff fails now, not after the simulation
-    ctx = context if context is not None else prepare(scenario, data_dir)
-    scenario = resolve_stations(scenario, ctx)
-    replay = ctx.replay(scenario)
-    pol = _resolve_policy(scenario, policy)
-    streams = RunStreams(scenario, out_dir)
-    sim = Simulator(scenario, replay, ctx.travel, keep_jobs=False, sinks=streams.sinks())
+    scenario, ctx, replay, pol, streams, sim = _set_up(scenario, out_dir, data_dir, context, policy)
     meta = {
         "started_at": utc_now_iso(),
         "policy": getattr(pol, "name", scenario.policy.name),
