@@ -413,6 +413,39 @@ def run_files_present(folder: StrPath) -> list[str]:
     return [f.name for f in RUN_FILES if (root / f.name).exists()]
 
 
+#: The file that marks each kind of folder evfleet writes other than a run folder (its run files mark that).
+FOLDER_MARKERS: dict[str, str] = {"sweep.json": "sweep", "search.json": "search", "reproduce.json": "reproduction"}
+
+
+def folder_kind(folder: StrPath) -> tuple[str, str] | None:
+    """What an evfleet folder holds, as (kind, the file that says so); None for a new or foreign folder.
+
+    The kinds are "run", "sweep", "search" and "reproduction".
+    """
+    root = Path(folder)
+    if not root.is_dir():
+        return None
+    for name, kind in FOLDER_MARKERS.items():
+        if (root / name).is_file():
+            return kind, name
+    present = run_files_present(root)
+    return ("run", present[0]) if present else None
+
+
+def check_folder_kind(folder: StrPath, kind: str) -> None:
+    """Refuse to write a `kind` folder's files into a folder that holds another kind.
+
+    Never mixed, also with --overwrite: replacing a sweep by a run is not what an overwrite of a run means.
+
+    Raises:
+        ConfigError: naming the folder, what it holds and the file that says so.
+    """
+    held = folder_kind(folder)
+    if held is not None and held[0] != kind:
+        raise ConfigError(f"--out {folder}: holds a {held[0]} ({held[1]}); a {kind} is never written into a "
+                          f"{held[0]} folder, also not with --overwrite: choose another --out")
+
+
 def clear_run_files(folder: StrPath) -> list[str]:
     """Remove every registered run file (and temporary file) from `folder`; other files are left alone.
 

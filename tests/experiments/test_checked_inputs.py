@@ -67,3 +67,50 @@ def test_validate_makes_the_checks_run_makes(
     assert "demand.share = 1e-09 keeps none of the 19,967 trips" in line
     assert main(["run", str(bad), "--no-progress"]) == 1
     assert _err(capsys).strip().splitlines()[-1] == line
+
+
+@pytest.fixture(scope="module")
+def finished_sweep(scenario_file: Path) -> Path:
+    """A finished one-run sweep of the tiny scenario, run in this process."""
+    sw = scenario_file.parent / "one.toml"
+    sw.write_text(f'name = "one"\nbase = "{scenario_file}"\n[grid]\nseed = [1]\n', encoding="utf-8")
+    out = scenario_file.parent / "sweep"
+    assert main(["sweep", str(sw), "--out", str(out), "--workers", "0", "--quiet"]) == 0
+    return out
+
+
+def _tree(root: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(root)): p.read_bytes() for p in sorted(root.rglob("*")) if p.is_file()}
+
+
+@pytest.mark.parametrize("extra", [[], ["--overwrite"]])
+def test_run_into_a_sweep_folder_is_refused(
+    extra: list[str], finished_sweep: Path, scenario_file: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """`run --out SWEEP_DIR` is refused naming the sweep, also with --overwrite, and the sweep stays as it was."""
+    before = _tree(finished_sweep)
+    assert main(["run", str(scenario_file), "--out", str(finished_sweep), "--no-progress", *extra]) == 1
+    assert "holds a sweep (sweep.json)" in _err(capsys)
+    assert _tree(finished_sweep) == before
+
+
+def test_sweep_into_a_run_folder_is_refused(
+    finished_sweep: Path, scenario_file: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A sweep, search or reproduction into a folder holding a run is refused, naming the run, even with --resume."""
+    run = next(p for p in (finished_sweep / "runs").iterdir() if (p / "summary.json").is_file())
+    assert main(["sweep", str(finished_sweep / "sweep.toml"), "--out", str(run), "--resume", "--workers", "0",
+                 "--quiet"]) == 1
+    assert "holds a run (scenario.toml)" in _err(capsys)
+    assert main(["reproduce", "paper", "--out", str(finished_sweep), "--quick"]) == 1
+    assert "holds a sweep (sweep.json)" in _err(capsys)
+
+
+def test_folder_markers_are_the_files_each_kind_writes() -> None:
+    """The markers `evfleet.io.folder_kind` reads are the index files the sweep, search and reproduction write."""
+    from evfleet.experiments.reproduce import INDEX_FILE
+    from evfleet.experiments.search import SEARCH_FILE
+    from evfleet.experiments.sweep import SWEEP_FILE
+    from evfleet.io import FOLDER_MARKERS
+
+    assert FOLDER_MARKERS == {SWEEP_FILE: "sweep", SEARCH_FILE: "search", INDEX_FILE: "reproduction"}

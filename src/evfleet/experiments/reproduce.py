@@ -58,6 +58,7 @@ from evfleet.experiments.plots import FigureFiles, Series
 from evfleet.experiments.report import HeadlineRow, Table, render_report
 from evfleet.experiments.rundir import RunDir, is_run_dir, read_run
 from evfleet.io import (
+    check_folder_kind,
     clear_run_files,
     folder_lock,
     git_revision,
@@ -274,6 +275,7 @@ def reproduce_paper(
     """
     say = log or (lambda _msg: None)
     root = Path(out_dir)
+    check_folder_kind(root, "reproduction")
     root.mkdir(parents=True, exist_ok=True)
     learned, policy_note, training = _learned_policy(
         root, quick=quick, data_dir=data_dir, policy_path=policy_path, train_policy=train_policy,

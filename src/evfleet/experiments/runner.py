@@ -41,6 +41,7 @@ from evfleet.io import (
     CHECKPOINT_DIR,
     SCENARIO_FILE,
     SUMMARY_FILE,
+    check_folder_kind,
     clear_run_files,
     folder_lock,
     git_revision,
@@ -245,6 +246,7 @@ def claim_run_dir(out_dir: Path, *, overwrite: bool) -> None:
     Raises:
         ConfigError: the folder holds a run's files and `overwrite` is False.
     """
+    check_folder_kind(out_dir, "run")
     present = run_files_present(out_dir)
     if present and not overwrite:
         if (out_dir / SUMMARY_FILE).is_file():

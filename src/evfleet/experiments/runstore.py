@@ -32,6 +32,7 @@ from evfleet.io import (
     LOCK_FILE,
     MANIFEST_FILE,
     SUMMARY_FILE,
+    check_folder_kind,
     folder_lock,
     jsonable,
     remove_temp_files,
@@ -335,6 +336,7 @@ def claim_folder(out: Path, marker: str, resume: bool, what: str, definition: Ma
     Raises:
         ConfigError: the folder holds something else, or another definition (the message says what differs).
     """
+    check_folder_kind(out, what)
     content = [p for p in out.iterdir() if p.name != LOCK_FILE] if out.is_dir() else []
     meta_path = out / marker
     if not resume:
