@@ -413,6 +413,37 @@ def run_files_present(folder: StrPath) -> list[str]:
     return [f.name for f in RUN_FILES if (root / f.name).exists()]
 
 
+def file_hashes(folder: StrPath, names: Iterable[str]) -> dict[str, str]:
+    """{name: sha256} of the files `names` (relative to `folder`) that exist, for a manifest to record."""
+    root = Path(folder)
+    return {n: sha256_file(root / n) for n in names if (root / n).is_file()}
+
+
+def damaged_files(folder: StrPath, recorded: Mapping[str, str]) -> list[str]:
+    """What is wrong with the files a manifest recorded ({name: sha256}), one "PATH: why" per bad file.
+
+    >>> import tempfile
+    >>> d = Path(tempfile.mkdtemp())
+    >>> _ = (d / "a.txt").write_text("abc")
+    >>> rec = file_hashes(d, ["a.txt"])
+    >>> damaged_files(d, rec)
+    []
+    >>> _ = (d / "a.txt").write_text("abd")
+    >>> [line.split(": ", 1)[1] for line in damaged_files(d, {**rec, "b.txt": "0"})]
+    ['damaged (its sha256 is not the one recorded when it was written)', 'missing']
+    >>> shutil.rmtree(d)
+    """
+    root = Path(folder)
+    out = []
+    for name, digest in recorded.items():
+        p = root / name
+        if not p.is_file():
+            out.append(f"{p}: missing")
+        elif sha256_file(p) != digest:
+            out.append(f"{p}: damaged (its sha256 is not the one recorded when it was written)")
+    return out
+
+
 #: The file that marks each kind of folder evfleet writes other than a run folder (its run files mark that).
 FOLDER_MARKERS: dict[str, str] = {"sweep.json": "sweep", "search.json": "search", "reproduce.json": "reproduction"}
 

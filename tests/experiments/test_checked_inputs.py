@@ -6,8 +6,12 @@ makes, folder kinds that never mix, files read back verified.
 
 from __future__ import annotations
 
+import json
+import shutil
 from pathlib import Path
+from typing import Any
 
+import numpy as np
 import pytest
 
 from evfleet.cli import main
@@ -114,3 +118,84 @@ def test_folder_markers_are_the_files_each_kind_writes() -> None:
     from evfleet.io import FOLDER_MARKERS
 
     assert FOLDER_MARKERS == {SWEEP_FILE: "sweep", SEARCH_FILE: "search", INDEX_FILE: "reproduction"}
+
+
+def test_sweep_resume_reruns_a_run_whose_table_was_deleted(
+    finished_sweep: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """`sweep --resume` names a finished run whose timeseries.parquet is gone and runs it again."""
+    sweep = tmp_path / "sweep"
+    shutil.copytree(finished_sweep, sweep)
+    run = next((sweep / "runs").iterdir())
+    (run / "timeseries.parquet").unlink()
+    with pytest.warns(UserWarning, match=r"timeseries\.parquet: missing.*is run again"):
+        assert main(["sweep", str(sweep / "sweep.toml"), "--out", str(sweep), "--resume", "--workers", "0",
+                     "--quiet"]) == 0
+    assert (run / "timeseries.parquet").is_file()
+    assert json.loads((sweep / "sweep.json").read_text())["reused"] == 0
+
+
+@pytest.fixture(scope="module")
+def interrupted(scenario_file: Path) -> Path:
+    """A run stopped by Ctrl-C right after its first checkpoint (day 1 of 2), with a jobs table streaming."""
+    import evfleet.experiments.runner as runner
+
+    write = runner.write_checkpoint
+
+    def write_then_stop(*args: Any) -> None:
+        write(*args)
+        raise KeyboardInterrupt
+
+    out = scenario_file.parent / "interrupted"
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(runner, "write_checkpoint", write_then_stop)
+        assert main(["run", str(scenario_file), "--out", str(out), "--no-progress", "--days", "2",
+                     "--checkpoint-every", "1", "--set", "output.job_outcomes=true"]) == 130
+    assert not (out / "summary.json").exists()
+    return out
+
+
+def _cut(p: Path) -> None:
+    p.write_bytes(p.read_bytes()[: p.stat().st_size // 2])
+
+
+def _edit_state(p: Path) -> None:
+    """Change one value of the checkpoint state, as a hand edit would (a valid .npz with other numbers)."""
+    with np.load(p) as z:
+        arrays = {k: z[k] for k in z.files}
+    key = next(k for k, v in arrays.items() if v.dtype.kind == "f" and v.size)
+    arrays[key] = arrays[key] - 2074.0
+    with open(p, "wb") as fh:
+        np.savez(fh, **arrays)
+
+
+@pytest.mark.parametrize(("target", "damage", "why"), [
+    ("state.npz", _cut, "damaged"),
+    ("state.npz", lambda p: p.write_bytes(b""), "damaged"),
+    ("state.npz", lambda p: p.unlink(), "missing"),
+    ("state.npz", _edit_state, "damaged"),
+    ("parts/sessions.parquet.0000", _cut, "damaged"),
+])
+def test_a_damaged_checkpoint_is_one_line_naming_the_file(
+    target: str, damage: Any, why: str, interrupted: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A checkpoint file cut, emptied, deleted or edited by hand makes --resume exit 1 naming that file."""
+    run = tmp_path / "run"
+    shutil.copytree(interrupted, run)
+    damage(run / "checkpoint" / target)
+    assert main(["run", "--resume", str(run), "--no-progress"]) == 1
+    err = _err(capsys)
+    assert f"{run / 'checkpoint' / target}: {why}" in err and "Traceback" not in err
+    assert len(err.strip().splitlines()) == 1
+
+
+def test_an_intact_checkpoint_resumes_and_writes_the_report(
+    interrupted: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """--resume of an undamaged checkpoint finishes the run and writes report.html, as a normal run does."""
+    run = tmp_path / "run"
+    shutil.copytree(interrupted, run)
+    assert main(["run", "--resume", str(run), "--no-progress"]) == 0
+    assert (run / "summary.json").is_file() and (run / "report.html").is_file()
+    recorded = json.loads((run / "manifest.json").read_text())["sha256"]
+    assert {"timeseries.parquet", "jobs.parquet", "scenario.toml"} <= set(recorded)

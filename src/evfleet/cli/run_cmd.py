@@ -61,7 +61,8 @@ def _run(args: argparse.Namespace) -> int:
         summary = resume_run(Path(args.resume), data_dir=args.data_dir, progress=progress)
         print(format_summary(summary))
         print(f"run directory: {args.resume}")
-        return 0
+        run_dir = Path(args.resume)
+        return _write_run_report(run_dir, load_scenario(run_dir / "scenario.toml").name)
     ref = args.scenario_opt or args.scenario_pos
     if not ref:
         raise ConfigError(

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import functools
 import json
+import zipfile
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
@@ -28,6 +29,7 @@ from evfleet.io import (
     MANIFEST_FILE,
     PICKUP_WAIT_FILE,
     POWER_HIST_FILE,
+    REPORT_FILE,
     SCENARIO_FILE,
     SESSIONS_FILE,
     STRANDINGS_FILE,
@@ -36,6 +38,10 @@ from evfleet.io import (
     VEHICLES_DAILY_FILE,
     atomic_path,
     columns_table,
+    damaged_files,
+    file_hashes,
+    run_files_present,
+    sha256_file,
     write_json,
     write_parquet,
     write_text,
@@ -298,7 +304,9 @@ def write_outputs(
         write_table(out_dir / BILL_FILE, bill_table(costs.bills, scenario.station_names))
     if demand.quality is not None:
         write_json(out_dir / DATA_QUALITY_FILE, demand.quality)
-    write_json(out_dir / MANIFEST_FILE, manifest)
+    # what a reader (sweep --resume, evfleet validate) checks the folder against; the report comes later
+    tables = [n for n in run_files_present(out_dir) if n not in (MANIFEST_FILE, SUMMARY_FILE, REPORT_FILE)]
+    write_json(out_dir / MANIFEST_FILE, {**manifest, "sha256": file_hashes(out_dir, tables)})
     write_json(out_dir / SUMMARY_FILE, summary)
 
 
@@ -317,6 +325,10 @@ def write_checkpoint(out_dir: Path, sim: Simulator, meta: dict[str, Any], stream
     arrays.update(sim.recorder.state_arrays())
     with atomic_path(d / _STATE_FILE) as tmp, open(tmp, "wb") as fh:
         np.savez(fh, **arrays)  # type: ignore[arg-type]
+    # a sealed part never changes: its hash from an earlier checkpoint is kept, not computed again
+    before = meta.get("sha256", {})
+    names = [f"{_PARTS_DIR}/{p}" for ps in parts.values() for p in ps]
+    meta["sha256"] = {n: before.get(n) or sha256_file(d / n) for n in names} | file_hashes(d, [_STATE_FILE])
     m = {k: v for k, v in meta.items() if k not in ("t_wall0",)}
     m["t_s"] = sim.t_s
     m["stream_parts"] = parts
@@ -335,8 +347,17 @@ def load_checkpoint(run_dir: Path) -> tuple[dict[str, npt.NDArray[Any]], dict[st
     meta_p, state_p = d / _META_FILE, d / _STATE_FILE
     try:
         meta = json.loads(meta_p.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as exc:
+        raise DataError(f"{meta_p}: unreadable checkpoint index ({exc})") from None
+    if not isinstance(meta, dict):
+        raise DataError(f"{meta_p}: not a checkpoint index (a JSON object)")
+    bad = damaged_files(d, meta.get("sha256") or {})
+    if bad:
+        raise DataError(f"{bad[0]}{f' (and {len(bad) - 1} more)' if len(bad) > 1 else ''}: the checkpoint "
+                        "cannot be resumed; start the run again")
+    try:
         with np.load(state_p, allow_pickle=False) as z:
             arrays = {k: z[k] for k in z.files}
-    except (OSError, ValueError) as exc:
-        raise DataError(f"{d}: unreadable checkpoint ({exc})") from None
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:  # a checkpoint without hashes
+        raise DataError(f"{state_p}: unreadable checkpoint state ({type(exc).__name__}: {exc})") from None
     return arrays, meta

@@ -18,6 +18,7 @@ import socket
 import sys
 import time
 import traceback
+import warnings
 from collections import OrderedDict
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
@@ -33,6 +34,7 @@ from evfleet.io import (
     MANIFEST_FILE,
     SUMMARY_FILE,
     check_folder_kind,
+    damaged_files,
     folder_lock,
     jsonable,
     remove_temp_files,
@@ -228,6 +230,7 @@ class RunStore:
         self.root = root
         self.runs_dir = root / RUNS_DIR
         self.records_dir = root / RECORDS_DIR
+        self.damaged: set[str] = set()  # finished runs whose files are not those their manifest recorded
 
     def make(self) -> None:
         """Create the folders."""
@@ -254,8 +257,10 @@ class RunStore:
     def complete_runs(self) -> dict[str, Path]:
         """Scenario hash -> run directory, for every finished run directory in runs/.
 
-        A run is finished when its summary.json (written last) exists; its hash comes from its
-        manifest.json, or from its record when the manifest is absent (pluggable simulations).
+        A run is finished when its summary.json (written last) exists and every file its manifest.json
+        recorded a sha256 of is there with that sha256; its hash comes from its manifest.json, or from its
+        record when the manifest is absent (pluggable simulations). A damaged run is named in a warning and
+        left out (`task` then runs it again).
         """
         found: dict[str, Path] = {}
         if not self.runs_dir.is_dir():
@@ -265,12 +270,19 @@ class RunStore:
                 continue
             h = None
             try:
-                h = json.loads((d / MANIFEST_FILE).read_text(encoding="utf-8")).get("scenario_hash")
+                manifest = json.loads((d / MANIFEST_FILE).read_text(encoding="utf-8"))
+                h = manifest.get("scenario_hash")
+                bad = damaged_files(d, manifest.get("sha256") or {})
             except (OSError, ValueError, AttributeError):
                 rec = self.record(d.name)
                 if rec is not None and rec.get("status") == "complete":
                     h = rec.get("scenario_hash")
-            if isinstance(h, str):
+                bad = []
+            if bad:
+                self.damaged.add(d.name)
+                warnings.warn(f"{bad[0]}{f' (and {len(bad) - 1} more)' if len(bad) > 1 else ''}: run {d.name} "
+                              "is run again", UserWarning, stacklevel=2)
+            elif isinstance(h, str):
                 found.setdefault(h, d)
         return found
 
@@ -288,9 +300,9 @@ class RunStore:
         )
 
     def clear_incomplete(self, run_id: str) -> None:
-        """Remove a run directory that has no summary.json (left by a failed or interrupted run)."""
+        """Remove a run directory that has no summary.json (left by a failed or interrupted run), or is damaged."""
         d = self.run_dir(run_id)
-        if d.exists() and not (d / SUMMARY_FILE).is_file():
+        if d.exists() and (not (d / SUMMARY_FILE).is_file() or run_id in self.damaged):
             shutil.rmtree(d)
 
     def task(self, index: int, run_id: str, scenario: Scenario, scenario_hash: str, data_dir: str | None,
