@@ -1,5 +1,8 @@
 """Exception types raised by evfleet; every message names the file, row or field at fault."""
 
+import sys
+import warnings
+
 
 class EvfleetError(Exception):
     """Base class of all evfleet errors."""
@@ -30,3 +33,21 @@ class DependencyNotInstalled(EvfleetError, ImportError):
         )
         self.package = package
         self.extra = extra
+
+
+def show_warnings_as_lines() -> None:
+    """Print each distinct warning once, as one `warning: ...` line on stderr, the way errors are printed.
+
+    Python's default shows the source file, line number and code line of the `warnings.warn` call, which
+    tell a user of the command line nothing. The CLI and its pool workers call this at start-up.
+    """
+    shown: set[str] = set()
+
+    def show(message: Warning | str, category: type[Warning], filename: str, lineno: int, file: object = None,
+             line: str | None = None) -> None:
+        text = str(message)
+        if text not in shown:
+            shown.add(text)
+            print(f"warning: {text}", file=sys.stderr, flush=True)
+
+    warnings.showwarning = show

@@ -7,7 +7,9 @@ makes, folder kinds that never mix, files read back verified.
 from __future__ import annotations
 
 import json
+import os
 import shutil
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -16,6 +18,7 @@ import pytest
 
 from evfleet.cli import main
 from evfleet.config import load_builtin
+from evfleet.errors import show_warnings_as_lines
 
 
 @pytest.fixture(scope="module")
@@ -199,3 +202,33 @@ def test_an_intact_checkpoint_resumes_and_writes_the_report(
     assert (run / "summary.json").is_file() and (run / "report.html").is_file()
     recorded = json.loads((run / "manifest.json").read_text())["sha256"]
     assert {"timeseries.parquet", "jobs.parquet", "scenario.toml"} <= set(recorded)
+
+
+def test_an_unwritable_cache_is_one_warning_and_the_run_goes_on(
+    scenario_file: Path, tmp_path: Path
+) -> None:
+    """A traffic cache folder that cannot be created gives a warning naming it and how to choose another."""
+    blocker = tmp_path / "not-a-folder"
+    blocker.write_text("x")
+    with pytest.warns(UserWarning, match=r"not-a-folder/x cannot be written .*XDG_CACHE_HOME or traffic\.cache_dir"):
+        assert main(["run", str(scenario_file), "--no-progress", "--set", f"traffic.cache_dir='{blocker / 'x'}'"]) == 0
+
+
+def test_warnings_are_one_line_each_and_shown_once(capsys: pytest.CaptureFixture[str]) -> None:
+    """The CLI prints a warning as `warning: TEXT` alone (no source line), and the same text only once."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("always")
+        show_warnings_as_lines()
+        for text in ("model out of range", "model out of range", "another"):
+            warnings.warn(text, UserWarning, stacklevel=1)
+    assert _err(capsys) == "warning: model out of range\nwarning: another\n"
+
+
+def test_a_name_that_is_not_utf8_is_refused_before_anything_is_written(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """An argument holding bytes that are not UTF-8 (a Latin-1 folder name) exits 2 with one line, writing nothing."""
+    name = os.fsdecode(bytes(tmp_path) + b"/r\xe9sultat")
+    assert main(["run", "demo", "--out", name, "--no-progress"]) == 2
+    assert "r\\xe9sultat' is not valid UTF-8" in _err(capsys)
+    assert list(tmp_path.iterdir()) == []

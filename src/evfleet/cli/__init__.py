@@ -10,10 +10,11 @@ import argparse
 import importlib
 import pkgutil
 import sys
+import warnings
 from collections.abc import Sequence
 
 from evfleet import __version__
-from evfleet.errors import EvfleetError
+from evfleet.errors import EvfleetError, show_warnings_as_lines
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -31,11 +32,24 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the `evfleet` console script."""
+    as_command = argv is None  # called from code (tests), warnings are left to the caller's hooks
+    argv = sys.argv[1:] if argv is None else list(argv)
+    for arg in argv:
+        try:
+            arg.encode("utf-8")
+        except UnicodeEncodeError:  # a file name that is not UTF-8 reaches Python as lone surrogates
+            shown = arg.encode("utf-8", "surrogateescape").decode("utf-8", "backslashreplace")
+            print(f"evfleet: error: '{shown}' is not valid UTF-8; evfleet writes names into JSON, TOML and reports, "
+                  "which need UTF-8: rename the file or folder", file=sys.stderr)
+            return 2
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
+    before = warnings.showwarning
+    if as_command:
+        show_warnings_as_lines()
     try:
         return int(args.func(args) or 0)
     except EvfleetError as exc:
@@ -49,6 +63,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("evfleet: interrupted", file=sys.stderr)
         return 130
+    finally:
+        warnings.showwarning = before
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -31,7 +31,7 @@ from dataclasses import dataclass
 from types import TracebackType
 from typing import Any, Generic, TypeVar
 
-from evfleet.errors import ConfigError, DependencyNotInstalled
+from evfleet.errors import ConfigError, DependencyNotInstalled, show_warnings_as_lines
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -127,6 +127,7 @@ def _init_worker(parent_pid: int | None = None) -> None:
     The worker also dies with its parent (`die_with_parent`): a sweep killed with SIGKILL must not leave
     workers that go on writing runs into its folder.
     """
+    show_warnings_as_lines()
     for var in _THREAD_ENV_VARS:
         os.environ.setdefault(var, "1")
     signal.signal(signal.SIGINT, signal.SIG_IGN)

@@ -126,6 +126,11 @@ def write_report(
             runs.append(read_run(r))
     series = default_series(runs)
     all_notes = list(notes)
+    for r in runs:  # the warnings the run printed, once each (`warning: ...` on the command line)
+        for line in r.summary.extra.get("battery_validity", []):
+            note = f"Warning ({r.path.name}): {line}"
+            if note not in all_notes:
+                all_notes.append(note)
     with tempfile.TemporaryDirectory(prefix="evfleet-report-") as tmp:
         figures = []
         for name in applicable_figures(runs) if runs else []:

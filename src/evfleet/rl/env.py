@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import dataclasses
+import multiprocessing
 import os
+import signal
 from typing import Any, SupportsFloat
 
 import gymnasium as gym
@@ -237,7 +239,14 @@ class EnvFactory:
         self.scenario, self.data_dir, self.encoder = scenario, data_dir, encoder
 
     def __call__(self) -> FleetChargingEnv:
-        """A fresh env."""
+        """A fresh env; in a worker process, Ctrl-C is left to the parent.
+
+        The terminal sends SIGINT to every process of the group: a worker that died of it closed its pipe
+        before the parent's KeyboardInterrupt, and the parent ended in "Connection reset by peer" instead of
+        stopping its workers itself.
+        """
+        if multiprocessing.parent_process() is not None:
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
         return FleetChargingEnv(context=load_context(self.scenario, self.data_dir), encoder=self.encoder)
 
 

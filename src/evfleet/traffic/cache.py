@@ -85,5 +85,10 @@ def load_or_fit(
         except ModelFileError as exc:
             warnings.warn(f"refitting the traffic model: cached file unusable ({exc})", UserWarning, stacklevel=2)
     model, _ = fit_travel_model(trips, zone_ids, cfg, data_hash=data_hash, zone_lonlat=zone_lonlat)
-    model.save(path)
+    try:
+        model.save(path)
+    except OSError as exc:  # the cache only saves the next run a fit: a run goes on without it
+        warnings.warn(f"the traffic-model cache {path.parent} cannot be written ({exc.strerror or exc}); going on "
+                      "without caching the fit (choose another cache folder with $XDG_CACHE_HOME or "
+                      "traffic.cache_dir)", UserWarning, stacklevel=2)
     return model
