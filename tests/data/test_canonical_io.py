@@ -28,22 +28,25 @@ from evfleet.errors import DataError  # noqa: E402
 
 
 def test_write_then_load_returns_table_unchanged(tmp_path: Path) -> None:
-    """A canonical Parquet written by write_trips loads back unchanged (values, schema, metadata) with its report."""
+    """A canonical Parquet written by write_trips loads back unchanged, every row kept by the re-check."""
     table, report = load_trips(write_green(tmp_path / "raw"), "nyc")
     assert table.num_rows == 200 - N_UNKNOWN_PICKUP
     out = tmp_path / "trips.parquet"
     side = write_trips(table, out, report)
     assert side == quality_report_path(out) == tmp_path / "trips.parquet.quality.json"
+    assert json.loads(side.read_text()) == report.to_dict()
     again, rep2 = load_trips(out, "nyc")
     assert again.equals(table)
     assert again.schema.equals(table.schema, check_metadata=False)
-    assert rep2 == report
+    # the report is the one of this reading: the canonical file its source, nothing dropped, same thresholds
+    assert rep2.rows_read == rep2.rows_kept == table.num_rows and not any(rep2.dropped.values())
+    assert [(s.path, s.format) for s in rep2.sources] == [(str(out.resolve()), "canonical")]
+    assert (rep2.period_start, rep2.period_end, rep2.cleaning) == (report.period_start, report.period_end,
+                                                                   report.cleaning)
     meta = get_metadata(again)
     assert {k: meta[k] for k in ("city", "zone_set", "period_start", "period_end")} == {
         "city": "nyc", "zone_set": "nyc_taxi_zones", "period_start": "2024-01-01", "period_end": "2024-02-01"}
-    assert json.loads(meta["sources"])[0]["sha256"] == report.sources[0].sha256
-    assert json.loads(side.read_text()) == report.to_dict()
-    # Cleaning settings do not apply to an already-canonical file.
+    # The re-check uses the thresholds the file was cleaned with, not other settings of the reader.
     from evfleet.config.cleaning import CleaningConfig
 
     assert load_trips(out, cleaning=CleaningConfig(max_speed_kmh=5.0))[0].num_rows == table.num_rows
@@ -116,7 +119,7 @@ def test_cli_import_several_files(tmp_path: Path, capsys: pytest.CaptureFixture[
     rc = main(["data", "import", str(a), str(b), "--city", "nyc", "--out", str(out), "--json"])
     assert rc == 0
     printed = json.loads(capsys.readouterr().out)
-    table, report = load_trips(out)
+    table, report = read_canonical(out)  # the table and the report stored with it
     assert printed == report.to_dict()
     assert [s["path"] for s in printed["sources"]] == [str(a.resolve()), str(b.resolve())]
     one_a, one_b = load_trips(a)[0], load_trips(b)[0]

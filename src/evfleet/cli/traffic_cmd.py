@@ -118,12 +118,18 @@ def _fit(args: argparse.Namespace) -> int:
 
 def _evaluate(args: argparse.Namespace) -> int:
     from evfleet.data import load_trips
+    from evfleet.data.schema import get_metadata
+    from evfleet.errors import DataError
     from evfleet.traffic import load_travel_model
     from evfleet.traffic.evaluate import evaluate_model
 
     model = load_travel_model(args.model)
     paths = [Path(p) for p in args.trips]
     trips, _ = load_trips(paths if len(paths) > 1 else paths[0])
+    fitted_on, given = model.meta.get("zone_set"), get_metadata(trips).get("zone_set")
+    if fitted_on and given != fitted_on:  # zone ids alone do not tell: Chicago's 1..77 are NYC ids too
+        raise DataError(f"{paths[0]}: trips of the zone set {given!r}, but {args.model} was fitted on "
+                        f"{fitted_on!r}; evaluate a model on held-out trips of its own city")
     report, pairs = evaluate_model(
         model,
         trips,

@@ -119,6 +119,7 @@ def drop_reasons(
 
     missing_time = (pickup_s == MISSING_TIME) | (dropoff_s == MISSING_TIME)
     mark(missing_time | np.isnan(distance_km) | np.isnan(duration_s), DropReason.MISSING_VALUE)
+    mark(np.isinf(fare) | np.isinf(total), DropReason.UNPARSEABLE_VALUE)  # no amount of money is infinite
     mark((pickup_s < period_start_s) | (pickup_s >= period_end_s), DropReason.OUTSIDE_PERIOD)
     mark(dropoff_s < pickup_s, DropReason.DROPOFF_BEFORE_PICKUP)
     mark(~_valid_zone(pickup_zone, zone_min, zone_max), DropReason.UNKNOWN_PICKUP_ZONE)

@@ -8,6 +8,7 @@ matched case-insensitively with spaces read as underscores, so the Chicago porta
 
 from __future__ import annotations
 
+import datetime as dt
 import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -97,6 +98,22 @@ class TripFormat:
         return tuple(c for c in (self.pickup, self.dropoff) if c is not None)
 
 
+def canonical_format(city: str) -> TripFormat:
+    """The format of a canonical trip table of `city` (evfleet.data.schema.TRIP_SCHEMA), for reports and messages.
+
+    No reader uses it to map columns (`evfleet.data.trips` reads a canonical table's arrays itself), so its
+    `distance_miles` names the canonical `distance_km` column only to fill the field.
+
+    >>> canonical_format("nyc").label
+    'canonical evfleet trip table (nyc)'
+    """
+    return TripFormat(name="canonical", city=city, label=f"canonical evfleet trip table ({city})",
+                      signature=("pickup_time", "dropoff_time", "pickup_zone", "dropoff_zone", "distance_km"),
+                      pickup="pickup_time", dropoff="dropoff_time", pickup_zone="pickup_zone",
+                      dropoff_zone="dropoff_zone", distance_miles="distance_km", duration="duration_s", fare="fare",
+                      total="total_amount", source="canonical")
+
+
 def _tlc(name: str, label: str, prefix: str, source: str) -> TripFormat:
     return TripFormat(
         name=name, city="nyc", label=label, signature=(f"{prefix}_pickup_datetime",),
@@ -160,6 +177,8 @@ class RawTrips:
         malformed_rows: CSV lines with the wrong number of fields, skipped before parsing.
         bad_by_column: rows with an unparseable value, per column.
         example: (row, column, value) of the first unparseable value, for messages.
+        period: the period [start, end) the file states for itself (a canonical table's metadata); None =
+            found from its name or its data.
     """
 
     path: Path
@@ -179,6 +198,7 @@ class RawTrips:
     malformed_rows: int = 0
     bad_by_column: Mapping[str, int] = field(default_factory=dict)
     example: tuple[int, str, object] | None = None
+    period: tuple[dt.date, dt.date] | None = None
 
     @property
     def rows(self) -> int:

@@ -20,7 +20,7 @@ import pyarrow as pa
 import pyarrow.compute as pc
 
 from evfleet.arrays import I8
-from evfleet.config.base import to_dict
+from evfleet.config.base import from_dict, to_dict
 from evfleet.config.cleaning import CleaningConfig
 from evfleet.data.cleaning import (
     MISSING_TIME,
@@ -33,7 +33,7 @@ from evfleet.data.cleaning import (
 )
 from evfleet.data.files import StrPath, read_csv_header, sniff_format
 from evfleet.data.quality import REASON_KEYS, DataQualityReport, DropReason, SourceReport
-from evfleet.data.readers import SOURCES, RawTrips, parquet_schema, read_raw
+from evfleet.data.readers import SOURCES, RawTrips, canonical_format, parquet_schema, read_raw
 from evfleet.data.schema import CITY_ZONE_SET, TRIP_SCHEMA, get_metadata, with_metadata
 from evfleet.data.zones import ZONE_ID_RANGE
 from evfleet.errors import DataError
@@ -67,8 +67,10 @@ def load_trips(
     Args:
         path: one file, or several (concatenated, cleaned together and re-sorted; duplicates across
             files are dropped too). Raw NYC TLC / Chicago files in Parquet or CSV (.csv.gz), or one
-            canonical Parquet written by `write_trips` (returned unchanged with its stored report;
-            `cleaning` is then not applied).
+            canonical Parquet written by `write_trips`: its rows go through the same checks, with the
+            thresholds it was cleaned with (recorded in its report; else `cleaning`), so the rows of a file
+            written by `write_trips` are all kept and a row edited since is dropped and counted. The report
+            is the one of this reading, the file itself its one source.
         city: "nyc" or "chicago" to check the files against; None accepts the detected city.
         cleaning: thresholds; None = CleaningConfig() defaults.
 
@@ -96,7 +98,11 @@ def load_trips(
                     raise DataError(
                         f"{p}: is already a canonical trip table; import raw files together, or load it alone"
                     )
-                return read_canonical(p, city)
+                raw, stored = _canonical_as_raw(p, city)
+                if stored.cleaning:  # the thresholds its rows were cleaned with: an unedited row passes them
+                    cfg = from_dict(CleaningConfig, stored.cleaning, f"{p}: cleaning")
+                raws.append(raw)
+                break
         elif kind == "csv":
             columns = read_csv_header(p)
         raw = read_raw(p, columns)
@@ -116,6 +122,37 @@ def load_trips(
             )
         raws.append(raw)
     return _clean(raws, raws[0].format.city, cfg)
+
+
+def _canonical_as_raw(path: Path, city: str | None) -> tuple[RawTrips, DataQualityReport]:
+    """A canonical trip table as the arrays of a raw file, nothing dropped, and the report stored with it."""
+    table, stored = read_canonical(path, city)
+    meta = get_metadata(table)
+
+    def num(name: str) -> npt.NDArray[np.float64]:
+        return np.asarray(table[name].to_numpy(zero_copy_only=False), dtype=np.float64)  # null -> NaN
+
+    def secs(name: str) -> npt.NDArray[np.int64]:
+        return np.asarray(table[name].cast(pa.int64()).to_numpy(), dtype=np.int64)
+
+    labels = table["source"].combine_chunks()
+    codes = np.array([SOURCES.index(v) if v in SOURCES else -1 for v in labels.dictionary.to_pylist()], np.int8)
+    if (codes < 0).any():
+        raise DataError(f"{path}: column 'source' holds {labels.dictionary.to_pylist()}; known sources: {SOURCES}")
+    file_city = meta.get("city", city)
+    period = None
+    if meta.get("period_start") and meta.get("period_end"):
+        period = (dt.date.fromisoformat(meta["period_start"][:10]), dt.date.fromisoformat(meta["period_end"][:10]))
+    n = table.num_rows
+    raw = RawTrips(
+        path=path, format=canonical_format(file_city), pickup_s=secs("pickup_time"), dropoff_s=secs("dropoff_time"),
+        pickup_zone=num("pickup_zone"), dropoff_zone=num("dropoff_zone"), distance_km=num("distance_km"),
+        duration_s=num("duration_s"), fare=num("fare"), total=num("total_amount"),
+        source_code=codes[labels.indices.to_numpy(zero_copy_only=False)],
+        key=np.arange(n, dtype=np.int64),  # its duplicates were dropped when it was written: keep equal rows
+        has_fare=True, bad_value=np.zeros(n, dtype=bool), period=period,
+    )
+    return raw, stored
 
 
 def _is_canonical(schema: pa.Schema) -> bool:
@@ -236,7 +273,9 @@ def _file_period(raw: RawTrips, cfg: CleaningConfig) -> tuple[dt.date, dt.date, 
     start: dt.date | None = None
     end: dt.date | None = None
     basis = "data range"
-    if raw.format.city == "nyc":
+    if raw.period is not None:
+        (start, end), basis = raw.period, "metadata"
+    elif raw.format.city == "nyc":
         m = _TLC_MONTH.search(name)
         if m:
             start, basis = dt.date(int(m.group(1)), int(m.group(2)), 1), "file name"

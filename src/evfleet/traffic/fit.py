@@ -280,6 +280,13 @@ def clean_trips(
     return t[keep], oi[keep], di[keep], dur[keep], dist[keep]
 
 
+def _zone_set_name(trips: Any) -> str | None:
+    """The zone set a canonical trip table's metadata names (`evfleet.zone_set`, e.g. "nyc_taxi_zones")."""
+    schema = getattr(trips, "schema", None)
+    value = (getattr(schema, "metadata", None) or {}).get(b"evfleet.zone_set")
+    return value.decode() if value else None
+
+
 def fit_travel_model(
     trips: Any,
     zone_ids: npt.ArrayLike,
@@ -866,6 +873,7 @@ def _build_model(
     settings.pop("cache_dir", None)
     meta = {
         "data_hash": data_hash if data_hash is not None else trip_table_hash(trips),
+        "zone_set": _zone_set_name(trips),
         "fit_settings": settings,
         "bucket_labels": labels_b,
         "report": report.to_dict(),
