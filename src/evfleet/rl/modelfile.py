@@ -10,6 +10,7 @@ import json
 import os
 import platform
 import zipfile
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -118,6 +119,10 @@ def write_metadata(model_path: str | os.PathLike[str], meta: ModelMetadata) -> N
         zout.writestr(METADATA_MEMBER, text)
 
 
+#: Members every stable-baselines3 model archive holds (`BaseAlgorithm.save`).
+_SB3_MEMBERS = ("data", "policy.pth")
+
+
 def read_metadata(model_path: str | os.PathLike[str]) -> ModelMetadata:
     """The `evfleet.json` of a model archive.
 
@@ -129,13 +134,22 @@ def read_metadata(model_path: str | os.PathLike[str]) -> ModelMetadata:
         raise ModelFileError(f"{p}: model file not found")
     try:
         with zipfile.ZipFile(p) as z:
-            if METADATA_MEMBER not in z.namelist():
+            names = set(z.namelist())
+            if METADATA_MEMBER not in names:
+                lacks = sorted(set(_SB3_MEMBERS) - names)
+                if lacks:  # a cut archive can show the zip of a member inside it (a .pth is a zip itself)
+                    raise ModelFileError(f"{p}: not a whole SB3 model archive (truncated or damaged?): it lacks "
+                                         f"{', '.join(lacks)}")
                 raise ModelFileError(
                     f"{p}: no {METADATA_MEMBER} inside; it was not written by `evfleet rl train` (retrain it there)"
                 )
+            bad = z.testzip()
+            if bad is not None:
+                raise ModelFileError(f"{p}: damaged: member {bad} fails its CRC check (truncated or altered)")
             raw = json.loads(z.read(METADATA_MEMBER).decode("utf-8"))
-    except zipfile.BadZipFile:
-        raise ModelFileError(f"{p}: not a zip archive (an SB3 model file is a .zip)") from None
+    except (zipfile.BadZipFile, EOFError, zlib.error) as exc:
+        raise ModelFileError(f"{p}: not a whole zip archive (truncated or damaged? an SB3 model file is a .zip): "
+                             f"{exc}") from None
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise ModelFileError(f"{p}: {METADATA_MEMBER} is not valid JSON: {exc}") from None
     if raw.get("format") != METADATA_FORMAT:
