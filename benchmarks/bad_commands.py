@@ -1,4 +1,4 @@
-"""Rerun the families of bad or unlucky commands of issue 13 and count what went wrong.
+"""Rerun the families of bad or unlucky commands of issues 13 and 32 and count what went wrong.
 
     python benchmarks/bad_commands.py [--keep DIR]
 
@@ -40,11 +40,11 @@ class Result:
     wall_s: float
 
 
-def evfleet(*args: str, timeout: float = 900, cwd: Path | None = None) -> Result:
+def evfleet(*args: str, timeout: float = 900, cwd: Path | None = None, env: dict[str, str] | None = None) -> Result:
     t0 = time.perf_counter()
     try:
-        p = subprocess.run([PY, "-m", "evfleet", *args], capture_output=True, text=True, timeout=timeout, env=ENV,
-                           cwd=cwd)
+        p = subprocess.run([PY, "-m", "evfleet", *args], capture_output=True, text=True, timeout=timeout,
+                           env=ENV if env is None else {**ENV, **env}, cwd=cwd, errors="backslashreplace")
     except subprocess.TimeoutExpired as exc:
         return Result(None, str(exc.stdout or ""), str(exc.stderr or ""), time.perf_counter() - t0)
     return Result(p.returncode, p.stdout, p.stderr, time.perf_counter() - t0)
@@ -373,6 +373,204 @@ class Cases:
 
         self.case("--ray-address 127.0.0.1:1 (nothing listening)", ray)
 
+    def round_two(self) -> None:
+        """Issue 32: values, tables, options, files read back, folder kinds, cache, names, warnings, Ctrl-C."""
+        scen = str(self.scen)
+        nothing = self.root / "nothing"
+
+        def run_set(*sets: str, needle: str) -> Callable[[], str]:
+            def f() -> str:
+                args = [a for kv in sets for a in ("--set", kv)]
+                r = evfleet("run", scen, "--out", str(nothing), "--no-progress", *args)
+                return refused(r, needle) if not nothing.exists() else "data lost"
+            return f
+
+        # one place where every value is checked
+        self.case("--set demand.synthetic.base_fare=nan", run_set("demand.synthetic.base_fare=nan", needle="base_fare"))
+        self.case("--set demand.synthetic.fare_per_km=inf", run_set("demand.synthetic.fare_per_km=inf",
+                                                                     needle="fare_per_km"))
+        self.case('start_date = "2024-02-30"', run_set('demand.synthetic.start_date="2024-02-30"',
+                                                       needle="start_date"))
+        self.case("--set demand.share=1e-9", run_set("demand.share=1e-9", needle="demand.share"))
+        self.case("--days 1.5 --tick 86400 (not whole ticks)", lambda: refused(evfleet(
+            "run", scen, "--days", "1.5", "--tick", "86400", "--set", "clock.decision_interval_s=86400", "--set",
+            "output.timeseries_interval_s=86400", "--no-progress"), "whole number of ticks"))
+        thin = self.root / "thin.toml"
+        thin.write_text(self.scen.read_text().replace("share = 1.0", "share = 1e-9"))
+        self.case("scenario validate: a share that keeps no trip", lambda: refused(
+            evfleet("scenario", "validate", str(thin)), "keeps none of"))
+
+        # every table checked where it enters
+        gen = self.root / "gen"
+        code = (f"import sys; sys.path.insert(0, {str(ROOT / 'tests' / 'data')!r})\n"
+                "from pathlib import Path\nfrom trip_files import write_chicago, write_green\n"
+                f"write_green(Path({str(gen)!r})); write_chicago(Path({str(gen)!r}))\n")
+        subprocess.run([PY, "-c", code], check=True, env=ENV)
+        green = next(gen.glob("green_*.parquet"))
+        chicago = next(gen.glob("Taxi_Trips_*.parquet"))
+
+        def canonical_edit() -> str:
+            canon = self.root / "canon.parquet"
+            r = evfleet("data", "import", str(green), "--city", "nyc", "--out", str(canon), "--json")
+            if r.rc != 0:
+                return succeeded(r)
+            n = json.loads(r.out)["rows_kept"]
+            edit = (
+                "import numpy as np, pyarrow as pa, pyarrow.parquet as pq\n"
+                f"t = pq.read_table({str(canon)!r})\n"
+                "for name, row, v in (('pickup_zone', 0, 999), ('distance_km', 1, -3.0), ('fare', 2, np.inf)):\n"
+                "    a = t[name].to_numpy(zero_copy_only=False).copy(); a[row] = v\n"
+                "    t = t.set_column(t.column_names.index(name), t.schema.field(name), pa.array(a, t[name].type))\n"
+                f"pq.write_table(t, {str(canon)!r})\n"
+            )
+            subprocess.run([PY, "-c", edit], check=True, env=ENV)
+            r = evfleet("data", "import", str(canon), "--city", "nyc", "--out", str(self.root / "canon2.parquet"),
+                        "--json")
+            if succeeded(r) != "ok":
+                return succeeded(r)
+            rep = json.loads(r.out)
+            return "ok" if rep["rows_kept"] == n - 3 and rep["rows_read"] == n else f"kept {rep['rows_kept']} of {n}"
+
+        self.case("edited canonical table re-imported (zone 999, distance -3, fare inf)", canonical_edit)
+
+        def other_city() -> str:
+            model = self.root / "chi.npz"
+            r = evfleet("traffic", "fit", str(chicago), "--city", "chicago", "--out", str(model))
+            if r.rc != 0:
+                return succeeded(r)
+            return refused(evfleet("traffic", "evaluate", str(model), str(green)), "fitted on 'chicago")
+
+        self.case("traffic evaluate: Chicago model on NYC trips", other_city)
+
+        # options checked before any work
+        for label, argv, option in (
+            ("--samples-per-trip 0", ["traffic", "evaluate", "m.npz", "t.parquet", "--samples-per-trip", "0"],
+             "--samples-per-trip"),
+            ("--timeout 0 --retries -1", ["data", "download", "nyc", "--service", "yellow", "--month", "2019-01",
+                                          "--timeout", "0", "--retries", "-1"], "--timeout"),
+            ("sweep --workers -1", ["sweep", "s.toml", "--out", "sw-1", "--workers", "-1"], "--workers"),
+            ("rl evaluate --episodes 0", ["rl", "evaluate", "--model", "m.zip", "--episodes", "0"], "--episodes"),
+        ):
+            def opt(argv: list[str] = argv, option: str = option) -> str:
+                d = Path(tempfile.mkdtemp(dir=self.root))
+                r = evfleet(*argv, cwd=d)
+                return "data lost" if any(d.iterdir()) else refused(r, f"argument {option}")
+            self.case(label, opt)
+
+        # every file written and read back is verified
+        interrupted = self.root / "interrupted"
+        kill = (
+            "import os, signal, sys\nimport evfleet.experiments.runner as runner\nfrom evfleet.cli import main\n"
+            "write = runner.write_checkpoint\n"
+            "def write_then_die(*a):\n    write(*a)\n    os.kill(os.getpid(), signal.SIGKILL)\n"
+            "runner.write_checkpoint = write_then_die\nsys.exit(main(sys.argv[1:]))\n"
+        )
+        subprocess.run([PY, "-c", kill, "run", scen, "--out", str(interrupted), "--days", "2", "--checkpoint-every",
+                        "1", "--no-progress"], env=ENV, capture_output=True)
+
+        def damaged(target: str, how: str) -> Callable[[], str]:
+            def f() -> str:
+                d = self.root / f"ck-{how}-{Path(target).name}"
+                shutil.copytree(interrupted, d)
+                p = d / "checkpoint" / target
+                if how == "cut":
+                    p.write_bytes(p.read_bytes()[: p.stat().st_size // 2])
+                else:
+                    p.write_bytes(b"")
+                return refused(evfleet("run", "--resume", str(d), "--no-progress"), f"{target}: damaged")
+            return f
+
+        self.case("resume: state.npz cut in half", damaged("state.npz", "cut"))
+        self.case("resume: state.npz empty", damaged("state.npz", "empty"))
+        self.case("resume: a part file cut in half", damaged("parts/sessions.parquet.0000", "cut"))
+
+        def resumed_report() -> str:
+            d = self.root / "ck-ok"
+            shutil.copytree(interrupted, d)
+            r = evfleet("run", "--resume", str(d), "--no-progress")
+            return succeeded(r) if r.rc != 0 else ("ok" if (d / "report.html").is_file() else "no report.html")
+
+        self.case("resume writes report.html", resumed_report)
+
+        def model_cut() -> str:
+            shipped = ROOT / "src" / "evfleet" / "rl" / "models" / "paper-nyc-per-vehicle.zip"
+            cut = self.root / "cut.zip"
+            cut.write_bytes(shipped.read_bytes()[: shipped.stat().st_size // 2])
+            return refused(evfleet("rl", "evaluate", "--model", str(cut), "--episodes", "1"), "truncated or damaged")
+
+        self.case("rl evaluate: model zip cut in half", model_cut)
+
+        sw = self.root / "two.toml"
+        sw.write_text(f'name = "two"\nbase = "{self.scen}"\n[grid]\nseed = [1]\n')
+        sweep = self.root / "sweep2"
+        evfleet("sweep", str(sw), "--out", str(sweep), "--workers", "0", "--quiet")
+
+        def sweep_deleted_table() -> str:
+            runs = sorted((sweep / "runs").iterdir())
+            if not runs:
+                return "no sweep"
+            (runs[0] / "timeseries.parquet").unlink()
+            r = evfleet("sweep", str(sw), "--out", str(sweep), "--workers", "0", "--quiet", "--resume")
+            if succeeded(r) != "ok":
+                return succeeded(r)
+            if not (runs[0] / "timeseries.parquet").is_file():
+                return "silent wrong"
+            return "ok" if "timeseries.parquet: missing" in r.err else "unclear error (no warning)"
+
+        self.case("sweep --resume after a run's table was deleted", sweep_deleted_table)
+
+        # folder kinds never mix
+        for extra in ([], ["--overwrite"]):
+            def into_sweep(extra: list[str] = extra) -> str:
+                before = sorted(p.name for p in sweep.iterdir())
+                r = evfleet("run", scen, "--out", str(sweep), "--no-progress", *extra)
+                after = sorted(p.name for p in sweep.iterdir())
+                return refused(r, "holds a sweep") if before == after else "data lost"
+            self.case(f"run --out SWEEP_DIR {' '.join(extra)}".strip(), into_sweep)
+
+        # the cache is optional; names; warnings; Ctrl-C
+        blocker = self.root / "blocker"  # a file, so no cache folder can be made under it
+        blocker.write_text("x")
+
+        def cache_unwritable() -> str:
+            r = evfleet("run", scen, "--no-progress", "--set", f"traffic.cache_dir='{blocker / 'cache'}'")
+            if succeeded(r) != "ok":
+                return succeeded(r)
+            lines = [x for x in r.err.splitlines() if x.startswith("warning:")]
+            return "ok" if len(lines) == 1 and "cannot be written" in lines[0] else f"warnings {lines}"
+
+        self.case("unwritable cache folder: one warning, run goes on", cache_unwritable)
+        self.case("non-UTF-8 --out folder name", lambda: refused(
+            evfleet("run", scen, "--out", os.fsdecode(bytes(self.root) + b"/r\xe9sultat"), "--no-progress"),
+            "not valid UTF-8"))
+
+        def warning_lines() -> str:
+            r = evfleet("run", scen, "--days", "2", "--set", "battery.model=nrel_lfp_250ah", "--no-progress")
+            if succeeded(r) != "ok":
+                return succeeded(r)
+            if "UserWarning" in r.err or "warnings.warn" in r.err:
+                return "unclear error (raw UserWarning)"
+            return "ok" if "warning: nrel_lfp_250ah" in r.err else "no warning shown"
+
+        self.case("model-validity warning is one 'warning:' line", warning_lines)
+
+        def ctrl_c_rl_train() -> str:
+            p = subprocess.Popen([PY, "-m", "evfleet", "rl", "train", "--scenario", scen, "--timesteps", "200000",
+                                  "--n-envs", "2", "--out", str(self.root / "m.zip"), "--no-progress"], env=ENV,
+                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+            time.sleep(45)  # the workers are up and stepping
+            os.killpg(p.pid, signal.SIGINT)  # as the terminal does: the whole process group
+            try:
+                _, err = p.communicate(timeout=120)
+            except subprocess.TimeoutExpired:
+                os.killpg(p.pid, signal.SIGKILL)
+                return "hang"
+            if "Traceback" in err:
+                return "traceback"
+            return "ok" if p.returncode == 130 and "interrupted" in err else f"rc {p.returncode}: {err[-200:]}"
+
+        self.case("Ctrl-C of rl train --n-envs 2", ctrl_c_rl_train)
+
     def leftovers_and_modes(self) -> None:
         def modes() -> str:
             bad = [p.name for p in self.run_a.iterdir() if p.stat().st_mode & 0o777 != 0o666 & ~_umask()]
@@ -416,7 +614,7 @@ def main() -> int:
     try:
         c.setup()
         for family in (c.mixing, c.models, c.sweeps, c.inputs, c.wrong_exit_0, c.dirty_rows, c.tracebacks,
-                       c.leftovers_and_modes):
+                       c.round_two, c.leftovers_and_modes):
             family()
         return c.report()
     finally:

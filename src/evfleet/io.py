@@ -553,13 +553,16 @@ def folder_lock(folder: StrPath, what: str = "run") -> Iterator[Path]:
     """Hold the exclusive lock of an evfleet folder (created if needed) for the duration of the block.
 
     The lock is an `flock` on `FOLDER/.evfleet.lock` (which holds the owner's pid for the message); the
-    kernel releases it when the process ends in any way, so a killed run never leaves a stale lock.
+    kernel releases it when the process ends in any way, so a killed run never leaves a stale lock. A
+    folder this call created and in which the block wrote nothing (a config error found after the lock
+    was taken) is removed again, so a refused command leaves nothing behind.
 
     Raises:
         FolderBusyError: another process holds it (the message names the folder and that pid).
         ConfigError: the folder cannot be created or written.
     """
     root = Path(folder)
+    created = not root.exists()
     try:
         root.mkdir(parents=True, exist_ok=True)
         fd = os.open(root / LOCK_FILE, os.O_RDWR | os.O_CREAT, 0o666)
@@ -578,6 +581,9 @@ def folder_lock(folder: StrPath, what: str = "run") -> Iterator[Path]:
         os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
         yield root
     finally:
+        if created and [p.name for p in root.iterdir()] == [LOCK_FILE]:  # refused before it wrote anything
+            (root / LOCK_FILE).unlink()
+            root.rmdir()
         os.close(fd)  # releases the flock
 
 

@@ -63,7 +63,7 @@ def test_options_are_checked_before_any_work(
 def test_validate_makes_the_checks_run_makes(
     scenario_file: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    """A share that thins away every trip fails `scenario validate` with the line `run` gives, not a traceback."""
+    """A share that thins away every trip fails `scenario validate` with the line `run` gives, leaving no folder."""
     assert main(["scenario", "validate", str(scenario_file)]) == 0
     assert "19,967 trips per 14-day demand period" in capsys.readouterr().out
     bad = tmp_path / "thin.toml"
@@ -72,8 +72,9 @@ def test_validate_makes_the_checks_run_makes(
     assert main(["scenario", "validate", str(bad)]) == 1
     line = _err(capsys).strip()
     assert "demand.share = 1e-09 keeps none of the 19,967 trips" in line
-    assert main(["run", str(bad), "--no-progress"]) == 1
+    assert main(["run", str(bad), "--out", str(tmp_path / "out"), "--no-progress"]) == 1
     assert _err(capsys).strip().splitlines()[-1] == line
+    assert not (tmp_path / "out").exists()  # the folder the run created for its lock is gone again
 
 
 @pytest.fixture(scope="module")
