@@ -111,7 +111,8 @@ class Cases:
         )
         subprocess.run([PY, "-c", code], check=True, env=ENV)
         self.run_a = self.root / "a"
-        r = evfleet("run", str(self.scen), "--out", str(self.run_a), "--event-log", "--no-progress")
+        r = evfleet("run", str(self.scen), "--out", str(self.run_a), "--event-log", "--set", "output.job_outcomes=true",
+                    "--no-progress")
         assert r.rc == 0, r.err
 
     # ------------------------------------------------------------------------------------------ families

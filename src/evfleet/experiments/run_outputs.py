@@ -304,7 +304,7 @@ def write_outputs(
         write_table(out_dir / BILL_FILE, bill_table(costs.bills, scenario.station_names))
     if demand.quality is not None:
         write_json(out_dir / DATA_QUALITY_FILE, demand.quality)
-    # what a reader (sweep --resume, evfleet validate) checks the folder against; the report comes later
+    # what sweep and search --resume check the folder against; report.html is written after the summary
     tables = [n for n in run_files_present(out_dir) if n not in (MANIFEST_FILE, SUMMARY_FILE, REPORT_FILE)]
     write_json(out_dir / MANIFEST_FILE, {**manifest, "sha256": file_hashes(out_dir, tables)})
     write_json(out_dir / SUMMARY_FILE, summary)
