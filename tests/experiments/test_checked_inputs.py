@@ -9,6 +9,8 @@ from __future__ import annotations
 import json
 import os
 import shutil
+import signal
+import time
 import warnings
 from pathlib import Path
 from typing import Any
@@ -233,3 +235,18 @@ def test_a_name_that_is_not_utf8_is_refused_before_anything_is_written(
     assert main(["run", "demo", "--out", name, "--no-progress"]) == 2
     assert "r\\xe9sultat' is not valid UTF-8" in _err(capsys)
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_ctrl_c_dropped_by_a_finalizer_is_still_counted() -> None:
+    """A SIGINT that lands in a __del__ (where Python only prints it) is counted, so the CLI ends "interrupted"."""
+    from evfleet.cli import interrupts_counted
+
+    class SignalsWhenCollected:
+        def __del__(self) -> None:
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(0.5)  # the handler runs here, inside the finalizer, and its KeyboardInterrupt is dropped
+
+    with interrupts_counted() as interrupted:
+        SignalsWhenCollected()  # collected at once
+        after = True  # the block went on: the interrupt did not stop it
+    assert after and interrupted == [signal.SIGINT]

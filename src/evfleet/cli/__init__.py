@@ -7,11 +7,14 @@ Each `evfleet/cli/<name>_cmd.py` defines `register(subparsers)` which adds its s
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import pkgutil
+import signal
 import sys
 import warnings
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from typing import Any
 
 from evfleet import __version__
 from evfleet.errors import EvfleetError, show_warnings_as_lines
@@ -28,6 +31,33 @@ def build_parser() -> argparse.ArgumentParser:
     for mod in sorted(m.name for m in pkgutil.iter_modules(__path__) if m.name.endswith("_cmd")):
         importlib.import_module(f"{__name__}.{mod}").register(sub)
     return parser
+
+
+@contextlib.contextmanager
+def interrupts_counted() -> Iterator[list[int]]:
+    """Count every Ctrl-C (SIGINT) in the block, also one that code in the block catches and drops.
+
+    The list yielded gets one entry per SIGINT; each still raises KeyboardInterrupt where it lands. Python
+    only prints a KeyboardInterrupt raised in a finalizer ("Exception ignored in ...") and goes on: those are
+    left unprinted here, and the caller, seeing the count, ends with "interrupted" instead of exit 0.
+    """
+    seen: list[int] = []
+
+    def on_sigint(signum: int, frame: object) -> None:
+        seen.append(signum)
+        raise KeyboardInterrupt
+
+    def unraisable(info: Any) -> None:
+        if not isinstance(info.exc_value, KeyboardInterrupt):
+            hook(info)
+
+    old, hook = signal.signal(signal.SIGINT, on_sigint), sys.unraisablehook
+    sys.unraisablehook = unraisable
+    try:
+        yield seen
+    finally:
+        signal.signal(signal.SIGINT, old)
+        sys.unraisablehook = hook
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -51,7 +81,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     if as_command:
         show_warnings_as_lines()
     try:
-        return int(args.func(args) or 0)
+        if not as_command:
+            return int(args.func(args) or 0)
+        with interrupts_counted() as interrupted:
+            rc = int(args.func(args) or 0)
+        if interrupted:  # a Ctrl-C that library code swallowed (in a __del__, an `except BaseException`)
+            raise KeyboardInterrupt
+        return rc
     except EvfleetError as exc:
         print(f"evfleet: error: {exc}", file=sys.stderr)
         return 1

@@ -139,13 +139,12 @@ def _canonical_as_raw(path: Path, city: str | None) -> tuple[RawTrips, DataQuali
     codes = np.array([SOURCES.index(v) if v in SOURCES else -1 for v in labels.dictionary.to_pylist()], np.int8)
     if (codes < 0).any():
         raise DataError(f"{path}: column 'source' holds {labels.dictionary.to_pylist()}; known sources: {SOURCES}")
-    file_city = meta.get("city", city)
     period = None
     if meta.get("period_start") and meta.get("period_end"):
         period = (dt.date.fromisoformat(meta["period_start"][:10]), dt.date.fromisoformat(meta["period_end"][:10]))
     n = table.num_rows
     raw = RawTrips(
-        path=path, format=canonical_format(file_city), pickup_s=secs("pickup_time"), dropoff_s=secs("dropoff_time"),
+        path=path, format=canonical_format(stored.city), pickup_s=secs("pickup_time"), dropoff_s=secs("dropoff_time"),
         pickup_zone=num("pickup_zone"), dropoff_zone=num("dropoff_zone"), distance_km=num("distance_km"),
         duration_s=num("duration_s"), fare=num("fare"), total=num("total_amount"),
         source_code=codes[labels.indices.to_numpy(zero_copy_only=False)],
