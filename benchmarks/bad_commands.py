@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -397,7 +398,7 @@ class Cases:
             "run", scen, "--days", "1.5", "--tick", "86400", "--set", "clock.decision_interval_s=86400", "--set",
             "output.timeseries_interval_s=86400", "--no-progress"), "whole number of ticks"))
         thin = self.root / "thin.toml"
-        thin.write_text(self.scen.read_text().replace("share = 1.0", "share = 1e-9"))
+        thin.write_text(re.sub(r"(?m)^share = .*$", "share = 1e-9", self.scen.read_text()))
         self.case("scenario validate: a share that keeps no trip", lambda: refused(
             evfleet("scenario", "validate", str(thin)), "keeps none of"))
 
@@ -483,7 +484,7 @@ class Cases:
 
         self.case("resume: state.npz cut in half", damaged("state.npz", "cut"))
         self.case("resume: state.npz empty", damaged("state.npz", "empty"))
-        self.case("resume: a part file cut in half", damaged("parts/sessions.parquet.0000", "cut"))
+        self.case("resume: a part file cut in half", damaged("parts/vehicles_daily.parquet.0000", "cut"))
 
         def resumed_report() -> str:
             d = self.root / "ck-ok"
@@ -571,6 +572,24 @@ class Cases:
             return "ok" if p.returncode == 130 and "interrupted" in err else f"rc {p.returncode}: {err[-200:]}"
 
         self.case("Ctrl-C of rl train --n-envs 2", ctrl_c_rl_train)
+
+        def ctrl_c_report() -> str:
+            for delay in (0.5, 1.0, 1.5, 2.0, 3.0):  # the report takes about 2.5 s: before, while and after it
+                out = self.root / f"int-{delay}.html"
+                p = subprocess.Popen([PY, "-m", "evfleet", "report", str(self.run_a), "--out", str(out)], env=ENV,
+                                     stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+                time.sleep(delay)
+                p.send_signal(signal.SIGINT)
+                _, err = p.communicate(timeout=120)
+                if "Traceback" in err or "Exception ignored" in err:
+                    return "traceback"
+                if p.returncode == 0 and not out.is_file():
+                    return "silent wrong"
+                if p.returncode not in (0, 130) or (p.returncode == 130 and "interrupted" not in err):
+                    return f"rc {p.returncode}: {err[-200:]}"
+            return "ok"
+
+        self.case("Ctrl-C during evfleet report (5 tries)", ctrl_c_report)
 
     def leftovers_and_modes(self) -> None:
         def modes() -> str:

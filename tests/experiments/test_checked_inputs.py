@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import shutil
 import signal
 import time
@@ -67,13 +68,15 @@ def test_validate_makes_the_checks_run_makes(
 ) -> None:
     """A share that thins away every trip fails `scenario validate` with the line `run` gives, leaving no folder."""
     assert main(["scenario", "validate", str(scenario_file)]) == 0
-    assert "19,967 trips per 14-day demand period" in capsys.readouterr().out
+    assert re.search(r": ok \(.*0\.5 days of 60 s ticks, 6 vehicles, [\d,]+ trips per \d+-day demand period",
+                     capsys.readouterr().out)
     bad = tmp_path / "thin.toml"
-    bad.write_text(scenario_file.read_text(encoding="utf-8").replace("share = 1.0", "share = 1e-9"),
+    bad.write_text(re.sub(r"(?m)^share = .*$", "share = 1e-9", scenario_file.read_text(encoding="utf-8")),
                    encoding="utf-8")
     assert main(["scenario", "validate", str(bad)]) == 1
     line = _err(capsys).strip()
-    assert "demand.share = 1e-09 keeps none of the 19,967 trips" in line
+    assert re.fullmatch(r"evfleet: error: .*demand\.share = 1e-09 keeps none of the [\d,]+ trips of the \d+-day "
+                        r"demand period; use demand\.share >= .*", line)
     assert main(["run", str(bad), "--out", str(tmp_path / "out"), "--no-progress"]) == 1
     assert _err(capsys).strip().splitlines()[-1] == line
     assert not (tmp_path / "out").exists()  # the folder the run created for its lock is gone again
@@ -180,7 +183,7 @@ def _edit_state(p: Path) -> None:
     ("state.npz", lambda p: p.write_bytes(b""), "damaged"),
     ("state.npz", lambda p: p.unlink(), "missing"),
     ("state.npz", _edit_state, "damaged"),
-    ("parts/sessions.parquet.0000", _cut, "damaged"),
+    ("parts/vehicles_daily.parquet.0000", _cut, "damaged"),
 ])
 def test_a_damaged_checkpoint_is_one_line_naming_the_file(
     target: str, damage: Any, why: str, interrupted: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
