@@ -413,6 +413,70 @@ def run_files_present(folder: StrPath) -> list[str]:
     return [f.name for f in RUN_FILES if (root / f.name).exists()]
 
 
+def file_hashes(folder: StrPath, names: Iterable[str]) -> dict[str, str]:
+    """{name: sha256} of the files `names` (relative to `folder`) that exist, for a manifest to record."""
+    root = Path(folder)
+    return {n: sha256_file(root / n) for n in names if (root / n).is_file()}
+
+
+def damaged_files(folder: StrPath, recorded: Mapping[str, str]) -> list[str]:
+    """What is wrong with the files a manifest recorded ({name: sha256}), one "PATH: why" per bad file.
+
+    >>> import tempfile
+    >>> d = Path(tempfile.mkdtemp())
+    >>> _ = (d / "a.txt").write_text("abc")
+    >>> rec = file_hashes(d, ["a.txt"])
+    >>> damaged_files(d, rec)
+    []
+    >>> _ = (d / "a.txt").write_text("abd")
+    >>> [line.split(": ", 1)[1] for line in damaged_files(d, {**rec, "b.txt": "0"})]
+    ['damaged (its sha256 is not the one recorded when it was written)', 'missing']
+    >>> shutil.rmtree(d)
+    """
+    root = Path(folder)
+    out = []
+    for name, digest in recorded.items():
+        p = root / name
+        if not p.is_file():
+            out.append(f"{p}: missing")
+        elif sha256_file(p) != digest:
+            out.append(f"{p}: damaged (its sha256 is not the one recorded when it was written)")
+    return out
+
+
+#: The file that marks each kind of folder evfleet writes other than a run folder (its run files mark that).
+FOLDER_MARKERS: dict[str, str] = {"sweep.json": "sweep", "search.json": "search", "reproduce.json": "reproduction"}
+
+
+def folder_kind(folder: StrPath) -> tuple[str, str] | None:
+    """What an evfleet folder holds, as (kind, the file that says so); None for a new or foreign folder.
+
+    The kinds are "run", "sweep", "search" and "reproduction".
+    """
+    root = Path(folder)
+    if not root.is_dir():
+        return None
+    for name, kind in FOLDER_MARKERS.items():
+        if (root / name).is_file():
+            return kind, name
+    present = run_files_present(root)
+    return ("run", present[0]) if present else None
+
+
+def check_folder_kind(folder: StrPath, kind: str) -> None:
+    """Refuse to write a `kind` folder's files into a folder that holds another kind.
+
+    Never mixed, also with --overwrite: replacing a sweep by a run is not what an overwrite of a run means.
+
+    Raises:
+        ConfigError: naming the folder, what it holds and the file that says so.
+    """
+    held = folder_kind(folder)
+    if held is not None and held[0] != kind:
+        raise ConfigError(f"--out {folder}: holds a {held[0]} ({held[1]}); a {kind} is never written into a "
+                          f"{held[0]} folder, also not with --overwrite: choose another --out")
+
+
 def clear_run_files(folder: StrPath) -> list[str]:
     """Remove every registered run file (and temporary file) from `folder`; other files are left alone.
 
@@ -489,13 +553,16 @@ def folder_lock(folder: StrPath, what: str = "run") -> Iterator[Path]:
     """Hold the exclusive lock of an evfleet folder (created if needed) for the duration of the block.
 
     The lock is an `flock` on `FOLDER/.evfleet.lock` (which holds the owner's pid for the message); the
-    kernel releases it when the process ends in any way, so a killed run never leaves a stale lock.
+    kernel releases it when the process ends in any way, so a killed run never leaves a stale lock. A
+    folder this call created and in which the block wrote nothing (a config error found after the lock
+    was taken) is removed again, so a refused command leaves nothing behind.
 
     Raises:
         FolderBusyError: another process holds it (the message names the folder and that pid).
         ConfigError: the folder cannot be created or written.
     """
     root = Path(folder)
+    created = not root.exists()
     try:
         root.mkdir(parents=True, exist_ok=True)
         fd = os.open(root / LOCK_FILE, os.O_RDWR | os.O_CREAT, 0o666)
@@ -514,6 +581,9 @@ def folder_lock(folder: StrPath, what: str = "run") -> Iterator[Path]:
         os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
         yield root
     finally:
+        if created and [p.name for p in root.iterdir()] == [LOCK_FILE]:  # refused before it wrote anything
+            (root / LOCK_FILE).unlink()
+            root.rmdir()
         os.close(fd)  # releases the flock
 
 

@@ -9,7 +9,7 @@ import tomllib
 from pathlib import Path
 from typing import Any
 
-from evfleet.cli.options import add_group
+from evfleet.cli.options import add_group, at_least
 from evfleet.config.cities import CITY_NAMES
 
 
@@ -31,12 +31,12 @@ def register(sub: Any) -> None:
     ev.add_argument("trips", nargs="+", help="held-out trip file(s)")
     ev.add_argument("--json", action="store_true", help="print the full report as JSON")
     ev.add_argument("--plot", metavar="DIR", help="write observed-vs-sampled plots of the busiest pairs here")
-    ev.add_argument("--min-trips", type=int, default=30, help="trips a pair needs for a per-pair KS (30)")
-    ev.add_argument("--min-cell-trips", type=int, default=10,
+    ev.add_argument("--min-trips", type=at_least(1), default=30, help="trips a pair needs for a per-pair KS (30)")
+    ev.add_argument("--min-cell-trips", type=at_least(1), default=10,
                     help="trips a (pair, bucket) cell needs for the expected-duration error (10)")
-    ev.add_argument("--samples-per-trip", type=int, default=10, help="model draws per held-out trip (10)")
-    ev.add_argument("--plot-pairs", type=int, default=12, help="busiest pairs to plot (12)")
-    ev.add_argument("--seed", type=int, default=0, help="seed of the draws (0)")
+    ev.add_argument("--samples-per-trip", type=at_least(1), default=10, help="model draws per held-out trip (10)")
+    ev.add_argument("--plot-pairs", type=at_least(1), default=12, help="busiest pairs to plot (12)")
+    ev.add_argument("--seed", type=at_least(0), default=0, help="seed of the draws (0)")
     ev.set_defaults(func=_evaluate)
 
     info = tsub.add_parser("info", help="print a model file's fit report and settings")
@@ -118,12 +118,18 @@ def _fit(args: argparse.Namespace) -> int:
 
 def _evaluate(args: argparse.Namespace) -> int:
     from evfleet.data import load_trips
+    from evfleet.data.schema import get_metadata
+    from evfleet.errors import DataError
     from evfleet.traffic import load_travel_model
     from evfleet.traffic.evaluate import evaluate_model
 
     model = load_travel_model(args.model)
     paths = [Path(p) for p in args.trips]
     trips, _ = load_trips(paths if len(paths) > 1 else paths[0])
+    fitted_on, given = model.meta.get("zone_set"), get_metadata(trips).get("zone_set")
+    if fitted_on and given != fitted_on:  # zone ids alone do not tell: Chicago's 1..77 are NYC ids too
+        raise DataError(f"{paths[0]}: trips of the zone set {given!r}, but {args.model} was fitted on "
+                        f"{fitted_on!r}; evaluate a model on held-out trips of its own city")
     report, pairs = evaluate_model(
         model,
         trips,
