@@ -40,11 +40,14 @@ from evfleet.io import (
     write_parquet,
     write_text,
 )
+from evfleet.sim.api import PolicyState
 from evfleet.sim.engine import Simulator
 from evfleet.units import HOURS_PER_DAY, SECONDS_PER_DAY, SECONDS_PER_HOUR, SECONDS_PER_WEEK
 
 _STATE_FILE = "state.npz"
 _META_FILE = "meta.json"
+#: Prefix of the policy's arrays in the checkpoint (the simulator's are "sim.", the recorder's "rec.").
+POLICY_PREFIX = "pol."
 _PARTS_DIR = "parts"  # under CHECKPOINT_DIR: the streamed rows sealed at the last checkpoint
 
 #: Streamed tables of a run: recorder table name -> file. The fleet time series is not streamed: it has one
@@ -302,8 +305,9 @@ def write_outputs(
     write_json(out_dir / SUMMARY_FILE, summary)
 
 
-def write_checkpoint(out_dir: Path, sim: Simulator, meta: dict[str, Any], streams: RunStreams) -> None:
-    """Write a resumable checkpoint (state, aggregates, sealed stream parts) under out_dir/checkpoint/.
+def write_checkpoint(out_dir: Path, sim: Simulator, meta: dict[str, Any], streams: RunStreams,
+                     policy_state: PolicyState) -> None:
+    """Write a resumable checkpoint (state, aggregates, policy state, sealed stream parts) under out_dir/checkpoint/.
 
     The streams' parts are sealed first and listed in meta.json (written last): a resume uses exactly the
     parts listed, so a crash between the two steps leaves the previous checkpoint valid.
@@ -315,6 +319,7 @@ def write_checkpoint(out_dir: Path, sim: Simulator, meta: dict[str, Any], stream
     parts = streams.seal(sim)
     arrays = {f"sim.{k}": v for k, v in sim.state_arrays().items()}
     arrays.update(sim.recorder.state_arrays())
+    arrays.update({f"{POLICY_PREFIX}{k}": v for k, v in policy_state.items()})
     with atomic_path(d / _STATE_FILE) as tmp, open(tmp, "wb") as fh:
         np.savez(fh, **arrays)  # type: ignore[arg-type]
     m = {k: v for k, v in meta.items() if k not in ("t_wall0",)}

@@ -31,6 +31,7 @@ from evfleet.demand import DemandData, TripReplay, load_demand
 from evfleet.economics import station_tariff_tables
 from evfleet.errors import ConfigError
 from evfleet.experiments.run_outputs import (
+    POLICY_PREFIX,
     RunStreams,
     load_checkpoint,
     summarize,
@@ -50,7 +51,7 @@ from evfleet.io import (
     write_text,
 )
 from evfleet.policies import make_policy
-from evfleet.sim.api import Policy
+from evfleet.sim.api import Policy, load_policy_state, policy_state
 from evfleet.sim.engine import Simulator
 from evfleet.traffic import TravelModel, load_or_fit
 from evfleet.units import SECONDS_PER_DAY
@@ -192,7 +193,7 @@ def _simulate(
                 next_day = (sim.t_s // SECONDS_PER_DAY + 1) * SECONDS_PER_DAY
             if next_ck is not None and sim.t_s >= next_ck and not sim.done:
                 assert out_dir is not None
-                write_checkpoint(out_dir, sim, meta, streams)
+                write_checkpoint(out_dir, sim, meta, streams, policy_state(policy))
                 next_ck = ((sim.t_s - sim.start_s) // ck_s + 1) * ck_s + sim.start_s
     finally:
         bar.close()
@@ -373,6 +374,7 @@ def _resume_run(run_dir: Path, data_dir: str | os.PathLike[str] | None, progress
     meta["resumed"] = True
     meta["t_wall0"] = t_wall
     pol.reset(sim.view, scenario.seed)
+    load_policy_state(pol, {k[len(POLICY_PREFIX):]: v for k, v in arrays.items() if k.startswith(POLICY_PREFIX)})
     return _run(scenario, sim, pol, ctx, run_dir, progress, meta, _start_date(replay), streams, t_wall)
 
 

@@ -12,7 +12,7 @@ import numpy as np
 from evfleet.arrays import B8
 from evfleet.config.sim import PolicyConfig
 from evfleet.fleet.status import VehicleStatus
-from evfleet.sim.api import NativePolicySpec, OrderKind, Orders, SimView
+from evfleet.sim.api import NativePolicySpec, OrderKind, Orders, PolicyState, SimView
 from evfleet.units import SECONDS_PER_DAY, SECONDS_PER_HOUR
 
 _OUT = (VehicleStatus.RECOVERY, VehicleStatus.RETIRED)
@@ -75,6 +75,13 @@ class ThresholdPolicy:
 
     def reset(self, view: SimView, seed: int) -> None:
         """Stateless: nothing to reset."""
+
+    def state_dict(self) -> PolicyState:
+        """Stateless: nothing to save."""
+        return {}
+
+    def load_state_dict(self, state: PolicyState) -> None:
+        """Stateless: nothing to restore."""
 
     def _needs_charge(self, view: SimView) -> B8:
         st = view.status

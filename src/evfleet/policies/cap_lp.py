@@ -49,15 +49,17 @@ from evfleet.arrays import F64
 from evfleet.config.sim import CapLPConfig, PolicyConfig
 from evfleet.fleet.status import VehicleStatus
 from evfleet.policies.baseline import ThresholdPolicy
-from evfleet.policies.highs import highs_model, highs_solution
+from evfleet.policies.highs import highs_basis, highs_model, highs_solution, set_highs_basis
 from evfleet.policies.horizon_lp import (
     HourOfWeekForecast,
     hour_of_week,
     is_either,
+    last_of,
+    last_state,
     ports_up,
     station_of,
 )
-from evfleet.sim.api import OrderKind, Orders, SimView
+from evfleet.sim.api import OrderKind, Orders, PolicyState, SimView
 from evfleet.units import SECONDS_PER_HOUR
 
 _OUT = (int(VehicleStatus.RECOVERY), int(VehicleStatus.RETIRED))
@@ -160,6 +162,18 @@ class CapLPPolicy(ThresholdPolicy):
         self.plan_last: CapPlan | None = None
         self.solve_times_s = []
         self.decide_times_s = []
+
+    def state_dict(self) -> PolicyState:
+        """The two forecasts, the previous observation (t_s, revenue, vehicles in service) and the LP's basis."""
+        return {**self.requested.state_dict("requested"), **self.revenue.state_dict("revenue"),
+                "last": last_state(self._last), "lp.basis": highs_basis(self._lp.h)}
+
+    def load_state_dict(self, state: PolicyState) -> None:
+        """Restore what `state_dict` saved (after `reset`)."""
+        self.requested.load_state_dict(state, "requested")
+        self.revenue.load_state_dict(state, "revenue")
+        self._last = last_of(state["last"], n_int=1)
+        set_highs_basis(self._lp.h, state["lp.basis"])
 
     def _need_kwh(self, view: SimView, target_soc: F64) -> F64:
         """Grid energy each vehicle needs to reach target_soc at its station (nearest if none), kWh."""

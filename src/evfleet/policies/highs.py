@@ -4,9 +4,10 @@ from __future__ import annotations
 
 import highspy
 import numpy as np
+import numpy.typing as npt
 import scipy.sparse as sp
 
-from evfleet.arrays import F64
+from evfleet.arrays import F64, I64
 
 
 def highs_model(a: sp.csc_matrix, n_eq: int) -> highspy.Highs:
@@ -39,3 +40,28 @@ def highs_solution(h: highspy.Highs) -> F64 | None:
     if h.getModelStatus() != highspy.HighsModelStatus.kOptimal:
         return None
     return np.asarray(h.getSolution().col_value)
+
+
+def highs_basis(h: highspy.Highs) -> I64:
+    """The model's basis (column then row statuses, `HighsBasisStatus` values); empty before a solve.
+
+    The next plan's hot start begins from it, and in a degenerate LP another start can end at another
+    optimum, so a resumed policy needs it to plan exactly as the uninterrupted one.
+    """
+    b = h.getBasis()
+    if not b.valid:
+        return np.zeros(0, np.int64)
+    return np.array([int(x) for x in (*b.col_status, *b.row_status)], np.int64)
+
+
+def set_highs_basis(h: highspy.Highs, status: npt.ArrayLike) -> None:
+    """Start the model's next solve from a basis `highs_basis` saved (nothing for an empty one)."""
+    status = np.asarray(status, np.int64)
+    if status.size == 0:
+        return
+    n = h.getNumCol()
+    b = highspy.HighsBasis()
+    b.col_status = [highspy.HighsBasisStatus(int(x)) for x in status[:n]]
+    b.row_status = [highspy.HighsBasisStatus(int(x)) for x in status[n:]]
+    b.valid = True
+    h.setBasis(b)

@@ -42,7 +42,7 @@ from scipy.optimize import linprog
 from evfleet.arrays import B8, F64, I64
 from evfleet.config.sim import LPConfig, PolicyConfig
 from evfleet.fleet.status import VehicleStatus
-from evfleet.sim.api import OrderKind, Orders, SimView
+from evfleet.sim.api import OrderKind, Orders, PolicyState, SimView
 from evfleet.units import SECONDS_PER_HOUR
 
 _BUSY = (int(VehicleStatus.TO_PICKUP), int(VehicleStatus.WITH_PASSENGER))
@@ -135,6 +135,16 @@ class HourOfWeekForecast:
         self.total += v
         self.n += 1
 
+    def state_dict(self, prefix: str) -> PolicyState:
+        """Its arrays and count under `prefix.` (the weight is a setting, not state)."""
+        return {f"{prefix}.{k}": np.asarray(getattr(self, k)) for k in _FORECAST_STATE}
+
+    def load_state_dict(self, state: PolicyState, prefix: str) -> None:
+        """Restore what `state_dict(prefix)` saved."""
+        for k in _FORECAST_STATE:
+            setattr(self, k, np.array(state[f"{prefix}.{k}"]))
+        self.n = int(self.n)
+
     def predict(self, hours_of_week: I64) -> F64:
         """Forecast per requested hour, shape (len(hours), n_quantities); zeros before anything was seen."""
         h = np.asarray(hours_of_week) % _WEEK_H
@@ -142,6 +152,26 @@ class HourOfWeekForecast:
         mean = self.total / max(self.n, 1)
         out = np.where(self.seen_day[d][:, None], self.day[d], mean)
         return np.where(self.seen_week[h][:, None], self.week[h], out)
+
+
+_FORECAST_STATE = ("week", "day", "seen_week", "seen_day", "total", "n")
+
+
+def last_state(last: tuple[float, ...] | None) -> F64:
+    """A policy's previous observation tuple as float64 (empty before the first); read back by `last_of`.
+
+    >>> last_of(last_state((7200, 3, 12.5)), n_int=2), last_of(last_state(None), n_int=2)
+    ((7200, 3, 12.5), None)
+    """
+    return np.asarray(() if last is None else last, dtype=np.float64)
+
+
+def last_of(a: npt.ArrayLike, n_int: int) -> tuple[Any, ...] | None:
+    """The tuple `last_state` saved: its first `n_int` values as int (exact below 2**53), the rest float."""
+    v = np.asarray(a, dtype=np.float64)
+    if v.size == 0:
+        return None
+    return tuple(int(x) for x in v[:n_int]) + tuple(float(x) for x in v[n_int:])
 
 
 class DamageLaw(NamedTuple):
@@ -208,6 +238,22 @@ class RollingHorizonLPPolicy:
         self._plan: Plan | None = None
         self.solve_times_s = []
         self.solve_cpu_s = []
+
+    def state_dict(self) -> PolicyState:
+        """The forecast, the peak seen, the previous observation and the plan in force (if any)."""
+        out = {**self.forecast.state_dict("forecast"), "peak_kw": np.asarray(self.peak_kw),
+               "last": last_state(self._last)}
+        if self._plan is not None:
+            out.update({f"plan.{k}": np.asarray(v) for k, v in self._plan._asdict().items()})
+        return out
+
+    def load_state_dict(self, state: PolicyState) -> None:
+        """Restore what `state_dict` saved (after `reset`)."""
+        self.forecast.load_state_dict(state, "forecast")
+        self.peak_kw = float(state["peak_kw"])
+        self._last = last_of(state["last"], n_int=2)
+        if "plan.t_s" in state:
+            self._plan = Plan(int(state["plan.t_s"]), np.array(state["plan.x_kwh"]), float(state["plan.peak_kw"]))
 
     # ------------------------------------------------------------------------------------------ forecast
 

@@ -12,7 +12,7 @@ import numpy as np
 from evfleet.arrays import F64
 from evfleet.config.sim import PolicyConfig
 from evfleet.fleet.status import VehicleStatus
-from evfleet.sim.api import NativePolicySpec, OrderKind, Orders, SimView, price_rank
+from evfleet.sim.api import NativePolicySpec, OrderKind, Orders, PolicyState, SimView, price_rank
 from evfleet.units import HOURS_PER_DAY, SECONDS_PER_HOUR
 
 _OUT = (VehicleStatus.RECOVERY, VehicleStatus.RETIRED)
@@ -56,6 +56,13 @@ class PriceAwarePolicy:
 
     def reset(self, view: SimView, seed: int) -> None:
         """Stateless: nothing to reset."""
+
+    def state_dict(self) -> PolicyState:
+        """Stateless: nothing to save."""
+        return {}
+
+    def load_state_dict(self, state: PolicyState) -> None:
+        """Stateless: nothing to restore."""
 
     def native_spec(self) -> NativePolicySpec | None:
         """The compiled fast path of these rules (kind 3); None for subclasses that change them."""

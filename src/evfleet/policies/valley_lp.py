@@ -61,17 +61,19 @@ import scipy.sparse as sp
 from evfleet.arrays import B8, F64, I64
 from evfleet.config.sim import PolicyConfig, ValleyLPConfig
 from evfleet.fleet.status import VehicleStatus
-from evfleet.policies.highs import highs_model, highs_solution
+from evfleet.policies.highs import highs_basis, highs_model, highs_solution, set_highs_basis
 from evfleet.policies.horizon_lp import (
     DEFAULT_LAW,
     DamageLaw,
     HourOfWeekForecast,
     hour_of_week,
     is_either,
+    last_of,
+    last_state,
     ports_up,
     station_of,
 )
-from evfleet.sim.api import OrderKind, Orders, SimView
+from evfleet.sim.api import OrderKind, Orders, PolicyState, SimView
 from evfleet.units import SECONDS_PER_HOUR
 
 _BUSY = (int(VehicleStatus.TO_PICKUP), int(VehicleStatus.WITH_PASSENGER))
@@ -200,6 +202,31 @@ class ValleyLPPolicy:
         self._lp: PlanLP | None = None
         self.solve_times_s = []
         self.decide_times_s = []
+
+    def state_dict(self) -> PolicyState:
+        """The forecast, the peak seen, the running totals, the previous observation and the plan in force."""
+        out = {**self.forecast.state_dict("forecast"), "last": last_state(self._last),
+               "totals": np.array([self.peak_kw, self._drive_kwh, self._busy_vh, self._done])}
+        if self.plan_last is not None:
+            out.update({f"plan.{k}": np.asarray(v) for k, v in self.plan_last._asdict().items()})
+        if self._lp is not None:
+            out.update({"lp.shape": np.array(self._lp.shape), "lp.basis": highs_basis(self._lp.h)})
+        return out
+
+    def load_state_dict(self, state: PolicyState) -> None:
+        """Restore what `state_dict` saved (after `reset`)."""
+        self.forecast.load_state_dict(state, "forecast")
+        self._last = last_of(state["last"], n_int=3)
+        peak, self._drive_kwh, self._busy_vh, done = (float(x) for x in state["totals"])
+        self.peak_kw, self._done = peak, int(done)
+        if "plan.t_s" in state:
+            self.plan_last = ValleyPlan(int(state["plan.t_s"]), np.array(state["plan.power_kw"]),
+                                        float(state["plan.peak_kw"]), np.array(state["plan.free"]),
+                                        np.array(state["plan.drive_kwh"]))
+        if "lp.shape" in state:
+            H, K = (int(x) for x in state["lp.shape"])
+            self._lp = PlanLP(H, K)
+            set_highs_basis(self._lp.h, state["lp.basis"])
 
     # ------------------------------------------------------------------------------------------ forecast
 

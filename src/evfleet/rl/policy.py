@@ -24,7 +24,7 @@ from evfleet.arrays import F32, F64
 from evfleet.errors import ModelFileError
 from evfleet.rl.encoders import ObservationEncoder, PerVehicleEncoder, action_orders, decode_action, make_encoder
 from evfleet.rl.modelfile import ModelMetadata, read_metadata, resolve_model_path
-from evfleet.sim.api import NativePolicySpec, Orders, SimView
+from evfleet.sim.api import NativePolicySpec, Orders, PolicyState, SimView
 from evfleet.sim.learned import actions, pack_network
 from evfleet.sim.state import POLICY_NETWORK
 
@@ -85,6 +85,13 @@ class PPOPolicy:
                     f"{self.path}: the model expects observations of shape {want}, this scenario gives {got} "
                     "(another number of stations with obs_free_ports?)"
                 )
+
+    def state_dict(self) -> PolicyState:
+        """Stateless (a deterministic function of the view): nothing to save."""
+        return {}
+
+    def load_state_dict(self, state: PolicyState) -> None:
+        """Stateless: nothing to restore."""
 
     def native_spec(self) -> NativePolicySpec | None:
         """A per-vehicle model's compiled form (the kernel encodes and acts at each decision); None if flat."""

@@ -630,3 +630,37 @@ class Policy(Protocol):
     def decide(self, view: SimView) -> Orders:
         """Orders for every vehicle at the current decision time."""
         ...
+
+
+#: What a policy remembers between decisions (forecasts, its last plan), as named plain arrays; the
+#: checkpoint stores it (`.npz`, no pickles), so a resumed run decides as the uninterrupted one would.
+PolicyState = dict[str, npt.NDArray[np.generic]]
+
+
+def policy_state(policy: Policy) -> PolicyState:
+    """`policy.state_dict()`; {} for a policy without one (it declares itself stateless that way).
+
+    A policy that remembers anything between decisions implements `state_dict() -> PolicyState` and
+    `load_state_dict(state)`, called after `reset` on resume; the built-in ones all do.
+
+    >>> class Memo:
+    ...     def state_dict(self): return {"n": np.array(3)}
+    >>> int(policy_state(Memo())["n"]), policy_state(object())
+    (3, {})
+    """
+    fn = getattr(policy, "state_dict", None)
+    return dict(fn()) if callable(fn) else {}
+
+
+def load_policy_state(policy: Policy, state: PolicyState) -> None:
+    """Give a policy, just `reset`, the state `policy_state` saved (nothing to do for a stateless one).
+
+    Raises:
+        SimulationError: the checkpoint holds state but the policy has no `load_state_dict`.
+    """
+    fn = getattr(policy, "load_state_dict", None)
+    if callable(fn):
+        fn(state)
+    elif state:
+        raise SimulationError(f"policy {getattr(policy, 'name', policy)!r} has state to restore but no "
+                              "load_state_dict(state)")
