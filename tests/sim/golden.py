@@ -5,12 +5,20 @@ Parquet table of the run directory (values cast to float64/int64, so a narrower 
 keeps its hash). Comparison is key by key over the stored keys: a new summary field or a new column does
 not fail, a changed value does, and the message names the case and the keys that differ.
 
-Results are bit-identical for a seed on one machine, not across machines: the last bits of exp, log and
-pow differ between CPUs (libm and numpy pick code paths by CPU features) and between library versions, and
-a float event time that moves by one ulp can reorder events. golden.json therefore keeps one record per
-platform (`platform_key`: those functions' results on fixed inputs plus the numeric libraries' versions).
-On a platform with a record the comparison is exact; on another, a run that equals some record passes,
-and otherwise the case is skipped with the key to record (on the commit before a change).
+Two checks, so that a case passes or fails on every machine and never skips:
+
+- **Figures, on every platform**: every numeric summary field, each table's row count and each numeric
+  column's sum (`figures`). Integers must be equal; floats equal within `REL_TOL` (relative). The two
+  platforms on record agree to within 2e-14 on the floats of the 14-day paper cases and exactly on their
+  integers (the 7-day batch case's oldest record, 2026-12-16 without a platform key, differs from the later
+  one in its counts too; that record does not say whether the platform or the code was the cause), while
+  deleting one engine line (the 80-20 target SoC, the nearest-vehicle choice, the cycle
+  loss of a battery segment) changed integer figures of the demo case and moved floats by 6e-5 or more.
+- **Hashes, where this platform has a record**: results are bit-identical for a seed on one machine, not
+  across machines (the last bits of exp, log and pow differ between CPUs and library versions, and a float
+  event time that moves by one ulp can reorder events), so golden.json keeps one fingerprint record per
+  platform (`platform_key`: those functions' results on fixed inputs plus the numeric libraries' versions),
+  compared exactly when this platform has one.
 
     from golden import CASES, fingerprint, run_case, diff     # (tests/sim is on sys.path in the tests)
     python tests/sim/golden.py --update                      # record this platform (never to hide a change)
@@ -25,6 +33,7 @@ import argparse
 import functools
 import hashlib
 import json
+import math
 import sys
 import warnings
 from dataclasses import dataclass, field
@@ -39,6 +48,9 @@ GOLDEN_FILE = Path(__file__).with_name("golden.json")
 
 #: summary.json fields that are not results (they vary from run to run).
 VOLATILE_SUMMARY_KEYS = frozenset({"wall_time_s"})
+
+#: Relative tolerance of the float figures (integers are compared exactly); see the module docstring.
+REL_TOL = 1e-6
 
 
 @dataclass(frozen=True)
@@ -97,6 +109,43 @@ def fingerprint(run_dir: Path) -> dict[str, Any]:
     return out
 
 
+def figures(run_dir: Path) -> dict[str, int | float]:
+    """{"summary.KEY": number, "FILE.parquet:#rows": n, "FILE.parquet:sum(COLUMN)": sum} of a finished run.
+
+    Integer columns and fields give integer figures (compared exactly), float ones float figures.
+    """
+    run_dir = Path(run_dir)
+    summary = json.loads((run_dir / "summary.json").read_text(encoding="utf-8"))
+    out: dict[str, int | float] = {
+        f"summary.{k}": v for k, v in sorted(summary.items())
+        if k not in VOLATILE_SUMMARY_KEYS and isinstance(v, int | float) and not isinstance(v, bool)
+    }
+    for path in sorted(run_dir.glob("*.parquet")):
+        table = pq.read_table(path)
+        out[f"{path.name}:#rows"] = table.num_rows
+        for name in table.column_names:
+            arr = np.asarray(table.column(name).to_numpy(zero_copy_only=False))
+            if arr.dtype.kind in "iub":
+                out[f"{path.name}:sum({name})"] = int(arr.astype(np.int64).sum())
+            elif arr.dtype.kind == "f":
+                out[f"{path.name}:sum({name})"] = float(np.nansum(arr.astype(np.float64)))
+    return out
+
+
+def figures_diff(expected: dict[str, int | float], actual: dict[str, int | float]) -> list[str]:
+    """Lines naming every stored figure that is missing, or differs: an integer at all, a float beyond REL_TOL."""
+    lines = []
+    for key, want in expected.items():
+        got = actual.get(key)
+        if got is None:
+            lines.append(f"{key}: missing (was {want!r})")
+        elif isinstance(want, int) and got != want:
+            lines.append(f"{key}: {got!r} != stored {want!r} (integers are exact)")
+        elif not math.isclose(got, want, rel_tol=REL_TOL, abs_tol=1e-12):
+            lines.append(f"{key}: {got!r} != stored {want!r} (beyond relative {REL_TOL:g})")
+    return lines
+
+
 def diff(expected: dict[str, Any], actual: dict[str, Any]) -> list[str]:
     """Lines naming every stored key whose value changed or disappeared (new keys are allowed)."""
     lines = []
@@ -110,7 +159,7 @@ def diff(expected: dict[str, Any], actual: dict[str, Any]) -> list[str]:
 
 def run_case(case: GoldenCase, out_dir: Path, *, data_dir: Path | None, cache_dir: Path,
              contexts: dict[str, Any] | None = None) -> dict[str, Any]:
-    """Run a golden case into out_dir (the `evfleet run` path) and return its fingerprint.
+    """Run a golden case into out_dir (the `evfleet run` path) and return its fingerprint (`figures(out_dir)` too).
 
     Args:
         case: the case.
@@ -173,13 +222,23 @@ def platform_key() -> str:
     return h.hexdigest()[:16]
 
 
+def _load() -> dict[str, Any]:
+    if not GOLDEN_FILE.is_file():
+        return {"records": [], "figures": {}}
+    data: dict[str, Any] = json.loads(GOLDEN_FILE.read_text(encoding="utf-8"))
+    return data
+
+
 def load_records() -> list[dict[str, Any]]:
     """The stored records: [{"platform": key or None (recorded before keys), "cases": {name: fingerprint}}]."""
-    if not GOLDEN_FILE.is_file():
-        return []
-    data = json.loads(GOLDEN_FILE.read_text(encoding="utf-8"))
-    records: list[dict[str, Any]] = data["records"]
+    records: list[dict[str, Any]] = _load()["records"]
     return records
+
+
+def load_figures() -> dict[str, dict[str, int | float]]:
+    """The stored figures of every case (one set for all platforms): {name: {figure: value}}."""
+    stored: dict[str, dict[str, int | float]] = _load().get("figures", {})
+    return stored
 
 
 def expected(name: str, key: str) -> tuple[dict[str, Any] | None, list[dict[str, Any]]]:
@@ -196,11 +255,14 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data", type=Path, default=Path(__file__).resolve().parents[3] / "shared" / "data")
     ap.add_argument("--update", action="store_true", help=f"write {GOLDEN_FILE.name}")
+    ap.add_argument("--figures", action="store_true",
+                    help="with --update, also replace the stored figures (for a change whose issue says results move)")
     ap.add_argument("cases", nargs="*", help="case names (default: all)")
     args = ap.parse_args(argv)
     names = args.cases or list(CASES)
     key = platform_key()
     records = load_records()
+    stored_figures = load_figures()
     mine = next((r for r in records if r.get("platform") == key), None)
     if mine is None:
         mine = {"platform": key, "about": _about(), "cases": {}}
@@ -216,8 +278,17 @@ def main(argv: list[str] | None = None) -> int:
             for line in bad:
                 print("  " + line, file=sys.stderr)
             mine["cases"][name] = fp
+            # the figures are one set for every platform: stored once, kept when a platform is added
+            fig = figures(Path(tmp) / name)
+            moved = figures_diff(stored_figures.get(name, {}), fig)
+            print(f"{name} figures: {'same' if not moved else f'{len(moved)} differ'}", file=sys.stderr)
+            for line in moved:
+                print("  " + line, file=sys.stderr)
+            if name not in stored_figures or args.figures:
+                stored_figures[name] = fig
     if args.update:
-        GOLDEN_FILE.write_text(json.dumps({"records": records}, indent=1, sort_keys=True) + "\n", encoding="utf-8")
+        GOLDEN_FILE.write_text(json.dumps({"figures": stored_figures, "records": records}, indent=1, sort_keys=True)
+                               + "\n", encoding="utf-8")
     return 0
 
 

@@ -1,9 +1,10 @@
-"""Golden runs: fixed short runs give the summary and output-table hashes stored before any refactor.
+"""Golden runs: fixed short runs give the stored figures on every platform, and the stored hashes on this one.
 
-The stored values (golden.json) were taken on main before the kernel-state refactor, one record per
-platform (`golden.platform_key`: results are bit-identical on a machine, not across CPUs and library
-versions); paper scenarios must keep them bit for bit. Record a platform with `python tests/sim/golden.py
---update` on the commit before a change, never to hide one (see golden.py).
+The figures (golden.json "figures": summary numbers, row counts, column sums) hold on every platform:
+integers exactly, floats within `golden.REL_TOL`, so a case passes or fails everywhere and never skips
+because a platform is new. The hashes (one record per platform, `golden.platform_key`) are the stricter
+second check where this platform has a record: paper scenarios keep them bit for bit. Record with
+`python tests/sim/golden.py --update` on the commit before a change, never to hide one (see golden.py).
 """
 
 from __future__ import annotations
@@ -12,7 +13,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from golden import CASES, diff, expected, platform_key, run_case
+from golden import CASES, diff, expected, figures, figures_diff, load_figures, platform_key, run_case
 
 
 @pytest.fixture(scope="module")
@@ -25,18 +26,31 @@ def contexts() -> dict[str, Any]:
 def test_golden_run_unchanged(
     name: str, contexts: dict[str, Any], traffic_cache: Path, tmp_path: Path, request: pytest.FixtureRequest
 ) -> None:
-    """A golden case's summary fields and output-table column hashes equal the stored ones."""
+    """A golden case gives the stored figures everywhere and, where its platform has a record, the stored hashes."""
     case = CASES[name]
     data = request.getfixturevalue("shared_data") if case.needs_data else None  # skips when absent
+    stored = load_figures().get(name)
+    assert stored, f"golden case {name} has no stored figures (python tests/sim/golden.py --update {name})"
     key = platform_key()
-    mine, every = expected(name, key)
+    mine, _ = expected(name, key)
     fp = run_case(case, tmp_path / name, data_dir=data, cache_dir=traffic_cache, contexts=contexts)
+    moved = figures_diff(stored, figures(tmp_path / name))
+    assert not moved, f"golden case {name}: figures changed (any platform):\n" + "\n".join(moved)
     if mine is not None:
         bad = diff(mine, fp)
         assert not bad, f"golden case {name} changed on platform {key}:\n" + "\n".join(bad)
-    elif not any(not diff(other, fp) for other in every):
-        pytest.skip(f"golden case {name}: no record for platform {key} and no other platform's matches; record "
-                    "one on the commit before a change (python tests/sim/golden.py --update)")
+
+
+def test_golden_cases_without_data_exist() -> None:
+    """At least one golden case runs on the embedded demo city, so the golden test runs without real data."""
+    assert any(not case.needs_data for case in CASES.values())
+
+
+def test_figures_diff_is_exact_for_integers_and_relative_for_floats() -> None:
+    """An integer figure off by one fails, a float within REL_TOL passes, one beyond it fails, a lost one fails."""
+    stored = {"a": 10, "b": 1000.0, "c": 2.0, "d": 1}
+    got = {"a": 11, "b": 1000.0 * (1 + 1e-9), "c": 2.0 * (1 + 1e-3)}
+    assert [line.split(":")[0] for line in figures_diff(stored, got)] == ["a", "c", "d"]
 
 
 def test_golden_diff_names_changed_and_missing_keys() -> None:
