@@ -12,6 +12,7 @@ from hypothesis import strategies as st
 
 from conftest import TinyStationView, base_scenario
 from evfleet.config.sim import CapLPConfig
+from evfleet.fleet.status import VehicleStatus as VS
 from evfleet.policies import CapLPPolicy, make_policy
 from evfleet.policies.cap_lp import CapLP, CapPlan
 from evfleet.sim.engine import Simulator
@@ -108,3 +109,15 @@ def test_registered_and_configured_by_name() -> None:
     pol = make_policy(sc.policy, sc)
     assert isinstance(pol, CapLPPolicy) and pol.cfg == CapLPConfig(horizon_h=12, wait_cost=3.0)
     assert (pol.low_soc, pol.rate_kw) == (0.3, 50.0) and pol.native_spec() is None
+
+
+def test_revenue_per_vehicle_counts_only_vehicles_in_service() -> None:
+    """The revenue forecast is per vehicle in service: vehicles in maintenance or off shift do not dilute it."""
+    view: Any = TinyStationView(31.0)
+    view.status = np.array([VS.WITH_PASSENGER, VS.MAINTENANCE, VS.IDLE, VS.RETIRED], np.int64)
+    pol = CapLPPolicy(0.2, 0.8)
+    pol.reset(view, 0)
+    pol._observe(view, 0.0)
+    view.t_s, view.revenue = 3600, 60.0
+    pol._observe(view, 0.0)
+    assert pol.revenue.week[0, 0] == pytest.approx(30.0)  # 60 in the hour over the 2 in service
