@@ -176,3 +176,18 @@ def test_batch_assignment_matches_scipy_exactly() -> None:
         theirs = np.full(nr, -1)
         theirs[rows] = cols
         np.testing.assert_array_equal(mine, theirs)
+
+
+def test_restored_state_keeps_the_fleet_cap_a_policy_ordered(make_sim: Callable[..., Simulator]) -> None:
+    """The fleet cap of an earlier order is run state: a simulator restored from `state_arrays` keeps it."""
+    sc = base_scenario()
+    sim = make_sim(sc)
+    o = Orders.keep(sim.n_vehicles)
+    o.fleet_cap_kw = 30.0
+    sim.apply_orders(o)
+    sim.advance_until(sim.t_s + 3600)
+    sim.apply_orders(Orders.keep(sim.n_vehicles))  # NaN: the cap stays
+    back = make_sim(sc)
+    back.load_state_arrays(sim.state_arrays())
+    assert back.view.grid_limit_now_kw == sim.view.grid_limit_now_kw == 30.0
+    assert back.state_hash() == sim.state_hash()

@@ -250,8 +250,6 @@ class Simulator:
         ep[KS.EP_TSINT] = sc.output.timeseries_interval_s
         ep[KS.EP_PATIENCE] = sc.demand.patience_s
         ep[KS.EP_RECOVERY] = sc.fleet.recovery_s
-        ep[KS.EP_GRID_LIMIT] = self.grid_limit_kw
-        ep[KS.EP_GRID_NOM] = self.grid_limit_kw
         ep[KS.EP_DELTA] = self.delta_kw
         ep[KS.EP_SHARING] = int(SHARING_NAMES[sc.grid.sharing])
         ep[KS.EP_DISPATCH] = int(DISPATCH_NAMES[sc.policy.dispatch])
@@ -294,7 +292,7 @@ class Simulator:
             stations=self.station_blocks,
             jobs=KS.empty_jobs(KS.JOB_ROWS_MIN),
             params=params,
-            counters=KS.new_counters(self.start_s, n, 3 + int(np.ceil(pmax / HIST_BIN_KW))),
+            counters=KS.new_counters(self.start_s, n, 3 + int(np.ceil(pmax / HIST_BIN_KW)), self.grid_limit_kw),
             records=KS.new_records(n, self.n_stations, self.record, self.record_events),
             work=KS.new_work(n, self.tk.n_zones, self.n_stations),
             idle_zones=new_zone_index(self.tk.n_zones, n),
@@ -449,8 +447,8 @@ class Simulator:
         orders.validate(n, len(self.scenario.stations))
         self.ctr[KS.C_LAST_DECISION] = self.ctr[KS.C_T]
         if not np.isnan(orders.fleet_cap_kw):  # before the vehicle orders: a session plugged now shares it
-            self.ep[KS.EP_GRID_NOM] = min(self.grid_limit_kw, float(orders.fleet_cap_kw))
-            self.ep[KS.EP_GRID_LIMIT] = self._fleet_limit_in_force()
+            self.acc[KS.A_GRID_NOM_KW] = min(self.grid_limit_kw, float(orders.fleet_cap_kw))
+            self.acc[KS.A_GRID_LIMIT_KW] = self._fleet_limit_in_force()
         kind = np.asarray(orders.kind, dtype=np.int8)
         if not kind.any():
             return
@@ -709,19 +707,17 @@ class Simulator:
                 np.copyto(arr, arrays[name])
         for c in (KS.C_NEV, KS.C_NSESS, KS.C_NSTRAND, KS.C_NTS, KS.C_NDAILY):
             self.ctr[c] = 0
-        if self._grid_schedule.t_s.size:  # the limit in force is a kernel constant, not saved state
-            self.ep[KS.EP_GRID_LIMIT] = self._fleet_limit_in_force()
         K.index_idle(self.kernel_state)
 
     def _fleet_limit_in_force(self) -> float:
-        """The nominal fleet-wide limit (EP_GRID_NOM) under the grid schedule's fleet cap now, kW.
+        """The nominal fleet-wide limit (A_GRID_NOM_KW) under the grid schedule's fleet cap now, kW.
 
         The kernel's own rule at each tick boundary (`_prepare_boundary`): the schedule merges the fleet
         demand-response caps and the daily cap profile.
         """
         g = self._grid_schedule
         i = schedule_index(g.t_s, float(self.t_s))
-        nominal = float(self.ep[KS.EP_GRID_NOM])
+        nominal = float(self.acc[KS.A_GRID_NOM_KW])
         return nominal if i < 0 else min(nominal, float(g.fleet_cap_kw[i]))
 
     # ------------------------------------------------------------------ SimView source
@@ -776,7 +772,7 @@ class Simulator:
         if name == "strandings":
             return int(c[KS.C_STRANDINGS])
         if name == "grid_limit_now_kw":
-            return float(self.ep[KS.EP_GRID_LIMIT])
+            return float(self.acc[KS.A_GRID_LIMIT_KW])
         raise AttributeError(name)
 
     def view_demand_response(self) -> DemandResponseEvents:

@@ -229,6 +229,8 @@ from evfleet.sim.state import (
     A_EXCESS_KWH,
     A_EXPORT_KWH,
     A_GRID_KWH,
+    A_GRID_LIMIT_KW,
+    A_GRID_NOM_KW,
     A_GRID_USED_KW,
     A_GRID_XUSED_KW,
     A_MAX_GRID_EXCESS_KW,
@@ -302,8 +304,6 @@ from evfleet.sim.state import (
     DY_ZONE,
     EP_DELTA,
     EP_DISPATCH,
-    EP_GRID_LIMIT,
-    EP_GRID_NOM,
     EP_HISTBIN,
     EP_LOOKAHEAD_H,
     EP_MAXPICKUP,
@@ -941,12 +941,12 @@ def _plug(ks: KernelRef, v: int, s: int, p: int, t: float, in_tick: bool, t_end:
     if in_tick:
         r = _request_kw(vi, ks.fleet.vb, vf, sf, ks.bp, v)
         if r < 0.0:
-            y = max(0.0, min(-r, sf[SF_LIMIT, s] - sf[SF_XUSED, s], ks.params.ep[EP_GRID_LIMIT] - acc[A_GRID_XUSED_KW]))
+            y = max(0.0, min(-r, sf[SF_LIMIT, s] - sf[SF_XUSED, s], acc[A_GRID_LIMIT_KW] - acc[A_GRID_XUSED_KW]))
             vf[VF_POWER, v] = -y
             sf[SF_XUSED, s] += y
             acc[A_GRID_XUSED_KW] += y
         else:
-            head = min(sf[SF_LIMIT, s] - sf[SF_USED, s], ks.params.ep[EP_GRID_LIMIT] - acc[A_GRID_USED_KW])
+            head = min(sf[SF_LIMIT, s] - sf[SF_USED, s], acc[A_GRID_LIMIT_KW] - acc[A_GRID_USED_KW])
             x = max(0.0, min(r, head))
             vf[VF_POWER, v] = x
             sf[SF_USED, s] += x
@@ -1248,7 +1248,8 @@ def _prepare_boundary(ks: KernelRef, t: int) -> None:
         # demand-response caps and outages in force at t (evfleet.charging.schedule)
         si = ks.stations.si
         i = schedule_index(g.t_s, float(t))
-        ep[EP_GRID_LIMIT] = ep[EP_GRID_NOM] if i < 0 else min(ep[EP_GRID_NOM], g.fleet_cap_kw[i])
+        acc = ks.counters.acc
+        acc[A_GRID_LIMIT_KW] = acc[A_GRID_NOM_KW] if i < 0 else min(acc[A_GRID_NOM_KW], g.fleet_cap_kw[i])
         for s in range(sf.shape[1]):
             pdown = 0 if i < 0 else min(g.ports_down[i, s], si[SI_PORTS, s])
             si[SI_PDOWN, s] = pdown
@@ -1730,16 +1731,16 @@ def _allocate(ks: KernelRef, t0: float, t1: float) -> None:
         return
     rule = int(ep[EP_SHARING])
     if n_exp == 0:
-        allocate_into(af[AF_REQUEST], ai[AI_STATION], sf[SF_LIMIT], ep[EP_GRID_LIMIT], rule, ai[AI_PRIORITY], k,
+        allocate_into(af[AF_REQUEST], ai[AI_STATION], sf[SF_LIMIT], acc[A_GRID_LIMIT_KW], rule, ai[AI_PRIORITY], k,
                       af[AF_IMPORT], per_station, ai[AI_ORDER])
     else:  # vehicle-to-grid: imports and exports each share the same limits
         for i in range(k):
             af[AF_PART, i] = max(af[AF_REQUEST, i], 0.0)
-        allocate_into(af[AF_PART], ai[AI_STATION], sf[SF_LIMIT], ep[EP_GRID_LIMIT], rule, ai[AI_PRIORITY], k,
+        allocate_into(af[AF_PART], ai[AI_STATION], sf[SF_LIMIT], acc[A_GRID_LIMIT_KW], rule, ai[AI_PRIORITY], k,
                       af[AF_IMPORT], per_station, ai[AI_ORDER])
         for i in range(k):
             af[AF_PART, i] = max(-af[AF_REQUEST, i], 0.0)
-        allocate_into(af[AF_PART], ai[AI_STATION], sf[SF_LIMIT], ep[EP_GRID_LIMIT], rule, ai[AI_PRIORITY], k,
+        allocate_into(af[AF_PART], ai[AI_STATION], sf[SF_LIMIT], acc[A_GRID_LIMIT_KW], rule, ai[AI_PRIORITY], k,
                       af[AF_EXPORT], per_station, ai[AI_ORDER])
         for i in range(k):
             if af[AF_REQUEST, i] < 0.0:
@@ -1765,12 +1766,12 @@ def _allocate(ks: KernelRef, t0: float, t1: float) -> None:
 
 
 @_no_rc
-def _check_limits(sf: F64, ep: F64, acc: F64) -> None:
+def _check_limits(sf: F64, acc: F64) -> None:
     for s in range(sf.shape[1]):
         ex = max(sf[SF_USED, s], sf[SF_XUSED, s]) - sf[SF_LIMIT, s]  # limits hold both ways
         if ex > acc[A_MAX_STATION_EXCESS_KW]:
             acc[A_MAX_STATION_EXCESS_KW] = ex
-    ex = max(acc[A_GRID_USED_KW], acc[A_GRID_XUSED_KW]) - ep[EP_GRID_LIMIT]
+    ex = max(acc[A_GRID_USED_KW], acc[A_GRID_XUSED_KW]) - acc[A_GRID_LIMIT_KW]
     if ex > acc[A_MAX_GRID_EXCESS_KW]:
         acc[A_MAX_GRID_EXCESS_KW] = ex
 
@@ -1936,7 +1937,7 @@ def tick(ks: KernelRef) -> None:
     for v in range(n):
         if vi[VI_STATUS, v] != CHARGING and vf[VF_EVENT, v] < ft1:
             _heap_push(ht, hv, ctr, vf[VF_EVENT, v], v)
-    _check_limits(sf, ep, acc)
+    _check_limits(sf, acc)
     cont = ep[EP_DISPATCH] == 0.0  # nearest-vehicle dispatch also acts at true times inside the tick
     nxt = ctr[C_RELEASED]
     loaded = ctr[C_LOADED]
@@ -1965,7 +1966,7 @@ def tick(ks: KernelRef) -> None:
             raise RuntimeError("engine: stale event in the tick heap")
         st0 = vi[VI_STATUS, v]
         _on_event(ks, v, te, ft1)
-        _check_limits(sf, ep, acc)
+        _check_limits(sf, acc)
         if cont and vi[VI_STATUS, v] == IDLE and not vb[VB_HELD, v]:
             _take_waiting(ks, v, te)
         if repos and st0 != REPOSITIONING and vi[VI_STATUS, v] == IDLE and not vb[VB_HELD, v]:

@@ -50,15 +50,14 @@ N_JF = 6
 
 # ---------------------------------------------------------------------------------------------- params
 # Engine parameters (ep, float64).
-EP_TICK, EP_TSINT, EP_PATIENCE, EP_RECOVERY, EP_GRID_LIMIT, EP_DELTA, EP_SHARING, EP_DISPATCH = range(8)
-EP_MAXPICKUP, EP_WEEKDAY, EP_RETIRE, EP_REC_EVENTS, EP_RECORD, EP_HISTBIN, EP_TOL = range(8, 15)
-EP_GRID_NOM = 15  # the nominal fleet-wide limit (EP_GRID_LIMIT is the one in force: demand response)
+EP_TICK, EP_TSINT, EP_PATIENCE, EP_RECOVERY, EP_DELTA, EP_SHARING, EP_DISPATCH = range(7)
+EP_MAXPICKUP, EP_WEEKDAY, EP_RETIRE, EP_REC_EVENTS, EP_RECORD, EP_HISTBIN, EP_TOL = range(7, 14)
 # idle repositioning (policy.reposition: evfleet.sim.operations codes), its bounds, the run's start time
-EP_REPOS, EP_REPOS_MAX_S, EP_LOOKAHEAD_H, EP_RESERVE_KWH, EP_START = range(16, 21)
+EP_REPOS, EP_REPOS_MAX_S, EP_LOOKAHEAD_H, EP_RESERVE_KWH, EP_START = range(14, 19)
 # vehicle maintenance: any rule on (0/1), odometer interval km (0: none), its service duration s
-EP_VMAINT, EP_VMAINT_KM, EP_VMAINT_SERVICE_S = 21, 22, 23
-EP_MIN_RANGE_KM = 24  # policy.min_range_km of the event rule (-inf: none)
-N_EP = 25
+EP_VMAINT, EP_VMAINT_KM, EP_VMAINT_SERVICE_S = 19, 20, 21
+EP_MIN_RANGE_KM = 22  # policy.min_range_km of the event rule (-inf: none)
+N_EP = 23
 
 # Native (compiled) threshold policies (pol, float64): the same rules as evfleet.policies.baseline.
 POL_ON, POL_KIND, POL_LOW, POL_HIGH, POL_RATE, POL_LEVEL, POL_WSTART, POL_WEND, POL_INTERVAL, POL_START = range(10)
@@ -95,7 +94,10 @@ A_MAX_STATION_EXCESS_KW, A_MAX_GRID_EXCESS_KW = 13, 14
 A_GRID_XUSED_KW, A_EXPORT_KWH, A_DISCH_KWH = 15, 16, 17
 # empty km by category (their sum is A_DEADHEAD_KM)
 A_PICKUP_KM, A_TO_CHARGER_KM, A_REPOSITION_KM = 18, 19, 20
-N_ACC = 21
+# the fleet-wide limits, written during a run (so state, checkpointed, not constants): the nominal one (the
+# scenario's, or the policy's own cap, `Orders.fleet_cap_kw`) and the one in force (under demand response)
+A_GRID_NOM_KW, A_GRID_LIMIT_KW = 21, 22
+N_ACC = 23
 
 # ---------------------------------------------------------------------------------------------- records
 # Event log rows: t_s, vehicle, kind (evfleet.sim.events.EventKind), a (job or station), soc after the event.
@@ -299,14 +301,16 @@ def new_records(n_vehicles: int, n_stations: int, record: bool, record_events: b
     )
 
 
-def new_counters(start_s: int, n_vehicles: int, hist_bins: int) -> Counters:
-    """Counters at the start time: no jobs loaded, no decision yet, every vehicle idle."""
+def new_counters(start_s: int, n_vehicles: int, hist_bins: int, grid_limit_kw: float) -> Counters:
+    """Counters at the start time: no jobs loaded, no decision yet, every vehicle idle, the scenario's limit."""
     ctr = np.zeros(N_CTR, dtype=np.int64)
     ctr[C_T] = start_s
     ctr[C_LOADED_UNTIL] = start_s
     ctr[C_LAST_DECISION] = -1
     ctr[C_NIDLE] = n_vehicles
-    return Counters(ctr=ctr, acc=np.zeros(N_ACC, dtype=np.float64), hist=np.zeros(hist_bins, dtype=np.int64))
+    acc = np.zeros(N_ACC, dtype=np.float64)
+    acc[A_GRID_NOM_KW] = acc[A_GRID_LIMIT_KW] = grid_limit_kw
+    return Counters(ctr=ctr, acc=acc, hist=np.zeros(hist_bins, dtype=np.int64))
 
 
 def new_work(n_vehicles: int, n_zones: int, n_stations: int) -> Work:
