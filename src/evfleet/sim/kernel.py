@@ -405,11 +405,12 @@ from evfleet.units import SECONDS_PER_DAY, SECONDS_PER_HOUR
 
 
 def _drop_stale_cache() -> None:
-    """Drop this module's numba cache when a module it compiles in changed since the cache was written.
+    """Drop the numba caches of `evfleet.sim` when a module they compile in changed since they were written.
 
-    Numba keys its on-disk cache on this file alone, but these kernels inline compiled code of other
-    modules (battery, traffic, charging, fleet layout); in a development checkout a change there would
-    otherwise leave a stale (or, after a layout change, crashing) cache.
+    Numba keys each on-disk cache on its own file alone, but these kernels inline compiled code of other
+    modules (battery, traffic, charging, fleet layout), and every cached module here (this one, `kernel_ref`,
+    `learned`, `dispatch`) compiles the `state.py` slot numbers in as constants; in a development checkout a
+    change there would otherwise leave a stale (or, after a layout change, crashing) cache.
     """
     import hashlib
     from pathlib import Path
@@ -437,7 +438,7 @@ def _drop_stale_cache() -> None:
     except OSError:
         pass
     try:
-        for f in cache.glob("kernel.*.nb[ic]"):
+        for f in cache.glob("*.nb[ic]"):
             f.unlink(missing_ok=True)
         cache.mkdir(exist_ok=True)
         stamp.write_text(digest.hexdigest())
