@@ -47,20 +47,23 @@ import scipy.sparse as sp
 
 from evfleet.arrays import F64
 from evfleet.config.sim import CapLPConfig, PolicyConfig
-from evfleet.fleet.status import VehicleStatus
+from evfleet.fleet.status import IN_SERVICE
 from evfleet.policies.baseline import ThresholdPolicy
-from evfleet.policies.highs import highs_model, highs_solution
+from evfleet.policies.highs import highs_basis, highs_model, highs_solution, set_highs_basis
 from evfleet.policies.horizon_lp import (
     HourOfWeekForecast,
     hour_of_week,
-    is_either,
+    last_of,
+    last_state,
     ports_up,
     station_of,
 )
-from evfleet.sim.api import OrderKind, Orders, SimView
+from evfleet.sim.api import OrderKind, Orders, PolicyState, SimView
 from evfleet.units import SECONDS_PER_HOUR
 
-_OUT = (int(VehicleStatus.RECOVERY), int(VehicleStatus.RETIRED))
+#: Vehicles that count as in service (`evfleet.fleet.status.IN_SERVICE`: not stranded, retired, in maintenance
+#: or off shift), as the engine counts them: it ignores the orders of the others.
+_IN_SERVICE = np.array([int(s) for s in IN_SERVICE])
 _WEEK_H = 168
 #: A tiny cost per kWh drawn, so that the plan never draws energy nobody asked for (vehicle-hours).
 _ENERGY_TIE = 1e-6
@@ -161,6 +164,18 @@ class CapLPPolicy(ThresholdPolicy):
         self.solve_times_s = []
         self.decide_times_s = []
 
+    def state_dict(self) -> PolicyState:
+        """The two forecasts, the previous observation (t_s, revenue, vehicles in service) and the LP's basis."""
+        return {**self.requested.state_dict("requested"), **self.revenue.state_dict("revenue"),
+                "last": last_state(self._last), "lp.basis": highs_basis(self._lp.h)}
+
+    def load_state_dict(self, state: PolicyState) -> None:
+        """Restore what `state_dict` saved (after `reset`)."""
+        self.requested.load_state_dict(state, "requested")
+        self.revenue.load_state_dict(state, "revenue")
+        self._last = last_of(state["last"], n_int=1)
+        set_highs_basis(self._lp.h, state["lp.basis"])
+
     def _need_kwh(self, view: SimView, target_soc: F64) -> F64:
         """Grid energy each vehicle needs to reach target_soc at its station (nearest if none), kWh."""
         st = station_of(view)
@@ -200,7 +215,7 @@ class CapLPPolicy(ThresholdPolicy):
         """Record this hour's requested energy and the last hour's revenue per vehicle in service."""
         t = view.t_s
         self.requested.observe(hour_of_week(view, t), [requested_kwh])
-        active = max(float((~is_either(view.status, _OUT)).sum()), 1.0)
+        active = max(float(np.isin(view.status, _IN_SERVICE).sum()), 1.0)
         if self._last is not None:
             t0, rev0, active0 = self._last
             hours = max((t - t0) / SECONDS_PER_HOUR, 1e-9)
