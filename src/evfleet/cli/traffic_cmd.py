@@ -117,9 +117,11 @@ def _fit(args: argparse.Namespace) -> int:
 
 
 def _evaluate(args: argparse.Namespace) -> int:
+    from dataclasses import asdict
+
     from evfleet.data import load_trips
     from evfleet.traffic import load_travel_model
-    from evfleet.traffic.evaluate import evaluate_model
+    from evfleet.traffic.evaluate import envelope_check, evaluate_model
 
     model = load_travel_model(args.model)
     paths = [Path(p) for p in args.trips]
@@ -133,10 +135,12 @@ def _evaluate(args: argparse.Namespace) -> int:
         seed=args.seed,
         n_plot_pairs=args.plot_pairs if args.plot else 0,
     )
+    envelope = envelope_check(model)
     if args.json:
-        print(json.dumps(report.to_dict(), indent=2))
+        print(json.dumps({**report.to_dict(), "envelope": asdict(envelope)}, indent=2))
     else:
         print(report.summary())
+        print(envelope.summary())
     if args.plot:
         from evfleet.experiments.traffic_plots import plot_traffic_evaluation
 

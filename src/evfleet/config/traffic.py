@@ -30,9 +30,14 @@ class TrafficConfig:
         bandwidth_prior_trips: weight, in trips, of the city-wide within-pair covariance that is blended
             into each pair's covariance before the bandwidth is applied (stabilises thin pairs).
         min_log_bandwidth: floor of the kernel standard deviation in log space (fraction, e.g. 0.02 = 2 %).
+        envelope_margin: draws of a pair stay within its trips' range of duration, distance and speed
+            widened by this fraction on each side (0.25 = from min / 1.25 to max * 1.25), and within the
+            city's range of all clean trips.
         min_speed_kmh, max_speed_kmh: trips outside are dropped at fit time (counted).
         min_duration_s, max_duration_s: trips outside are dropped at fit time (counted).
         min_distance_km, max_distance_km: trips outside are dropped at fit time (counted).
+        min_centroid_ratio: with zone centroids, trips between two zones shorter than this times the
+            great-circle distance of the centroids are dropped at fit time (counted); 0 = keep them.
         calibrate_paths: scale composed-path draws by the leave-one-out ratio direct / path measured on
             busy observed pairs (False = plain sums of leg draws).
         calibration_min_trips: trips an observed pair needs to serve in that calibration.
@@ -52,12 +57,14 @@ class TrafficConfig:
     bandwidth_scale: float = bounded(1.0, 0.0, 10.0, lo_open=True)
     bandwidth_prior_trips: float = bounded(5.0, 0.0, None)
     min_log_bandwidth: float = bounded(0.02, 0.0, 1.0, lo_open=True)
+    envelope_margin: float = bounded(0.25, 0.0, 10.0)
     min_speed_kmh: float = bounded(1.0, 0.0, None)
     max_speed_kmh: float = 120.0
     min_duration_s: float = bounded(30.0, 0.0, None, lo_open=True)
     max_duration_s: float = 4.0 * SECONDS_PER_HOUR
     min_distance_km: float = bounded(0.05, 0.0, None, lo_open=True)
     max_distance_km: float = 300.0
+    min_centroid_ratio: float = bounded(0.25, 0.0, 1.0)
     calibrate_paths: bool = True
     calibration_min_trips: int = bounded(10, 1, None)
     calibration_pairs: int = bounded(300, 1, 100_000)

@@ -118,6 +118,73 @@ class EvaluationReport:
         return "\n".join(lines)
 
 
+@dataclass
+class EnvelopeReport:
+    """How many draws of the observed pairs leave what a car can drive (see `envelope_check`).
+
+    Attributes:
+        hours: weekday hours whose buckets were drawn.
+        draws_per_pair: draws per observed pair and hour.
+        n_pairs: observed pairs drawn from; n_draws: draws in all.
+        share_over_speed: share of draws faster than `speed_kmh` door to door.
+        share_too_long: share of draws longer than max(3 x expected, expected + 30 km).
+        speed_kmh: the speed limit of the first share.
+        max_speed_kmh: fastest draw; max_ratio: largest distance / expected distance.
+    """
+
+    hours: tuple[int, ...] = (8, 18)
+    draws_per_pair: int = 200
+    n_pairs: int = 0
+    n_draws: int = 0
+    share_over_speed: float = 0.0
+    share_too_long: float = 0.0
+    speed_kmh: float = 120.0
+    max_speed_kmh: float = 0.0
+    max_ratio: float = 0.0
+
+    def summary(self) -> str:
+        """One line."""
+        return (
+            f"envelope ({self.n_pairs} observed pairs x {self.draws_per_pair} draws at weekday "
+            f"{', '.join(f'{h}h' for h in self.hours)}): {100 * self.share_over_speed:.2f} % faster than "
+            f"{self.speed_kmh:.0f} km/h, {100 * self.share_too_long:.2f} % longer than max(3 x expected, "
+            f"expected + 30 km); fastest {self.max_speed_kmh:.0f} km/h, longest {self.max_ratio:.1f} x expected"
+        )
+
+
+def envelope_check(
+    model: KdeTravelModel, hours: tuple[int, ...] = (8, 18), draws_per_pair: int = 200, seed: int = 0,
+    speed_kmh: float = 120.0,
+) -> EnvelopeReport:
+    """Draw from every observed pair at weekday `hours` and count the draws no car drives.
+
+    A draw is impossible when it is faster than `speed_kmh` door to door, or longer than
+    max(3 x the pair's expected distance, expected + 30 km).
+    """
+    pairs = np.flatnonzero(model.pair_kind.ravel() == OBSERVED)
+    n = model.n_zones
+    o, d = np.divmod(pairs, n)
+    rng = np.random.default_rng(np.random.SeedSequence(entropy=seed, spawn_key=(0xE7E1,)))
+    fast = long = total = 0
+    vmax = ratio = 0.0
+    for h in hours:
+        b = int(model.tod_of_hour[h])  # weekday, first season
+        oo, dd = np.repeat(o, draws_per_pair), np.repeat(d, draws_per_pair)
+        dur, dist = model.sample_buckets(model.zone_ids[oo], model.zone_ids[dd], b, rng)
+        expected = model.expected_distance_km[b, oo, dd]
+        speed = dist / dur * 3600.0
+        fast += int(np.sum(speed > speed_kmh))
+        long += int(np.sum(dist > np.maximum(3.0 * expected, expected + 30.0)))
+        total += dist.size
+        vmax = max(vmax, float(speed.max(initial=0.0)))
+        ratio = max(ratio, float((dist / expected).max(initial=0.0)))
+    return EnvelopeReport(
+        hours=tuple(hours), draws_per_pair=draws_per_pair, n_pairs=int(pairs.size), n_draws=total,
+        share_over_speed=fast / max(total, 1), share_too_long=long / max(total, 1), speed_kmh=speed_kmh,
+        max_speed_kmh=vmax, max_ratio=ratio,
+    )
+
+
 def fit_settings(model: KdeTravelModel) -> TrafficConfig:
     """The TrafficConfig a model was fitted with (from its metadata; defaults for missing keys)."""
     return from_dict(TrafficConfig, dict(model.meta.get("fit_settings", {})), "fit_settings")
@@ -153,7 +220,7 @@ def evaluate_model(
 ) -> tuple[EvaluationReport, list[PairSamples]]:
     """Compare a model with held-out trips.
 
-    Held-out trips are cleaned with the model's own fit settings. Each trip gets `samples_per_trip`
+    Held-out trips are cleaned with the model's own fit settings and zone centroids. Each trip gets `samples_per_trip`
     draws for its pair at its own time bucket, so per-pair comparisons weight buckets as the data does.
 
     Args:
@@ -170,7 +237,7 @@ def evaluate_model(
     """
     cfg = fit_settings(model)
     fr = FitReport()
-    t_s, oi, di, dur, dist = clean_trips(trips, model.zone_ids, cfg, fr)
+    t_s, oi, di, dur, dist = clean_trips(trips, model.zone_ids, cfg, fr, model.zone_lonlat)
     rep = EvaluationReport(
         n_trips_in=fr.n_trips_in,
         n_trips_used=fr.n_trips_used,

@@ -4,7 +4,11 @@ Method (all steps vectorised; see tests/traffic for the rules they satisfy):
 
 1. **Cleaning.** Trips with a non-finite value, a zone outside `zone_ids`, or a duration, distance or
    mean speed outside the `TrafficConfig` bounds are dropped and counted in the `FitReport` (never
-   silently).
+   silently). With zone centroids, so are trips between two zones shorter than `min_centroid_ratio`
+   times the great-circle distance of their centroids: in the City of Chicago day (2022-03-01) 5 % of
+   the trips between community areas at least 2 km apart record under 0.08 km per km of centroid
+   distance (NYC green 2024-01: 0.5 % below 0.38), and those few-tenths-of-a-mile records made thin
+   pairs bimodal and their kernels wide.
 2. **Buckets.** Each trip's pickup time gives a bucket: time of day (`tod_bucket_hours`) x weekday /
    weekend (Saturday, Sunday) x season (DJF, MAM, JJA, SON; only with `split_season` and data that spans
    at least two seasons).
@@ -16,6 +20,15 @@ Method (all steps vectorised; see tests/traffic for the rules they satisfy):
    (so a pair of 3 trips does not get a degenerate kernel); the kernel standard deviation is
    floored at `min_log_bandwidth`. At most `max_support_per_pair` support points are stored per pair
    and bucket (a seeded random subsample, `fit_seed`).
+   **Envelope.** Each distribution's draws stay inside the range of log duration, log distance and
+   log speed of its own trips (all of them, not only the stored support), widened by
+   `envelope_margin` on each side and clipped to the city's range of all clean trips (whose speed the
+   cleaning bounds by `max_speed_kmh`); draws outside are redrawn (see `evfleet.traffic.kernel`). A
+   log-space KDE with Scott's bandwidth on a handful of trips spread over two orders of magnitude
+   (Chicago 2022-03-01, pair 22 -> 8: 7 trips of 0.16 to 26.9 km) would otherwise draw legs of
+   400-600 km in 25-45 min. The expected values are the means of the envelope-conditioned draws:
+   the closed-form KDE means plus a Monte Carlo correction (`ENVELOPE_DRAWS` draws per block, seeded
+   by `fit_seed`; exactly 0 where the envelope never binds).
 4. **Thin buckets.** A bucket with fewer than `min_trips_per_bucket` trips of the pair uses the pair's
    pooled distribution, built from all its trips after removing the city-wide bucket effect, and
    shifted back by the city-wide log-duration and log-distance effect of the bucket (the mean residual
@@ -62,7 +75,8 @@ from evfleet.arrays import B8, F64, I8, I32, I64
 from evfleet.config.base import to_dict
 from evfleet.config.traffic import TrafficConfig
 from evfleet.errors import DataError
-from evfleet.traffic.kernel import ALIAS, NORMAL_VARIANCE, PATH, path_sums
+from evfleet.rng import kernel_state
+from evfleet.traffic.kernel import ALIAS, NORMAL_VARIANCE, PATH, envelope_means, path_sums
 from evfleet.traffic.model import (
     CITY_FALLBACK,
     COMPOSED,
@@ -77,6 +91,10 @@ from evfleet.units import SECONDS_PER_DAY, SECONDS_PER_HOUR
 
 _REQUIRED_COLUMNS = ("pickup_time", "pickup_zone", "dropoff_zone", "distance_km", "duration_s")
 _LOG_HALF = float(np.log(0.5))
+EARTH_RADIUS_KM = 6371.0
+#: Untruncated kernel draws per support block (at least 8 per point) that estimate the envelope's effect
+#: on the expected values.
+ENVELOPE_DRAWS = 4096
 
 
 class DisconnectedZonesWarning(UserWarning):
@@ -96,6 +114,7 @@ class FitReport:
         dropped_duration: rows with a duration outside [min_duration_s, max_duration_s].
         dropped_distance: rows with a distance outside [min_distance_km, max_distance_km].
         dropped_speed: rows with a mean speed outside [min_speed_kmh, max_speed_kmh].
+        dropped_geometry: rows shorter than `min_centroid_ratio` x the distance between their zones' centroids.
         n_zones: size of the zone set.
         n_buckets: number of time buckets; bucket_labels: their names.
         n_pairs: n_zones ** 2 ordered pairs (all sampleable).
@@ -128,6 +147,7 @@ class FitReport:
     dropped_duration: int = 0
     dropped_distance: int = 0
     dropped_speed: int = 0
+    dropped_geometry: int = 0
     n_zones: int = 0
     n_buckets: int = 0
     bucket_labels: list[str] = field(default_factory=list)
@@ -163,7 +183,8 @@ class FitReport:
                 f"trips: {self.n_trips_in} in, {self.n_trips_used} used, {dropped} dropped "
                 f"(non-finite {self.dropped_nonfinite}, unknown zone {self.dropped_unknown_zone}, "
                 f"duration {self.dropped_duration}, distance {self.dropped_distance}, "
-                f"speed {self.dropped_speed})",
+                f"speed {self.dropped_speed}, shorter than the zones' centroid distance allows "
+                f"{self.dropped_geometry})",
                 f"zones: {self.n_zones}, buckets: {self.n_buckets}, pairs: {self.n_pairs} "
                 f"(observed {self.n_pairs_observed}, composed {self.n_pairs_composed}, "
                 f"reverse {self.n_pairs_reverse}, intra fallback {self.n_pairs_intra_fallback}, "
@@ -234,7 +255,7 @@ def bucket_of_timestamps(
 
 
 def clean_trips(
-    trips: Any, zone_ids: I32, cfg: TrafficConfig, report: FitReport
+    trips: Any, zone_ids: I32, cfg: TrafficConfig, report: FitReport, lonlat: F64 | None = None
 ) -> tuple[I64, I64, I64, F64,
            F64]:
     """Apply the fit's sanity filters to a trip table, counting each dropped row once in `report`.
@@ -244,6 +265,8 @@ def clean_trips(
         zone_ids: sorted zone ids of the model; rows with other zones are dropped (and their ids listed).
         cfg: the bounds (duration, distance, speed).
         report: filled with n_trips_in, n_trips_used and the dropped_* counts.
+        lonlat: optional (n, 2) zone centroids aligned with `zone_ids`; a trip between two zones with
+            centroids that is shorter than `min_centroid_ratio` x their great-circle distance is dropped.
 
     Returns:
         (pickup_s, origin index, destination index, duration_s, distance_km) of the kept rows.
@@ -276,6 +299,11 @@ def clean_trips(
     ok_speed = (speed_kmh >= cfg.min_speed_kmh) & (speed_kmh <= cfg.max_speed_kmh)
     report.dropped_speed = int((keep & ~ok_speed).sum())
     keep &= ok_speed
+    if lonlat is not None and cfg.min_centroid_ratio > 0:
+        with np.errstate(invalid="ignore"):
+            too_short = dist < cfg.min_centroid_ratio * _great_circle_km(lonlat[oi], lonlat[di])
+        report.dropped_geometry = int((keep & too_short).sum())
+        keep &= ~too_short
     report.n_trips_used = int(keep.sum())
     return t[keep], oi[keep], di[keep], dur[keep], dist[keep]
 
@@ -311,7 +339,7 @@ def fit_travel_model(
     zids, lonlat = _zone_set(zone_ids, zone_lonlat)
     n = int(zids.size)
     report = FitReport(n_zones=n, n_pairs=n * n)
-    t_s, oi, di, dur_s, dist_km = clean_trips(trips, zids, cfg, report)  # 1
+    t_s, oi, di, dur_s, dist_km = clean_trips(trips, zids, cfg, report, lonlat)  # 1
     if t_s.size == 0:
         raise DataError(
             f"no trips left to fit the traffic model: {report.n_trips_in} in, all dropped "
@@ -338,7 +366,7 @@ def fit_travel_model(
     proxy_disconnected(pairs, legs, np.r_[tr.oi, tr.di], zids, lonlat, dists, report)  # 8
     report.n_support_points = int(blocks.support.shape[0])
     _warn_fallbacks(report)
-    return _build_model(trips, zids, cfg, layout, pairs, dists, blocks, pair_count, report, data_hash), report
+    return _build_model(trips, zids, lonlat, cfg, layout, pairs, dists, blocks, pair_count, report, data_hash), report
 
 
 def _zone_set(
@@ -452,8 +480,9 @@ class KdeBlocks:
         support: (points, 2) log duration, log distance.
         block_start, block_len: each block's rows in `support`.
         chol: (blocks, 3) lower Cholesky factor (l11, l21, l22) of each block's kernel covariance.
-        mean_exp_x, mean_exp_y: mean exp(support) of each block (expected values before the noise term).
+        mean_exp_x, mean_exp_y: mean of exp(draw) of each block (expected values before the shift).
         block_of: (n^2 + 2, nb + 1) block index of each (pseudo-pair, slot), -1 when the group is not kept.
+        envelope: (blocks, 6) the box its draws stay in (`evfleet.traffic.kernel.ENVELOPE_COLUMNS`).
     """
 
     support: F64
@@ -463,6 +492,7 @@ class KdeBlocks:
     mean_exp_x: F64
     mean_exp_y: F64
     block_of: I64
+    envelope: F64
 
 
 def fit_kde_blocks(
@@ -510,7 +540,7 @@ def fit_kde_blocks(
     keep_group = np.where(
         own_bucket, counts >= cfg.min_trips_per_bucket, (gpp != city_intra) | (counts >= cfg.min_trips_per_pair)
     )
-    cxx, cxy, cyy = _shrunk_covariances(xs, ys, starts, counts, (gslot == nb) & (gpp < n * n), cfg)
+    cxx, cxy, cyy, prior = _shrunk_covariances(xs, ys, starts, counts, (gslot == nb) & (gpp < n * n), cfg)
 
     # Support subsample and bandwidth.
     cap = cfg.max_support_per_pair
@@ -530,16 +560,38 @@ def fit_kde_blocks(
     l11 = np.sqrt(hxx)
     l21 = hxy / l11
     l22 = np.sqrt(np.maximum(hyy - l21 * l21, (0.1 * cfg.min_log_bandwidth) ** 2))
-    mean_exp_x = np.add.reduceat(np.exp(support[:, 0]), block_start)
-    mean_exp_y = np.add.reduceat(np.exp(support[:, 1]), block_start)
-    mean_exp_x /= block_len
-    mean_exp_y /= block_len
+    chol = np.stack([l11, l21, l22], axis=1)
+    env = _envelopes(xs, ys, starts, counts, prior, cfg)[kept_gid]
+    v = 0.5 * NORMAL_VARIANCE  # E[exp(l z)] of the kernel noise (see evfleet.traffic.kernel)
+    mean_exp_x = np.add.reduceat(np.exp(support[:, 0]), block_start) / block_len * np.exp(v * l11**2)
+    mean_exp_y = np.add.reduceat(np.exp(support[:, 1]), block_start) / block_len * np.exp(v * (l21**2 + l22**2))
+    state = kernel_state(np.random.default_rng(np.random.SeedSequence(entropy=cfg.fit_seed, spawn_key=(0xE4F,))))
+    cx, cy = envelope_means(support, block_start, block_len, chol, env, ENVELOPE_DRAWS, state)
+    mean_exp_x += cx
+    mean_exp_y += cy
     block_flat = np.full((n * n + 2) * slots, -1, dtype=np.int64)
     block_flat[gkey[kept_gid]] = np.arange(kept_gid.size)
     return KdeBlocks(
-        support=support, block_start=block_start, block_len=block_len, chol=np.stack([l11, l21, l22], axis=1),
+        support=support, block_start=block_start, block_len=block_len, chol=chol, envelope=env,
         mean_exp_x=mean_exp_x, mean_exp_y=mean_exp_y, block_of=block_flat.reshape(n * n + 2, slots),
     )
+
+
+def _envelopes(xs: F64, ys: F64, starts: I64, counts: I64, prior: F64, cfg: TrafficConfig) -> F64:
+    """Each group's envelope (ENVELOPE_COLUMNS): its trips' range of log duration, distance and speed.
+
+    The range is widened on each side by log(1 + `envelope_margin`) plus 2 / sqrt(trips) city-wide within-pair
+    standard deviations (`prior`: var x, cov xy, var y), so a pair of few trips may reach as far as the
+    city's spread says its next trip could; never beyond the city's range of all clean trips, and never
+    narrower than the group's own trips (so its support points lie inside).
+    """
+    sd = np.sqrt(np.maximum([prior[0], prior[2], prior[0] + prior[2] - 2 * prior[1]], 0.0))
+    cols = []
+    for a, s in zip((xs, ys, ys - xs), sd, strict=True):
+        m = np.log1p(cfg.envelope_margin) + 2.0 * s / np.sqrt(counts)
+        lo, hi = np.minimum.reduceat(a, starts), np.maximum.reduceat(a, starts)
+        cols += [np.minimum(np.maximum(lo - m, a.min()), lo), np.maximum(np.minimum(hi + m, a.max()), hi)]
+    return np.stack(cols, axis=1)
 
 
 def _shrunk_covariances(
@@ -549,8 +601,10 @@ def _shrunk_covariances(
     counts: I64,
     within: B8,
     cfg: TrafficConfig,
-) -> tuple[F64, F64, F64]:
+) -> tuple[F64, F64, F64, F64]:
     """Each group's sample covariance shrunk towards the pooled within-pair covariance (`within` groups).
+
+    Also returns that prior (var x, cov xy, var y).
 
     The weight of the prior is `bandwidth_prior_trips`; without any within-pair degree of freedom the prior
     is isotropic, 10 x `min_log_bandwidth` in each standard deviation.
@@ -575,7 +629,7 @@ def _shrunk_covariances(
     cyy = (syy + w_prior * prior[2]) / denom
     no_info = (w_own + w_prior) <= 0
     cxx[no_info], cxy[no_info], cyy[no_info] = prior[0], prior[1], prior[2]
-    return cxx, cxy, cyy
+    return cxx, cxy, cyy, prior
 
 
 @dataclass(frozen=True)
@@ -627,10 +681,8 @@ def bucket_distributions(
     d_shift = np.r_[d_shift, half_shift]
     first_of_pp = np.full(n * n + 2, -1, dtype=np.int64)
     first_of_pp[pps] = np.arange(pps.size) * nb
-    chol = blocks.chol[d_block]
-    v = 0.5 * NORMAL_VARIANCE  # E[exp(l z)] of the kernel noise (see evfleet.traffic.kernel)
-    e_dur = blocks.mean_exp_x[d_block] * np.exp(d_shift[:, 0] + v * chol[:, 0] ** 2)
-    e_dist = blocks.mean_exp_y[d_block] * np.exp(d_shift[:, 1] + v * (chol[:, 1] ** 2 + chol[:, 2] ** 2))
+    e_dur = blocks.mean_exp_x[d_block] * np.exp(d_shift[:, 0])
+    e_dist = blocks.mean_exp_y[d_block] * np.exp(d_shift[:, 1])
     return BucketDistributions(d_block, d_shift, first_of_pp, pps.size * nb, e_dur, e_dist)
 
 
@@ -847,6 +899,7 @@ def _warn_fallbacks(report: FitReport) -> None:
 def _build_model(
     trips: Any,
     zids: I32,
+    lonlat: F64 | None,
     cfg: TrafficConfig,
     layout: BucketLayout,
     pairs: _PairTable,
@@ -886,9 +939,11 @@ def _build_model(
         dist_len=np.ascontiguousarray(blocks.block_len[dists.block], dtype=np.int64),
         dist_chol=np.ascontiguousarray(blocks.chol[dists.block], dtype=np.float64),
         dist_shift=np.ascontiguousarray(dists.shift, dtype=np.float64),
+        dist_envelope=np.ascontiguousarray(blocks.envelope[dists.block], dtype=np.float64),
         support=np.ascontiguousarray(blocks.support, dtype=np.float64),
         pair_kind=pairs.kind.reshape(n, n),
         pair_trips=pair_count.reshape(n, n).astype(np.int64),
+        zone_lonlat=np.full((n, 2), np.nan) if lonlat is None else np.ascontiguousarray(lonlat, dtype=np.float64),
         meta=meta,
     )
 
@@ -941,6 +996,13 @@ def _path_calibration(
         return np.ones(2), len(r_dur)
     scale = np.clip([np.median(r_dur), np.median(r_dist)], 0.25, 2.0)
     return np.asarray(scale, dtype=np.float64), len(r_dur)
+
+
+def _great_circle_km(a: F64, b: F64) -> F64:
+    """Great-circle distance, km, between (lon, lat) degree rows of `a` and `b` (NaN where one is unknown)."""
+    lon1, lat1, lon2, lat2 = (np.radians(v) for v in (a[:, 0], a[:, 1], b[:, 0], b[:, 1]))
+    h = np.sin((lat2 - lat1) / 2) ** 2 + np.cos(lat1) * np.cos(lat2) * np.sin((lon2 - lon1) / 2) ** 2
+    return 2.0 * EARTH_RADIUS_KM * np.arcsin(np.sqrt(np.clip(h, 0.0, 1.0)))
 
 
 def _nearest_alias(lonlat: F64, in_main: B8) -> I32:

@@ -6,6 +6,13 @@ log shift. A draw picks a support point uniformly, adds `L @ z` (z standard norm
 table truncated at |z| <= 3.99, see `NORMAL_TABLE_SIZE`) and the shift, and exponentiates, so every
 draw is positive and finite.
 
+Each distribution also carries an *envelope*, the box of log duration, log distance and log speed
+(log distance - log duration) that its data supports (see `evfleet.traffic.fit`, step 3). A kernel
+draw outside it is rejected and drawn again (support point and noise), so draws follow the KDE
+conditioned on the envelope; after `MAX_TRIES` rejections the draw is the last support point itself,
+which lies inside by construction. A thin pair's wide kernel therefore cannot produce a leg of 500 km
+in 30 min.
+
 Each (bucket, origin, destination) cell of `entry` says how that pair is sampled:
 
 - `entry >= 0`: the index of its distribution (observed pair, intra-zone or documented fallback);
@@ -38,6 +45,11 @@ from evfleet.units import DAYS_PER_YEAR, SECONDS_PER_DAY, SECONDS_PER_HOUR
 PATH = -1
 #: `entry` code of a pair drawn as the pair of its zones' stand-ins `alias[o], alias[d]`.
 ALIAS = -2
+#: Columns 8..13 of `dist_params`: the envelope of a distribution, before its log shift is added:
+#: low and high log duration_s, log distance_km and log speed (log km/s = log distance - log duration).
+ENVELOPE_COLUMNS = ("log_dur_lo", "log_dur_hi", "log_dist_lo", "log_dist_hi", "log_speed_lo", "log_speed_hi")
+#: Kernel draws tried before a draw falls back to its support point (which is inside the envelope).
+MAX_TRIES = 32
 
 
 class TravelKernel(NamedTuple):
@@ -61,9 +73,10 @@ class TravelKernel(NamedTuple):
         route: int32[n_buckets, n, n, 4], per (bucket, zone, destination): `entry`; then the next zone
             on the path and the distribution of that leg (-1: no path), or, in ALIAS cells (which have
             no path), the stand-in origin and destination; padding.
-        dist_params: float64[n_dists + 1, 8], per distribution: first support row, number of support
-            rows, bandwidth factor (l11, l21, l22) and log shift (duration, distance), padding (one
-            cache line each); the last row holds `path_scale` in columns 0 and 1.
+        dist_params: float64[n_dists + 1, 16], per distribution: first support row, number of support
+            rows, bandwidth factor (l11, l21, l22), log shift (duration, distance), padding, then the
+            envelope (see ENVELOPE_COLUMNS) and padding (two cache lines each); the last row holds
+            `path_scale` in columns 0 and 1.
         support: float64[n_support, 2], (log duration_s, log distance_km) support points.
     """
 
@@ -148,14 +161,95 @@ def _normal_pair(rng_state: U64) -> tuple[float, float]:
 
 
 @njit(cache=True, _nrt=False)
+def _inside(params: F64, d: int, x: float, y: float) -> bool:
+    v = y - x
+    return bool((x >= params[d, 8]) & (x <= params[d, 9]) & (y >= params[d, 10]) & (y <= params[d, 11])
+                & (v >= params[d, 12]) & (v <= params[d, 13]))
+
+
+@njit(cache=True, _nrt=False)
 def _draw(
     params: F64, support: F64, d: int, rng_state: U64
 ) -> tuple[float, float]:
     i = int(params[d, 0]) + int(next_double(rng_state) * params[d, 1])
     z1, z2 = _normal_pair(rng_state)
-    log_dur = support[i, 0] + params[d, 5] + params[d, 2] * z1
-    log_dist = support[i, 1] + params[d, 6] + params[d, 3] * z1 + params[d, 4] * z2
-    return np.exp(log_dur), np.exp(log_dist)
+    x = support[i, 0] + params[d, 2] * z1
+    y = support[i, 1] + params[d, 3] * z1 + params[d, 4] * z2
+    v = y - x
+    # `&` rather than `and` and written out rather than a call: one branch instead of six on the hot path.
+    if not ((x >= params[d, 8]) & (x <= params[d, 9]) & (y >= params[d, 10]) & (y <= params[d, 11])
+            & (v >= params[d, 12]) & (v <= params[d, 13])):
+        x, y = _redraw(params, support, d, rng_state)
+    return np.exp(x + params[d, 5]), np.exp(y + params[d, 6])
+
+
+@njit(cache=True, _nrt=False)
+def _redraw(params: F64, support: F64, d: int, rng_state: U64) -> tuple[float, float]:
+    # The rejection loop, the rare case of `_draw`: up to MAX_TRIES - 1 more draws, then the support point.
+    i = 0
+    for _ in range(MAX_TRIES - 1):
+        i = int(params[d, 0]) + int(next_double(rng_state) * params[d, 1])
+        z1, z2 = _normal_pair(rng_state)
+        x = support[i, 0] + params[d, 2] * z1
+        y = support[i, 1] + params[d, 3] * z1 + params[d, 4] * z2
+        if _inside(params, d, x, y):
+            return x, y
+    return support[i, 0], support[i, 1]
+
+
+@nb.njit(cache=True)
+def envelope_means(
+    support: F64, start: I64, length: I64, chol: F64, env: F64, n_draws: int, rng_state: U64
+) -> tuple[F64, F64]:
+    """Per support block, the mean of exp(kernel draw) inside the envelope minus the mean of all draws.
+
+    Each support point of a block gets max(8, n_draws / points) untruncated kernel draws (stratified
+    by point, so the spread between points adds no noise), and both means come from those same draws:
+    a block whose envelope never binds gets exactly 0 and keeps its closed-form expected values; added
+    to those, the result estimates the means of the envelope-conditioned draws (rejection sampling, as
+    `_draw` does; its fallback after `MAX_TRIES` is neglected).
+
+    Args:
+        support: (points, 2) log duration, log distance.
+        start: first support row of each block.
+        length: support rows of each block.
+        chol: (blocks, 3) bandwidth factors.
+        env: (blocks, 6) envelopes (ENVELOPE_COLUMNS).
+        n_draws: draws per block (at least 8 per point).
+        rng_state: xoshiro state (advanced).
+
+    Returns:
+        (duration correction, distance correction), each (blocks,), in the units of exp(support).
+    """
+    nbk = start.shape[0]
+    cx = np.zeros(nbk)
+    cy = np.zeros(nbk)
+    for k in range(nbk):
+        per_point = max(8, (n_draws + length[k] - 1) // length[k])
+        all_x = all_y = in_x = in_y = 0.0
+        n_in = 0
+        for i in range(start[k], start[k] + length[k]):
+            for _ in range(per_point):
+                z1, z2 = _normal_pair(rng_state)
+                x = support[i, 0] + chol[k, 0] * z1
+                y = support[i, 1] + chol[k, 1] * z1 + chol[k, 2] * z2
+                ex, ey = np.exp(x), np.exp(y)
+                all_x += ex
+                all_y += ey
+                if env[k, 0] <= x <= env[k, 1] and env[k, 2] <= y <= env[k, 3] and env[k, 4] <= y - x <= env[k, 5]:
+                    in_x += ex
+                    in_y += ey
+                    n_in += 1
+        total = per_point * length[k]
+        if n_in == 0:  # every draw falls back to a support point
+            for i in range(start[k], start[k] + length[k]):
+                in_x += np.exp(support[i, 0]) / length[k]
+                in_y += np.exp(support[i, 1]) / length[k]
+            n_in = 1
+        if n_in < total:
+            cx[k] = in_x / n_in - all_x / total
+            cy[k] = in_y / n_in - all_y / total
+    return cx, cy
 
 
 @nb.njit(cache=True)

@@ -20,7 +20,7 @@ from evfleet.traffic.kernel import ALIAS, PATH, TravelKernel, buckets_many, samp
 from evfleet.units import DAYS_PER_YEAR
 
 #: Version of the model file layout; bump on any change of arrays or their meaning.
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # 2: per-distribution envelope (dist_envelope), zone centroids of the cleaning
 FORMAT_NAME = "evfleet.traffic.kde"
 
 #: Pair kinds stored in `KdeTravelModel.pair_kind` (same for every bucket).
@@ -49,9 +49,11 @@ _ARRAY_FIELDS: dict[str, tuple[type, int]] = {
     "dist_len": (np.int64, 1),
     "dist_chol": (np.float64, 2),
     "dist_shift": (np.float64, 2),
+    "dist_envelope": (np.float64, 2),
     "support": (np.float64, 2),
     "pair_kind": (np.int8, 2),
     "pair_trips": (np.int64, 2),
+    "zone_lonlat": (np.float64, 2),
 }
 
 
@@ -69,8 +71,11 @@ class KdeTravelModel:
         n_seasons: 4 if seasons are split, else 1.
         expected_duration_s, expected_distance_km: float64[n_buckets, n, n], means of the draws.
         entry, next_hop, alias, path_scale, dist_start, dist_len, dist_chol, dist_shift, support: see `TravelKernel`.
+        dist_envelope: float64[n_dists, 6], the box of log duration, log distance and log speed each
+            distribution's draws stay in, before its shift (`evfleet.traffic.kernel.ENVELOPE_COLUMNS`).
         pair_kind: int8[n, n], how each pair is sampled (OBSERVED, COMPOSED, ... ; see PAIR_KIND_NAMES).
         pair_trips: int64[n, n], clean trips of each pair seen at fit time.
+        zone_lonlat: float64[n, 2], zone centroids (lon, lat) the fit's cleaning used (NaN: unknown).
         meta: JSON-able metadata: data hash, fit settings, fit report.
     """
 
@@ -88,9 +93,11 @@ class KdeTravelModel:
     dist_len: I64
     dist_chol: F64
     dist_shift: F64
+    dist_envelope: F64
     support: F64
     pair_kind: I8
     pair_trips: I64
+    zone_lonlat: F64
     meta: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -181,11 +188,12 @@ class KdeTravelModel:
     def _dist_params(self) -> F64:
         """Packed per-distribution parameters plus the path-scale row (see `TravelKernel.dist_params`)."""
         nd = self.dist_start.shape[0]
-        p = np.zeros((nd + 1, 8), dtype=np.float64)
+        p = np.zeros((nd + 1, 16), dtype=np.float64)
         p[:nd, 0] = self.dist_start
         p[:nd, 1] = self.dist_len
         p[:nd, 2:5] = self.dist_chol
         p[:nd, 5:7] = self.dist_shift
+        p[:nd, 8:14] = self.dist_envelope
         p[nd, 0:2] = self.path_scale
         return p
 
@@ -340,11 +348,15 @@ def _check_arrays(m: KdeTravelModel, where: str) -> None:
     for name in ("expected_duration_s", "expected_distance_km", "entry", "next_hop"):
         if getattr(m, name).shape != (nb, n, n):
             raise ModelFileError(f"{where}: array {name!r} must have shape ({nb}, {n}, {n})")
+    if m.zone_lonlat.shape != (n, 2):
+        raise ModelFileError(f"{where}: array 'zone_lonlat' must have shape ({n}, 2)")
     for name in ("pair_kind", "pair_trips"):
         if getattr(m, name).shape != (n, n):
             raise ModelFileError(f"{where}: array {name!r} must have shape ({n}, {n})")
     if m.dist_len.shape != (nd,) or m.dist_chol.shape != (nd, 3) or m.dist_shift.shape != (nd, 2):
         raise ModelFileError(f"{where}: distribution arrays disagree on the number of distributions ({nd})")
+    if m.dist_envelope.shape != (nd, 6) or np.any(m.dist_envelope[:, 0::2] > m.dist_envelope[:, 1::2]):
+        raise ModelFileError(f"{where}: dist_envelope must hold ({nd}, 6) low <= high bounds")
     if m.support.shape[1:] != (2,):
         raise ModelFileError(f"{where}: support must have shape (n_support, 2)")
     if nd and (
@@ -415,7 +427,8 @@ def load_travel_model(
     if header.get("version") != FORMAT_VERSION:
         raise ModelFileError(
             f"{path}: model file version {header.get('version')} is not supported (this evfleet reads "
-            f"version {FORMAT_VERSION}); refit it with `evfleet traffic fit`"
+            f"version {FORMAT_VERSION}: version 2 keeps every draw inside the envelope of its data); refit it "
+            f"with `evfleet traffic fit TRIPS --city CITY --out {path.name}` (cached fits are refitted on their own)"
         )
     missing = sorted(set(_ARRAY_FIELDS) - set(arrays))
     if missing:

@@ -1,0 +1,87 @@
+"""Do the travel model's draws stay inside what a car can drive? Every built-in city scenario, and held-out KS.
+
+Usage: python benchmarks/bench_envelope.py [--data DIR] [--draws N] [--json OUT] [--scenarios A,B]
+
+For each scenario's own fitted model (its demand file and `[traffic]` settings) this prints the share
+of draws, from every observed pair at a weekday 8h and 18h bucket, faster than 120 km/h door to door,
+and longer than max(3 x expected, expected + 30 km) (`evfleet.traffic.evaluate.envelope_check`), then
+the held-out median per-pair KS of durations and distances: NYC fitted on green 2024-01 and evaluated
+on green 2024-07; Chicago (one recorded day) fitted on a seeded 70 % of the day's trips and evaluated on
+the other 30 %, the held-out trips cleaned by the fit's duration, distance and speed bounds only, so
+that every model version is scored on the same trips.
+Targets: under 0.2 % of draws in each impossible class; NYC median duration KS < 0.15.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+import warnings
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from evfleet.config import Scenario, load_builtin
+from evfleet.data import load_trips
+from evfleet.data.zones import zone_lonlat_array
+from evfleet.demand import load_demand
+from evfleet.traffic import DisconnectedZonesWarning, fit_travel_model
+from evfleet.traffic.evaluate import envelope_check, evaluate_model
+
+SCENARIOS = ("paper-nyc", "realistic-nyc", "nyc-city", "paper-chicago", "realistic-chicago")
+NYC_FIT, NYC_EVAL = "nyc/green/green_tripdata_2024-01.parquet", "nyc/green/green_tripdata_2024-07.parquet"
+
+
+def heldout(sc: Scenario, zone_ids: np.ndarray, root: Path, draws: int) -> dict[str, float | None]:
+    """Median per-pair KS on the held-out split of the scenario's city (see the module doc)."""
+    city = sc.demand.city
+    if city == "nyc":
+        fit_t = load_trips(root / NYC_FIT, "nyc")[0]
+        eval_t = load_trips(root / NYC_EVAL, "nyc")[0]
+    else:
+        day = load_trips(root / sc.demand.path, city)[0]
+        rng = np.random.default_rng(0)
+        held = rng.random(day.num_rows) < 0.3
+        fit_t, eval_t = day.filter(~held), day.filter(held)
+    lonlat = zone_lonlat_array(city, zone_ids, str(root))
+    model, _ = fit_travel_model(fit_t, zone_ids, sc.traffic, data_hash="bench", zone_lonlat=lonlat)
+    # Without the model's centroids the held-out trips are cleaned by the duration, distance and speed
+    # bounds only: the same trips for every model version, so before/after figures compare.
+    blind = replace(model, zone_lonlat=np.full_like(model.zone_lonlat, np.nan))
+    rep, _ = evaluate_model(blind, eval_t, samples_per_trip=draws)
+    return {"ks_duration_median": rep.ks_duration_median, "ks_distance_median": rep.ks_distance_median,
+            "ks_duration_p90": rep.ks_duration_p90, "pairs": rep.n_pairs_evaluated}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--data", default=str(Path(__file__).resolve().parents[2] / "shared" / "data"))
+    ap.add_argument("--draws", type=int, default=200, help="draws per observed pair and hour (200)")
+    ap.add_argument("--scenarios", default=",".join(SCENARIOS))
+    ap.add_argument("--json", help="write the figures as JSON here")
+    args = ap.parse_args()
+    root = Path(args.data)
+    warnings.simplefilter("ignore", DisconnectedZonesWarning)
+    res: dict[str, dict[str, object]] = {}
+    for name in args.scenarios.split(","):
+        sc = load_builtin(name)
+        demand = load_demand(sc, str(root))
+        lonlat = zone_lonlat_array(sc.demand.city, demand.zone_ids, str(root))
+        t0 = time.perf_counter()
+        model, _ = fit_travel_model(demand.trips, demand.zone_ids, sc.traffic, data_hash="bench", zone_lonlat=lonlat)
+        t_fit = time.perf_counter() - t0
+        env = envelope_check(model, draws_per_pair=args.draws)
+        ks = heldout(sc, demand.zone_ids, root, 10)
+        print(f"{name:18s} fit {t_fit:5.1f} s  {env.summary()}")
+        print(f"{'':18s} held-out KS: duration median {ks['ks_duration_median']:.3f} "
+              f"(p90 {ks['ks_duration_p90']:.3f}), distance median {ks['ks_distance_median']:.3f}, {ks['pairs']} pairs")
+        res[name] = {"fit_s": t_fit, "share_over_speed": env.share_over_speed, "share_too_long": env.share_too_long,
+                     "max_speed_kmh": env.max_speed_kmh, "max_ratio": env.max_ratio, "n_pairs": env.n_pairs, **ks}
+    if args.json:
+        Path(args.json).write_text(json.dumps(res, indent=2) + "\n")
+
+
+if __name__ == "__main__":
+    main()
