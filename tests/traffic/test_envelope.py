@@ -125,3 +125,13 @@ def test_model_file_of_the_previous_version_is_refused_naming_the_refit_command(
     assert zipfile.is_zipfile(old)
     with pytest.raises(ModelFileError, match="evfleet traffic fit"):
         load_travel_model(old)
+
+
+def test_fit_report_counts_pairs_trips_and_shrunk_pairs_per_kind() -> None:
+    """The fit report gives pairs and trips per kind and counts the thin observed pair as shrunk, not the dense one."""
+    rng = np.random.default_rng(8)
+    _, rep = _fit(_city(rng, [600.0, 900.0], [3.0, 4.0]), [1, 2, 3])
+    obs = rep.by_kind["observed"]
+    assert obs == {"pairs": 2, "trips": 402, "shrunk": 1}
+    assert sum(v["pairs"] for v in rep.by_kind.values()) == 9
+    assert "observed 2 pairs, 402 trips (1 shrunk toward the city prior)" in rep.summary()

@@ -83,6 +83,7 @@ from evfleet.traffic.model import (
     INTRA_FALLBACK,
     NEIGHBOUR_PROXY,
     OBSERVED,
+    PAIR_KIND_NAMES,
     REVERSE,
     SEASON_OF_MONTH,
     KdeTravelModel,
@@ -136,6 +137,12 @@ class FitReport:
         max_path_legs: most legs on any composed path.
         path_scale: [duration, distance] factor applied to the leg sums of composed pairs.
         n_calibration_pairs: observed pairs used to estimate `path_scale`.
+        by_kind: per pair kind (PAIR_KIND_NAMES): `pairs`, their clean `trips` (for reverse pairs,
+            of the pair itself, so 0), and `shrunk`: observed pairs with fewer than
+            `bandwidth_prior_trips` + 1 trips, whose kernel covariance is more the city-wide
+            within-pair covariance than their own.
+        n_blocks_envelope_binding: support blocks whose draws the envelope changes (their expected
+            values carry a correction).
         warnings: the warning messages issued.
     """
 
@@ -169,6 +176,8 @@ class FitReport:
     max_path_legs: int = 0
     path_scale: list[float] = field(default_factory=lambda: [1.0, 1.0])
     n_calibration_pairs: int = 0
+    by_kind: dict[str, dict[str, int]] = field(default_factory=dict)
+    n_blocks_envelope_binding: int = 0
     warnings: list[str] = field(default_factory=list)
 
     def to_dict(self) -> dict[str, Any]:
@@ -194,6 +203,11 @@ class FitReport:
                 f"support points {self.n_support_points}; longest composed path {self.max_path_legs} legs; "
                 f"path scale duration {self.path_scale[0]:.3f}, distance {self.path_scale[1]:.3f} "
                 f"({self.n_calibration_pairs} calibration pairs)",
+                "pair kinds: " + "; ".join(
+                    f"{k} {v['pairs']} pairs, {v['trips']} trips"
+                    + (f" ({v['shrunk']} shrunk toward the city prior)" if v.get("shrunk") else "")
+                    for k, v in self.by_kind.items()
+                ) + f"; envelope binds in {self.n_blocks_envelope_binding} support blocks",
             ]
             + [f"warning: {w}" for w in self.warnings]
         )
@@ -365,6 +379,13 @@ def fit_travel_model(
     legs = compose_paths(pairs, pair_count, dists, n, cfg, rng, report)  # 7
     proxy_disconnected(pairs, legs, np.r_[tr.oi, tr.di], zids, lonlat, dists, report)  # 8
     report.n_support_points = int(blocks.support.shape[0])
+    report.n_blocks_envelope_binding = blocks.n_binding
+    shrunk = observed & (pair_count - 1 < cfg.bandwidth_prior_trips)
+    report.by_kind = {
+        name: {"pairs": int((pairs.kind == code).sum()), "trips": int(pair_count[pairs.kind == code].sum()),
+               "shrunk": int(shrunk[pairs.kind == code].sum())}
+        for code, name in enumerate(PAIR_KIND_NAMES) if (pairs.kind == code).any()
+    }
     _warn_fallbacks(report)
     return _build_model(trips, zids, lonlat, cfg, layout, pairs, dists, blocks, pair_count, report, data_hash), report
 
@@ -483,6 +504,7 @@ class KdeBlocks:
         mean_exp_x, mean_exp_y: mean of exp(draw) of each block (expected values before the shift).
         block_of: (n^2 + 2, nb + 1) block index of each (pseudo-pair, slot), -1 when the group is not kept.
         envelope: (blocks, 6) the box its draws stay in (`evfleet.traffic.kernel.ENVELOPE_COLUMNS`).
+        n_binding: blocks whose draws the envelope changes.
     """
 
     support: F64
@@ -493,6 +515,7 @@ class KdeBlocks:
     mean_exp_y: F64
     block_of: I64
     envelope: F64
+    n_binding: int = 0
 
 
 def fit_kde_blocks(
@@ -574,6 +597,7 @@ def fit_kde_blocks(
     return KdeBlocks(
         support=support, block_start=block_start, block_len=block_len, chol=chol, envelope=env,
         mean_exp_x=mean_exp_x, mean_exp_y=mean_exp_y, block_of=block_flat.reshape(n * n + 2, slots),
+        n_binding=int(np.sum((cx != 0) | (cy != 0))),
     )
 
 
