@@ -61,6 +61,10 @@ _ARRAY_FIELDS: dict[str, tuple[type, int]] = {
 class KdeTravelModel:
     """A complete zone-to-zone travel model: a log-space KDE per observed pair and bucket, composed paths.
 
+    Every KDE draw stays inside the envelope of its data: the range of duration, distance and speed of
+    the pair's trips, widened by a margin that grows as the trips get fewer and clipped to the city's
+    range (draws outside are redrawn; see `evfleet.traffic.kernel` and step 3 of `evfleet.traffic.fit`),
+    so a thin pair cannot draw a leg faster or longer than the city's data shows.
     Build one with `evfleet.traffic.fit_travel_model`, or load a file with `load_travel_model`.
     Index i of every matrix refers to `zone_ids[i]`; buckets are described by `bucket_labels`.
 
