@@ -20,20 +20,7 @@ import numpy as np
 import pytest
 
 from evfleet.cli import main
-from evfleet.config import load_builtin
 from evfleet.errors import show_warnings_as_lines
-
-
-@pytest.fixture(scope="module")
-def scenario_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """The demo city, 6 vehicles for half a day, as a TOML file a user would pass (travel model cached)."""
-    d = tmp_path_factory.mktemp("checked")
-    sc = load_builtin("demo").with_overrides(
-        {"clock.horizon_days": 0.5, "fleet.size": 6, "traffic.cache_dir": str(d / "cache")}
-    )
-    p = d / "tiny.toml"
-    p.write_text(sc.to_toml(), encoding="utf-8")
-    return p
 
 
 def _err(capsys: pytest.CaptureFixture[str]) -> str:

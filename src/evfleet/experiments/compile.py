@@ -125,12 +125,13 @@ def compile_engine(processes: int | None = None) -> float:
                                   stderr=subprocess.DEVNULL, text=True)
     try:
         ty = _sample_types()
-        for i, (mine, _) in enumerate(_phases(ty)):
+        phases = _phases(ty)
+        for i, (mine, _) in enumerate(phases):
             for fn, sig in mine:
                 fn.compile(sig)
             if helper is not None:  # a failed helper only costs time: what it did not compile is compiled below
                 helper.stdout.readline()  # type: ignore[union-attr]
-                if helper.poll() is None and i + 1 < len(_phases(ty)):
+                if helper.poll() is None and i + 1 < len(phases):
                     helper.stdin.write("next\n")  # type: ignore[union-attr]
                     helper.stdin.flush()  # type: ignore[union-attr]
         ref, orders = ty["ref"], ty["orders"]
